@@ -1,0 +1,28 @@
+//! The datamule planner: the data muling model of Tuyishimire et al.
+//! (MODEL.md), scenario files, the one cost model, the paper's cooperative
+//! heuristic, an exact solver for small instances, persistent rounds and
+//! plan output.
+//!
+//! It is a pure library: no I/O except [`scenario::Scenario::load`], no
+//! clock (solvers' wall time is measured by callers), no global RNG
+//! (generated networks take their seed from the scenario). That keeps it
+//! testable, benchmarkable and usable inside the live allocator, which
+//! plans from a [`state::PlanState`] rather than a round start.
+#![forbid(unsafe_code)]
+
+pub mod cost;
+pub mod graph;
+pub mod model;
+pub mod output;
+pub mod plan;
+pub mod rounds;
+pub mod scenario;
+pub mod solver;
+pub mod state;
+pub mod svg;
+
+pub use model::{Node, Problem};
+pub use plan::{RoundPlan, Route};
+pub use scenario::{Scenario, ScenarioLoadError};
+pub use solver::{Cooperative, Exact, SolveError, Solver, SolverKind};
+pub use state::{Location, PlanState, SinkState, UavState};
