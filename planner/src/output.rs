@@ -32,6 +32,9 @@ pub struct RoundJson {
     pub round: usize,
     pub routes: Vec<RouteJson>,
     pub unvisited: Vec<String>,
+    /// Added to the contract: unvisited sinks that were collected and then
+    /// given up because no base could be reached afterwards.
+    pub undeliverable: Vec<String>,
     pub cost: CostTerms,
 }
 
@@ -58,6 +61,7 @@ impl PlanJson {
                     round,
                     routes: plan.routes.iter().map(|r| route_json(problem, r)).collect(),
                     unvisited: plan.unvisited.iter().map(|&s| problem.sinks[s].id.clone()).collect(),
+                    undeliverable: plan.undeliverable.iter().map(|&s| problem.sinks[s].id.clone()).collect(),
                     cost: plan.cost,
                 })
                 .collect(),
@@ -154,6 +158,15 @@ pub fn human_round(problem: &Problem, round: usize, plan: &RoundPlan) -> String 
         let _ = writeln!(out, "  unvisited: none");
     } else {
         let _ = writeln!(out, "  unvisited ({}): {}", unvisited.len(), unvisited.join(", "));
+        if !plan.undeliverable.is_empty() {
+            let given: Vec<&str> = plan.undeliverable.iter().map(|&s| problem.sinks[s].id.as_str()).collect();
+            let _ = writeln!(
+                out,
+                "  of which given up after collection ({}): {}: no base reachable afterwards (other UAVs' delivery paths, capacity or battery)",
+                given.len(),
+                given.join(", ")
+            );
+        }
     }
     out
 }

@@ -38,6 +38,10 @@ pub struct RoundPlan {
     pub routes: Vec<Route>,
     /// Sinks that were open in the state and that no route collects.
     pub unvisited: Vec<usize>,
+    /// The part of `unvisited` that a solver collected and then gave up
+    /// because the UAV could not reach a base afterwards (delivery paths
+    /// of other UAVs, capacities, battery). Empty for exact plans.
+    pub undeliverable: Vec<usize>,
     pub cost: CostTerms,
 }
 
@@ -61,7 +65,7 @@ impl RoundPlan {
         let unvisited = (0..problem.sinks.len())
             .filter(|&s| !visited[s] && !state.sinks[s].taken)
             .collect();
-        RoundPlan { routes, unvisited, cost }
+        RoundPlan { routes, unvisited, undeliverable: Vec::new(), cost }
     }
 
     /// How solutions compare (MODEL.md §5): fewer unvisited, then lower Z.

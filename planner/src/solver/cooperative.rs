@@ -74,7 +74,9 @@ impl Solver for Cooperative {
                 routes[u].push(v.sink);
             }
         }
-        let deliveries = deliver(problem, state, &mut routes);
-        Ok(RoundPlan::evaluate(problem, state, routes.into_iter().zip(deliveries).collect()))
+        let (deliveries, given_up) = deliver(problem, state, &mut routes);
+        let mut plan = RoundPlan::evaluate(problem, state, routes.into_iter().zip(deliveries).collect());
+        plan.undeliverable = given_up;
+        Ok(plan)
     }
 }

@@ -1,8 +1,9 @@
 //! Delivery, step 4 of MODEL.md §6: the same cheapest-first steps over
 //! base stations. Each UAV that collected something (or stands away from a
 //! base) picks the base of least E(p) that still has capacity, along the
-//! shortest path over P that avoids the sinks already on another UAV's
-//! delivery path; conflicts go to the cheapest.
+//! shortest path over P whose intermediate sinks are not intermediates of
+//! another UAV's delivery path (MODEL.md §4 rule 2; a UAV may start its
+//! delivery at a sink another flies over); conflicts go to the cheapest.
 //!
 //! Two choices here are the product's, not the paper's, and both exist so
 //! that a plan is always complete and feasible:
@@ -19,8 +20,13 @@ use crate::graph::DeliveryPath;
 use crate::model::{Node, Problem};
 use crate::state::PlanState;
 
-/// Choose every UAV's delivery. `routes` may be shortened (see above).
-pub(crate) fn deliver(problem: &Problem, state: &PlanState, routes: &mut [Vec<usize>]) -> Vec<Option<DeliveryPath>> {
+/// Choose every UAV's delivery. `routes` may be shortened (see above);
+/// the sinks given up that way are returned with the deliveries.
+pub(crate) fn deliver(
+    problem: &Problem,
+    state: &PlanState,
+    routes: &mut [Vec<usize>],
+) -> (Vec<Option<DeliveryPath>>, Vec<usize>) {
     let n = routes.len();
     let origins: Vec<Node> = (0..n).map(|u| state.origin(problem, u).node).collect();
     let mut free: Vec<isize> = problem.bases.iter().map(|b| b.capacity as isize).collect();
@@ -39,6 +45,7 @@ pub(crate) fn deliver(problem: &Problem, state: &PlanState, routes: &mut [Vec<us
     let mut out: Vec<Option<DeliveryPath>> = vec![None; n];
     let mut blocked = vec![false; problem.sinks.len()];
     let mut cache: Vec<Option<Vec<Option<DeliveryPath>>>> = vec![None; n];
+    let mut given_up = Vec::new();
     while !pending.is_empty() {
         let mut best: Option<(f64, usize, usize, DeliveryPath)> = None;
         let mut stuck = None;
@@ -70,7 +77,9 @@ pub(crate) fn deliver(problem: &Problem, state: &PlanState, routes: &mut [Vec<us
         }
         if let Some(u) = stuck {
             cache[u] = None;
-            if routes[u].pop().is_none() {
+            let dropped = routes[u].pop();
+            given_up.extend(dropped);
+            if dropped.is_none() {
                 // Nowhere to go even from where it stands: only possible
                 // from a sink in a live state. End at the nearest base.
                 out[u] = nearest_any(problem, origins[u]);
@@ -89,10 +98,7 @@ pub(crate) fn deliver(problem: &Problem, state: &PlanState, routes: &mut [Vec<us
         if let Node::Base(home) = origins[u] {
             reserved[home] -= 1;
         }
-        let mut newly: HashSet<usize> = path.via.iter().copied().collect();
-        if let Some(&s) = routes[u].last() {
-            newly.insert(s);
-        }
+        let newly: HashSet<usize> = path.via.iter().copied().collect();
         for &s in &newly {
             blocked[s] = true;
         }
@@ -108,7 +114,8 @@ pub(crate) fn deliver(problem: &Problem, state: &PlanState, routes: &mut [Vec<us
         out[u] = Some(path);
         pending.retain(|&x| x != u);
     }
-    out
+    given_up.sort_unstable();
+    (out, given_up)
 }
 
 /// Energy left for the delivery flight after collecting `route`.
