@@ -326,7 +326,7 @@ mod tests {
 
     #[test]
     fn enumeration_costs_match_the_cost_model() {
-        let problem = Scenario::from_toml_str(crate::scenario::tests::SMALL, "small.toml").unwrap();
+        let problem = Scenario::parse(crate::scenario::tests::SMALL, "small.toml", crate::scenario::Format::Toml).unwrap().problem;
         let state = PlanState::round_start(&problem);
         let open: Vec<usize> = (0..problem.sinks.len()).collect();
         let table = enumerate(&problem, &state, 0, &open);
