@@ -238,4 +238,3 @@ pub fn evaluate_route(
     terms.total = terms.sum();
     RouteEval { terms, arrivals, violations, end }
 }
-

@@ -68,15 +68,8 @@ impl Metric {
         for list in &mut adj {
             list.sort_by_key(|&(n, _)| n);
         }
-        let mut metric = Metric {
-            nb,
-            pos,
-            complete,
-            adj,
-            base_dist: Vec::new(),
-            closure: None,
-            nearest_base: Vec::new(),
-        };
+        let mut metric =
+            Metric { nb, pos, complete, adj, base_dist: Vec::new(), closure: None, nearest_base: Vec::new() };
         metric.base_dist = (0..nb).map(|b| metric.distances_from_base(b)).collect();
         if !complete {
             let mut closure = vec![f64::INFINITY; ns * ns];
@@ -86,13 +79,8 @@ impl Metric {
             }
             metric.closure = Some(closure);
         }
-        metric.nearest_base = (0..ns)
-            .map(|s| {
-                (0..nb)
-                    .map(|b| metric.base_dist[b][nb + s])
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
+        metric.nearest_base =
+            (0..ns).map(|s| (0..nb).map(|b| metric.base_dist[b][nb + s]).fold(f64::INFINITY, f64::min)).collect();
         metric
     }
 
@@ -104,9 +92,7 @@ impl Metric {
     /// Shortest distance over P (infinite where P does not connect them).
     pub fn dist(&self, a: Node, b: Node) -> f64 {
         match (a, b) {
-            (Node::Base(x), other) | (other, Node::Base(x)) => {
-                self.base_dist[x][index(self.nb, other)]
-            }
+            (Node::Base(x), other) | (other, Node::Base(x)) => self.base_dist[x][index(self.nb, other)],
             (Node::Sink(i), Node::Sink(j)) => match &self.closure {
                 None => self.euclid(self.nb + i, self.nb + j),
                 Some(c) => c[i * (self.pos.len() - self.nb) + j],
@@ -121,10 +107,7 @@ impl Metric {
 
     /// Sinks linked directly to a base.
     pub fn base_links(&self, base: usize) -> impl Iterator<Item = usize> + '_ {
-        self.adj[base]
-            .iter()
-            .filter(|&&(n, _)| n >= self.nb)
-            .map(move |&(n, _)| n - self.nb)
+        self.adj[base].iter().filter(|&&(n, _)| n >= self.nb).map(move |&(n, _)| n - self.nb)
     }
 
     /// The explicit links of P, each once (implicit complete sink-sink
@@ -244,12 +227,12 @@ impl Metric {
             dist[j] = d;
         }
         // Unlinked sinks: one linked sink, then the direct sink-sink link.
-        for i in self.nb..n {
-            if dist[i].is_finite() {
+        for (i, slot) in dist.iter_mut().enumerate().skip(self.nb) {
+            if slot.is_finite() {
                 continue;
             }
             for &(j, d) in &linked {
-                dist[i] = dist[i].min(d + self.euclid(j, i));
+                *slot = slot.min(d + self.euclid(j, i));
             }
         }
         // Other bases: through the sink they are linked to.
@@ -337,7 +320,8 @@ mod tests {
     #[test]
     fn complete_mode_routes_bases_through_linked_sinks() {
         // B0 at the origin linked only to sink 0 at (100, 0); sink 1 at (100, 100).
-        let m = Metric::build(&[p(0.0, 0.0)], &[p(100.0, 0.0), p(100.0, 100.0)], true, &[(Node::Base(0), Node::Sink(0))]);
+        let m =
+            Metric::build(&[p(0.0, 0.0)], &[p(100.0, 0.0), p(100.0, 100.0)], true, &[(Node::Base(0), Node::Sink(0))]);
         assert_eq!(m.dist(Node::Base(0), Node::Sink(0)), 100.0);
         assert_eq!(m.dist(Node::Base(0), Node::Sink(1)), 200.0);
         assert_eq!(m.dist(Node::Sink(1), Node::Sink(0)), 100.0);

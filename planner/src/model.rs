@@ -109,16 +109,7 @@ impl Problem {
     ) -> Self {
         let sink_rank = ranks(sinks.iter().map(|s| s.id.as_str()));
         let base_rank = ranks(bases.iter().map(|b| b.id.as_str()));
-        Problem {
-            name,
-            weights,
-            bases,
-            sinks,
-            uavs,
-            metric,
-            sink_rank,
-            base_rank,
-        }
+        Problem { name, weights, bases, sinks, uavs, metric, sink_rank, base_rank }
     }
 
     /// Tie-breaking rank of a sink (lower id first).

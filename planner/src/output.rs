@@ -86,10 +86,8 @@ fn route_json(problem: &Problem, r: &Route) -> RouteJson {
 
 /// The collection path as the paper writes it: `[B1, 27, 6]`.
 pub fn collection_path(problem: &Problem, r: &Route) -> String {
-    let ids: Vec<&str> = std::iter::once(r.start)
-        .chain(r.collect.iter().map(|&s| Node::Sink(s)))
-        .map(|n| problem.node_id(n))
-        .collect();
+    let ids: Vec<&str> =
+        std::iter::once(r.start).chain(r.collect.iter().map(|&s| Node::Sink(s))).map(|n| problem.node_id(n)).collect();
     format!("[{}]", ids.join(", "))
 }
 

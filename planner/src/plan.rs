@@ -62,9 +62,7 @@ impl RoundPlan {
                 Route { uav: u, start: state.origin(problem, u).node, collect, delivery, eval }
             })
             .collect();
-        let unvisited = (0..problem.sinks.len())
-            .filter(|&s| !visited[s] && !state.sinks[s].taken)
-            .collect();
+        let unvisited = (0..problem.sinks.len()).filter(|&s| !visited[s] && !state.sinks[s].taken).collect();
         RoundPlan { routes, unvisited, undeliverable: Vec::new(), cost }
     }
 

@@ -44,12 +44,7 @@ pub fn run_rounds(problem: &Problem, solver: &dyn Solver, n: usize) -> Result<Ro
             }
             seen.insert(bases.clone(), round);
         }
-        let next: Vec<usize> = plan
-            .end_bases()
-            .iter()
-            .zip(&bases)
-            .map(|(end, &start)| end.unwrap_or(start))
-            .collect();
+        let next: Vec<usize> = plan.end_bases().iter().zip(&bases).map(|(end, &start)| end.unwrap_or(start)).collect();
         out.starts.push(std::mem::replace(&mut bases, next));
         out.plans.push(plan);
     }
@@ -59,7 +54,8 @@ pub fn run_rounds(problem: &Problem, solver: &dyn Solver, n: usize) -> Result<Ro
 /// Same collection and delivery paths for every UAV.
 pub fn same_paths(a: &RoundPlan, b: &RoundPlan) -> bool {
     a.routes.len() == b.routes.len()
-        && a.routes.iter().zip(&b.routes).all(|(x, y)| {
-            x.start == y.start && x.collect == y.collect && x.delivery == y.delivery
-        })
+        && a.routes
+            .iter()
+            .zip(&b.routes)
+            .all(|(x, y)| x.start == y.start && x.collect == y.collect && x.delivery == y.delivery)
 }

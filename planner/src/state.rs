@@ -15,7 +15,11 @@ pub enum Location {
     Base(usize),
     Sink(usize),
     /// Flying along a link of P towards `to`, `remaining_m` metres away.
-    Flying { from: Node, to: Node, remaining_m: f64 },
+    Flying {
+        from: Node,
+        to: Node,
+        remaining_m: f64,
+    },
 }
 
 /// A UAV's live state.
@@ -89,11 +93,9 @@ impl PlanState {
         match self.uavs[u].at {
             Location::Base(b) => Origin { node: Node::Base(b), delay: 0.0, leg_m: 0.0 },
             Location::Sink(s) => Origin { node: Node::Sink(s), delay: 0.0, leg_m: 0.0 },
-            Location::Flying { to, remaining_m, .. } => Origin {
-                node: to,
-                delay: remaining_m / problem.uavs[u].speed,
-                leg_m: remaining_m,
-            },
+            Location::Flying { to, remaining_m, .. } => {
+                Origin { node: to, delay: remaining_m / problem.uavs[u].speed, leg_m: remaining_m }
+            }
         }
     }
 }

@@ -86,27 +86,51 @@ pub fn render(problem: &Problem, plan: &RoundPlan, title: &str) -> String {
             let _ = writeln!(
                 s,
                 r##"<path d="M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}" stroke="#D00000" stroke-width="2.5"/>"##,
-                x - 7.0, y - 7.0, x + 7.0, y + 7.0, x - 7.0, y + 7.0, x + 7.0, y - 7.0
+                x - 7.0,
+                y - 7.0,
+                x + 7.0,
+                y + 7.0,
+                x - 7.0,
+                y + 7.0,
+                x + 7.0,
+                y - 7.0
             );
         }
-        let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#, x + 5.0, y - 5.0, escape(&sink.id));
+        let _ =
+            writeln!(s, r#"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#, x + 5.0, y - 5.0, escape(&sink.id));
     }
     for (b, base) in problem.bases.iter().enumerate() {
         let (x, y) = at(Node::Base(b));
         let _ = writeln!(s, r##"<rect x="{:.1}" y="{:.1}" width="14" height="14" fill="#222222"/>"##, x - 7.0, y - 7.0);
-        let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}" font-size="13" font-weight="bold">{}</text>"#, x + 9.0, y + 14.0, escape(&base.id));
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" font-size="13" font-weight="bold">{}</text>"#,
+            x + 9.0,
+            y + 14.0,
+            escape(&base.id)
+        );
     }
     // Legend.
     let lx = SIZE + 10.0;
     for (u, uav) in problem.uavs.iter().enumerate() {
         let y = 50.0 + 18.0 * u as f64;
-        let _ = writeln!(s, r#"<line x1="{lx}" y1="{y}" x2="{}" y2="{y}" stroke="{}" stroke-width="3"/>"#, lx + 24.0, colour(u));
+        let _ = writeln!(
+            s,
+            r#"<line x1="{lx}" y1="{y}" x2="{}" y2="{y}" stroke="{}" stroke-width="3"/>"#,
+            lx + 24.0,
+            colour(u)
+        );
         let _ = writeln!(s, r#"<text x="{}" y="{}" font-size="12">{}</text>"#, lx + 30.0, y + 4.0, escape(&uav.id));
     }
     let y = 50.0 + 18.0 * problem.uavs.len() as f64 + 10.0;
     let _ = writeln!(s, r#"<text x="{lx}" y="{y}" font-size="11">solid: collect, dashed: deliver</text>"#);
     if !unvisited.is_empty() {
-        let _ = writeln!(s, r##"<text x="{lx}" y="{}" font-size="11" fill="#D00000">x: unvisited ({})</text>"##, y + 16.0, unvisited.len());
+        let _ = writeln!(
+            s,
+            r##"<text x="{lx}" y="{}" font-size="11" fill="#D00000">x: unvisited ({})</text>"##,
+            y + 16.0,
+            unvisited.len()
+        );
     }
     s.push_str("</svg>\n");
     s

@@ -1,7 +1,9 @@
 //! Helpers shared by the planner's integration tests.
 #![allow(dead_code)]
 
-use datamule_planner::scenario::raw::{RawBase, RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawSink, RawUav};
+use datamule_planner::scenario::raw::{
+    RawBase, RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawSink, RawUav,
+};
 use datamule_planner::scenario::Format;
 use datamule_planner::Scenario;
 
@@ -21,7 +23,13 @@ pub fn base(id: &str, x: f64, y: f64) -> RawBase {
 }
 
 pub fn sink(id: &str, x: f64, y: f64, revisit: f64, energy: f64) -> RawSink {
-    RawSink { id: id.into(), pos: Some(vec![x, y, 0.0]), revisit: Some(revisit), energy: Some(energy), ..RawSink::default() }
+    RawSink {
+        id: id.into(),
+        pos: Some(vec![x, y, 0.0]),
+        revisit: Some(revisit),
+        energy: Some(energy),
+        ..RawSink::default()
+    }
 }
 
 pub fn uav(id: &str, base: &str, speed: f64) -> RawUav {

@@ -29,8 +29,11 @@ fn small_direct() -> impl Strategy<Value = RawScenario> {
 }
 
 fn small_with(nearest: BoxedStrategy<Option<i64>>) -> impl Strategy<Value = RawScenario> {
-    (any::<u64>(), 1i64..=8, 1i64..=3, 1usize..=3, nearest, prop::collection::vec(200.0f64..900.0, 3))
-        .prop_map(|(seed, sinks, bases, uavs, nearest, speeds)| generated(seed, sinks, bases, uavs.min(bases as usize), nearest, &speeds))
+    (any::<u64>(), 1i64..=8, 1i64..=3, 1usize..=3, nearest, prop::collection::vec(200.0f64..900.0, 3)).prop_map(
+        |(seed, sinks, bases, uavs, nearest, speeds)| {
+            generated(seed, sinks, bases, uavs.min(bases as usize), nearest, &speeds)
+        },
+    )
 }
 
 fn with_bounds(mut raw: RawScenario, max_wait: Option<f64>, max_late: Option<f64>) -> RawScenario {
@@ -68,7 +71,13 @@ fn check_plan(p: &Problem, plan: &RoundPlan) {
         }
     }
     for (b, &n) in ends.iter().enumerate() {
-        assert!(n <= p.bases[b].capacity, "base {} ends {} UAVs over capacity {}", p.bases[b].id, n, p.bases[b].capacity);
+        assert!(
+            n <= p.bases[b].capacity,
+            "base {} ends {} UAVs over capacity {}",
+            p.bases[b].id,
+            n,
+            p.bases[b].capacity
+        );
     }
     assert!(plan.is_feasible(), "{:?}", plan.routes.iter().map(|r| &r.eval.violations).collect::<Vec<_>>());
     assert_eq!(plan.unvisited.len() + seen.len(), p.sinks.len());
@@ -108,7 +117,14 @@ fn recompute(p: &Problem, json: &PlanJson) {
             }
         }
         let sum = travel + wait + late + transfer + delivery;
-        for (got, want) in [(r.cost.travel, travel), (r.cost.wait, wait), (r.cost.late, late), (r.cost.transfer, transfer), (r.cost.delivery, delivery), (r.cost.total, sum)] {
+        for (got, want) in [
+            (r.cost.travel, travel),
+            (r.cost.wait, wait),
+            (r.cost.late, late),
+            (r.cost.transfer, transfer),
+            (r.cost.delivery, delivery),
+            (r.cost.total, sum),
+        ] {
             assert!((got - want).abs() < 1e-6 * (1.0 + want.abs()), "{}: reported {got}, recomputed {want}", r.uav);
         }
         total += sum;

@@ -133,10 +133,12 @@ fn toml_syntax_error() {
 
 #[test]
 fn json_errors_give_line_and_column() {
-    let err = Scenario::parse("{\n  \"uav\": [\n    {\"id\": \"U\", \"base\": 3}\n  ]\n}", "bad.json", Format::Json).unwrap_err();
+    let err = Scenario::parse("{\n  \"uav\": [\n    {\"id\": \"U\", \"base\": 3}\n  ]\n}", "bad.json", Format::Json)
+        .unwrap_err();
     expect(&err.to_string(), &["bad.json:3:", "invalid type"]);
     // Semantic errors in JSON name the field (no line: JSON keeps none).
-    let err = Scenario::parse(r#"{"uav": [{"id": "U", "base": "B1", "speed": 1.0}]}"#, "bad.json", Format::Json).unwrap_err();
+    let err =
+        Scenario::parse(r#"{"uav": [{"id": "U", "base": "B1", "speed": 1.0}]}"#, "bad.json", Format::Json).unwrap_err();
     expect(&err.to_string(), &["bad.json: ", "field `uav[0].base`"]);
 }
 
@@ -148,7 +150,9 @@ fn generate_combined_with_explicit_nodes() {
 
 #[test]
 fn bad_generate_numbers() {
-    let m = refused(&format!("{UAV}[generate]\nseed = 1\nsinks = 0\nbases = 1\narea = [10.0, -1.0]\nenergy = [5.0, 1.0]\n"));
+    let m = refused(&format!(
+        "{UAV}[generate]\nseed = 1\nsinks = 0\nbases = 1\narea = [10.0, -1.0]\nenergy = [5.0, 1.0]\n"
+    ));
     expect(&m, &["generate.sinks", "at least 1", "generate.area[1]", "generate.energy", "low <= high"]);
 }
 

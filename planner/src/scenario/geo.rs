@@ -38,10 +38,7 @@ pub fn project(points: &[[f64; 3]]) -> Vec<Pos> {
         -la.sin() * lo.cos(), -la.sin() * lo.sin(), la.cos(),
         la.cos() * lo.cos(),  la.cos() * lo.sin(),  la.sin(),
     );
-    points
-        .iter()
-        .map(|p| Pos::from(rot * (ecef(p[0], p[1], p[2]) - origin)))
-        .collect()
+    points.iter().map(|p| Pos::from(rot * (ecef(p[0], p[1], p[2]) - origin))).collect()
 }
 
 #[cfg(test)]

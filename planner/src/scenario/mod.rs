@@ -137,7 +137,12 @@ impl Scenario {
         let raw: RawScenario = match format {
             Format::Toml => toml::from_str(text).map_err(|e| {
                 let (line, column) = e.span().map(|s| locate::line_col(text, s.start)).unzip();
-                ScenarioLoadError::Parse { file: label.to_owned(), line, column, message: e.message().trim().to_owned() }
+                ScenarioLoadError::Parse {
+                    file: label.to_owned(),
+                    line,
+                    column,
+                    message: e.message().trim().to_owned(),
+                }
             })?,
             Format::Json => serde_json::from_str(text).map_err(|e| ScenarioLoadError::Parse {
                 file: label.to_owned(),

@@ -123,7 +123,10 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
 
     let (bases_placed, mut sinks, capacities) = match &raw.generate {
         Some(_) if !raw.base.is_empty() || !raw.sink.is_empty() => {
-            c.fail(FieldPath::key("generate"), "[generate] cannot be combined with explicit [[base]] or [[sink]] entries");
+            c.fail(
+                FieldPath::key("generate"),
+                "[generate] cannot be combined with explicit [[base]] or [[sink]] entries",
+            );
             return Err(c.issues);
         }
         Some(_) => generate(&mut c, raw, max_wait, max_late),
@@ -176,7 +179,11 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
         let base = match base_of.get(u.base.as_str()) {
             Some(&b) => b,
             None => {
-                let what = if sink_of.contains_key(u.base.as_str()) { "is a sink, not a base" } else { "is not a known base id" };
+                let what = if sink_of.contains_key(u.base.as_str()) {
+                    "is a sink, not a base"
+                } else {
+                    "is not a known base id"
+                };
                 c.fail(p.field("base"), format!("UAV \"{}\": base \"{}\" {what}", u.id, u.base));
                 0
             }
@@ -227,7 +234,9 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
             (Some(k), None) if k >= 1 => {
                 for (b, bp) in base_pos.iter().enumerate() {
                     let mut order: Vec<usize> = (0..sink_pos.len()).collect();
-                    order.sort_by(|&x, &y| (sink_pos[x] - bp).norm().total_cmp(&(sink_pos[y] - bp).norm()).then(x.cmp(&y)));
+                    order.sort_by(|&x, &y| {
+                        (sink_pos[x] - bp).norm().total_cmp(&(sink_pos[y] - bp).norm()).then(x.cmp(&y))
+                    });
                     links.extend(order.into_iter().take(k as usize).map(|s| (Node::Base(b), Node::Sink(s))));
                 }
             }
@@ -256,14 +265,24 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
             base_of.get(id).map(|&b| Node::Base(b)).or_else(|| sink_of.get(id).map(|&s| Node::Sink(s)))
         };
         match (node(&pair[0]), node(&pair[1])) {
-            (Some(Node::Base(_)), Some(Node::Base(_))) => {
-                c.fail(p, format!("link [\"{}\", \"{}\"] joins two bases: P links a base to a sink or two sinks", pair[0], pair[1]))
+            (Some(Node::Base(_)), Some(Node::Base(_))) => c.fail(
+                p,
+                format!(
+                    "link [\"{}\", \"{}\"] joins two bases: P links a base to a sink or two sinks",
+                    pair[0], pair[1]
+                ),
+            ),
+            (Some(a), Some(b)) if a == b => {
+                c.fail(p, format!("link [\"{}\", \"{}\"] joins a node to itself", pair[0], pair[1]))
             }
-            (Some(a), Some(b)) if a == b => c.fail(p, format!("link [\"{}\", \"{}\"] joins a node to itself", pair[0], pair[1])),
             (Some(a), Some(b)) => links.push((a, b)),
             (a, _) => {
                 let bad = if a.is_none() { &pair[0] } else { &pair[1] };
-                let why = if raw.uav.iter().any(|u| &u.id == bad) { "is a UAV, not a base or sink" } else { "is not a known base or sink id" };
+                let why = if raw.uav.iter().any(|u| &u.id == bad) {
+                    "is a UAV, not a base or sink"
+                } else {
+                    "is not a known base or sink id"
+                };
                 c.fail(p, format!("link names \"{bad}\", which {why}"));
             }
         }
@@ -277,7 +296,10 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
     for (b, placed) in bases_placed.into_iter().enumerate() {
         let capacity = match capacities[b] {
             Some(cap) if cap < 0 => {
-                c.fail(placed.path.field("capacity"), format!("base \"{}\": capacity must be at least 0, got {cap}", placed.id));
+                c.fail(
+                    placed.path.field("capacity"),
+                    format!("base \"{}\": capacity must be at least 0, got {cap}", placed.id),
+                );
                 0
             }
             Some(cap) => cap as usize,
@@ -294,7 +316,10 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
             let origin = capacities[b].map_or(" (its degree in P; set `capacity` to change it)", |_| "");
             c.fail(
                 FieldPath::item("base", b).field("capacity"),
-                format!("base \"{}\" is the start of {} UAVs but its capacity is {}{origin}", base.id, starts[b], base.capacity),
+                format!(
+                    "base \"{}\" is the start of {} UAVs but its capacity is {}{origin}",
+                    base.id, starts[b], base.capacity
+                ),
             );
         }
     }
@@ -303,7 +328,10 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
     for (s, (sink, path)) in sinks.iter().enumerate() {
         let reachable = uavs.iter().any(|u| comp[u.base] == comp[nb + s]);
         if !reachable {
-            c.fail(path.clone(), format!("sink \"{}\" cannot be reached over P from any UAV's base (check [links])", sink.id));
+            c.fail(
+                path.clone(),
+                format!("sink \"{}\" cannot be reached over P from any UAV's base (check [links])", sink.id),
+            );
         }
     }
     if !c.issues.is_empty() {
@@ -339,7 +367,10 @@ fn explicit(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late:
                 (false, pos.as_ref().unwrap())
             }
             (None, None) => {
-                c.fail(path.clone(), format!("\"{id}\" has no position: give `pos = [x, y, z]` (metres) or `geo = [lat, lon, alt]`"));
+                c.fail(
+                    path.clone(),
+                    format!("\"{id}\" has no position: give `pos = [x, y, z]` (metres) or `geo = [lat, lon, alt]`"),
+                );
                 kinds.push((false, path));
                 raw_pos.push(Pos::origin());
                 geo_pts.push([0.0; 3]);
@@ -358,12 +389,25 @@ fn explicit(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late:
                 xyz[k] = x;
             }
             if is_geo && (!(-90.0..=90.0).contains(&xyz[0]) || !(-180.0..=180.0).contains(&xyz[1])) {
-                c.fail(field.clone(), format!("\"{id}\": geo is [lat, lon, alt] with lat in [-90, 90] and lon in [-180, 180], got [{}, {}]", xyz[0], xyz[1]));
+                c.fail(
+                    field.clone(),
+                    format!(
+                        "\"{id}\": geo is [lat, lon, alt] with lat in [-90, 90] and lon in [-180, 180], got [{}, {}]",
+                        xyz[0], xyz[1]
+                    ),
+                );
             }
         }
         if let Some((first_geo, first)) = kinds.first() {
             if *first_geo != is_geo {
-                c.fail(field.clone(), format!("\"{id}\" uses `{}` but {first} uses `{}`: one scenario uses one kind of position", if is_geo { "geo" } else { "pos" }, if *first_geo { "geo" } else { "pos" }));
+                c.fail(
+                    field.clone(),
+                    format!(
+                        "\"{id}\" uses `{}` but {first} uses `{}`: one scenario uses one kind of position",
+                        if is_geo { "geo" } else { "pos" },
+                        if *first_geo { "geo" } else { "pos" }
+                    ),
+                );
             }
         }
         kinds.push((is_geo, path));
@@ -378,7 +422,12 @@ fn explicit(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late:
         .base
         .iter()
         .enumerate()
-        .map(|(i, b)| Placed { id: b.id.clone(), name: b.name.clone(), pos: positions[i], path: FieldPath::item("base", i) })
+        .map(|(i, b)| Placed {
+            id: b.id.clone(),
+            name: b.name.clone(),
+            pos: positions[i],
+            path: FieldPath::item("base", i),
+        })
         .collect();
     let capacities = raw.base.iter().map(|b| b.capacity).collect();
     let sinks = raw

@@ -63,9 +63,7 @@ pub(crate) fn deliver(
                 any = true;
                 let c = k * p.length;
                 let better = best.as_ref().is_none_or(|(bc, bu, bb, _)| {
-                    c < *bc
-                        || (c == *bc
-                            && (problem.base_rank(p.base), u) < (problem.base_rank(*bb), *bu))
+                    c < *bc || (c == *bc && (problem.base_rank(p.base), u) < (problem.base_rank(*bb), *bu))
                 });
                 if better {
                     best = Some((c, u, p.base, p.clone()));
@@ -104,9 +102,8 @@ pub(crate) fn deliver(
         }
         // Paths that touch a newly blocked sink are no longer valid.
         for c in cache.iter_mut() {
-            let stale = c.as_ref().is_some_and(|ps| {
-                ps.iter().flatten().any(|p| p.via.iter().any(|s| newly.contains(s)))
-            });
+            let stale =
+                c.as_ref().is_some_and(|ps| ps.iter().flatten().any(|p| p.via.iter().any(|s| newly.contains(s))));
             if stale {
                 *c = None;
             }
@@ -133,10 +130,5 @@ fn battery_budget(problem: &Problem, state: &PlanState, u: usize, route: &[usize
 
 fn nearest_any(problem: &Problem, from: Node) -> Option<DeliveryPath> {
     let none = vec![false; problem.sinks.len()];
-    problem
-        .metric
-        .delivery_paths(from, &none)
-        .into_iter()
-        .flatten()
-        .min_by(|a, b| a.length.total_cmp(&b.length))
+    problem.metric.delivery_paths(from, &none).into_iter().flatten().min_by(|a, b| a.length.total_cmp(&b.length))
 }

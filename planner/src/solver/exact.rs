@@ -43,6 +43,9 @@ struct Entry {
 /// Lexicographic objective: (unvisited, cost).
 type Key = (usize, f64);
 
+/// One UAV's choice: (subset mask, entry index, delivery candidate).
+type Choice = (usize, usize, Option<usize>);
+
 fn less(a: Key, b: Key) -> bool {
     a.0 < b.0 || (a.0 == b.0 && a.1 < b.1 - EPS)
 }
@@ -58,8 +61,8 @@ struct Search<'a> {
     /// `relaxed[u][mask]`: lower bound for UAVs u.. on the open sinks in
     /// `mask` (unvisited count, cost), ignoring delivery conflicts.
     relaxed: Vec<Vec<Key>>,
-    best: Option<(Key, Vec<(usize, usize, Option<usize>)>)>,
-    chosen: Vec<(usize, usize, Option<usize>)>,
+    best: Option<(Key, Vec<Choice>)>,
+    chosen: Vec<Choice>,
     ends: Vec<usize>,
 }
 
@@ -155,9 +158,7 @@ fn grow(
 
 /// Keep the Pareto front per last node over (cost, energy).
 fn insert(list: &mut Vec<Entry>, e: Entry) {
-    let dominated = list
-        .iter()
-        .any(|x| x.last == e.last && x.cost <= e.cost && x.energy <= e.energy);
+    let dominated = list.iter().any(|x| x.last == e.last && x.cost <= e.cost && x.energy <= e.energy);
     if dominated {
         return;
     }
@@ -218,10 +219,7 @@ impl Search<'_> {
         for u in (0..nu).rev() {
             let own: Vec<f64> = (0..full)
                 .map(|mask| {
-                    self.tables[u][mask]
-                        .iter()
-                        .filter_map(|e| self.entry_bound(u, e))
-                        .fold(f64::INFINITY, f64::min)
+                    self.tables[u][mask].iter().filter_map(|e| self.entry_bound(u, e)).fold(f64::INFINITY, f64::min)
                 })
                 .collect();
             for rest in 0..full {
@@ -280,9 +278,7 @@ impl Search<'_> {
                     let p = &self.cands[from][di];
                     let (b, d) = (p.base, k * p.length);
                     let pmask = p.via.iter().fold(0usize, |m, &s| m | (1 << s));
-                    if pmask & inter != 0
-                        || self.ends[b] >= self.problem.bases[b].capacity
-                        || e.energy + d > left + EPS
+                    if pmask & inter != 0 || self.ends[b] >= self.problem.bases[b].capacity || e.energy + d > left + EPS
                     {
                         continue;
                     }
@@ -296,7 +292,7 @@ impl Search<'_> {
         }
     }
 
-    fn step(&mut self, u: usize, rest: usize, choice: (usize, usize, Option<usize>), base: usize, inter: usize, cost: f64) {
+    fn step(&mut self, u: usize, rest: usize, choice: Choice, base: usize, inter: usize, cost: f64) {
         self.ends[base] += 1;
         self.chosen.push(choice);
         self.dfs(u + 1, rest, inter, cost);
@@ -326,7 +322,9 @@ mod tests {
 
     #[test]
     fn enumeration_costs_match_the_cost_model() {
-        let problem = Scenario::parse(crate::scenario::tests::SMALL, "small.toml", crate::scenario::Format::Toml).unwrap().problem;
+        let problem = Scenario::parse(crate::scenario::tests::SMALL, "small.toml", crate::scenario::Format::Toml)
+            .unwrap()
+            .problem;
         let state = PlanState::round_start(&problem);
         let open: Vec<usize> = (0..problem.sinks.len()).collect();
         let table = enumerate(&problem, &state, 0, &open);

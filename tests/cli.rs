@@ -1,0 +1,155 @@
+//! End-to-end tests of the `datamule` binary.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn datamule(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_datamule")).args(args).output().expect("runs the binary")
+}
+
+fn scenario(name: &str) -> String {
+    format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("datamule-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn plan_without_a_scenario_uses_the_paper_network() {
+    let o = datamule(&["plan"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.starts_with("paper-random: 30 sinks, 5 bases, 4 UAVs; solver cooperative"), "{out}");
+    for head in ["UAV", "speed", "source", "collection path", "returning path"] {
+        assert!(out.contains(head), "{out}");
+    }
+    for d in ["Drone1", "Drone2", "Drone3", "Drone4"] {
+        assert!(out.contains(d));
+    }
+    assert!(out.contains("unvisited: none"));
+}
+
+#[test]
+fn plan_json_is_the_scenario_md_contract() {
+    let o = datamule(&["plan", "--json", "--rounds", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    assert_eq!(v["scenario"], "paper-random");
+    assert_eq!(v["solver"], "cooperative");
+    assert!(v["elapsed_us"].is_u64());
+    let rounds = v["rounds"].as_array().unwrap();
+    assert_eq!(rounds.len(), 3);
+    let mut visited = 0;
+    for (i, r) in rounds.iter().enumerate() {
+        assert_eq!(r["round"], i);
+        assert!(r["unvisited"].is_array());
+        let mut sum = 0.0;
+        for route in r["routes"].as_array().unwrap() {
+            for key in ["uav", "start", "end"] {
+                assert!(route[key].is_string(), "{key}");
+            }
+            let collect = route["collect"].as_array().unwrap();
+            assert_eq!(collect.len(), route["arrivals"].as_array().unwrap().len());
+            assert!(route["deliver_via"].is_array());
+            let c = &route["cost"];
+            let parts: f64 =
+                ["travel", "wait", "late", "transfer", "delivery"].iter().map(|k| c[k].as_f64().unwrap()).sum();
+            assert!((parts - c["total"].as_f64().unwrap()).abs() < 1e-6);
+            sum += c["total"].as_f64().unwrap();
+            if i == 0 {
+                visited += collect.len();
+            }
+        }
+        assert!((sum - r["cost"]["total"].as_f64().unwrap()).abs() < 1e-6);
+    }
+    assert_eq!(visited, 30);
+    // Later rounds start where the previous ones ended.
+    let ends: Vec<&str> = rounds[0]["routes"].as_array().unwrap().iter().map(|r| r["end"].as_str().unwrap()).collect();
+    let starts: Vec<&str> =
+        rounds[1]["routes"].as_array().unwrap().iter().map(|r| r["start"].as_str().unwrap()).collect();
+    assert_eq!(ends, starts);
+}
+
+#[test]
+fn rounds_report_the_period() {
+    let o = datamule(&["plan", "--rounds", "20"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("paths repeat from round"), "{out}");
+    let o = datamule(&["plan", "--rounds", "20", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let p = &v["period"];
+    let (start, len) = (p["start_round"].as_u64().unwrap() as usize, p["length"].as_u64().unwrap() as usize);
+    let rounds = v["rounds"].as_array().unwrap();
+    let paths = |r: &serde_json::Value| {
+        r["routes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| (x["start"].clone(), x["collect"].clone(), x["deliver_via"].clone(), x["end"].clone()))
+            .collect::<Vec<_>>()
+    };
+    for i in start..rounds.len() - len {
+        assert_eq!(paths(&rounds[i]), paths(&rounds[i + len]), "round {i}");
+    }
+}
+
+#[test]
+fn svg_map_is_written() {
+    let path = tmp("map.svg");
+    let o = datamule(&["plan", &scenario("cape-town.toml"), "--svg", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    assert!(svg.contains("Drone4") && svg.contains("B5") && svg.contains("stroke-dasharray"));
+}
+
+#[test]
+fn exact_solver_on_a_small_scenario_and_refused_on_a_large_one() {
+    let o = datamule(&["plan", &scenario("tiny.toml"), "--solver", "exact", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let exact: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let o = datamule(&["plan", &scenario("tiny.toml"), "--json"]);
+    let coop: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let total = |v: &serde_json::Value| v["rounds"][0]["cost"]["total"].as_f64().unwrap();
+    assert!(total(&exact) <= total(&coop) + 1e-9);
+    let o = datamule(&["plan", "--solver", "exact"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("the exact solver handles at most 8"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_malformed_scenario_is_refused_with_a_clear_error() {
+    let path = tmp("bad.toml");
+    std::fs::write(
+        &path,
+        "[[base]]\nid = \"B1\"\npos = [0.0, 0.0, 0.0]\n[[uav]]\nid = \"U\"\nbase = \"B1\"\nspeed = -1.0\n",
+    )
+    .unwrap();
+    let o = datamule(&["plan", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(err.contains(&format!("{}:7:9: field `uav[0].speed`", path.display())), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.stdout.is_empty());
+}
+
+#[test]
+fn bad_arguments_are_refused() {
+    let o = datamule(&["plan", "--solver", "magic"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("unknown solver `magic`"));
+    let o = datamule(&["plan", "--rounds", "0"]);
+    assert!(!o.status.success());
+}
