@@ -3,13 +3,16 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use datamule_planner::output::{human_round, PlanJson};
 use datamule_planner::rounds::run_rounds;
 use datamule_planner::{svg, Scenario, SolverKind};
+use datamule_runtime::rundir::RunDir;
+use datamule_runtime::summary;
+use datamule_runtime::supervisor::{self, RunOptions, Until};
 
 #[derive(Debug, Parser)]
 #[command(name = "datamule", version, about = "Real-time data muling with a team of heterogeneous UAVs")]
@@ -22,6 +25,68 @@ struct Cli {
 enum Command {
     /// Plan rounds of data collection for a scenario (default: the paper's random network).
     Plan(PlanArgs),
+    /// Fly a scenario with the full process set over iceoryx2 (default: the paper's random network).
+    Run(RunArgs),
+    /// (child of `run`) the base-station ledger.
+    #[command(hide = true)]
+    Ledger(ChildArgs),
+    /// (child of `run`) the central allocator.
+    #[command(hide = true)]
+    Allocator(ChildArgs),
+    /// (child of `run`) a sink-cluster process.
+    #[command(hide = true)]
+    Sink(ChildArgs),
+    /// (child of `run`) a UAV agent.
+    #[command(hide = true)]
+    Uav(ChildArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RunArgs {
+    /// Scenario file (.toml or .json); omitted: the built-in paper-random network.
+    scenario: Option<PathBuf>,
+    /// Rounds to fly, then drain and stop (default 3 unless --duration is given).
+    #[arg(long, conflicts_with = "duration")]
+    rounds: Option<u32>,
+    /// Wall-clock time to run, e.g. 45s, 2m, 500ms; then drain and stop.
+    #[arg(long, value_parser = parse_duration)]
+    duration: Option<Duration>,
+    /// Where the run writes its ledger, logs and summary (default: runs/run-<time>).
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Scenario minutes per wall second (default: the scenario's [runtime] time_scale, else 10).
+    #[arg(long)]
+    time_scale: Option<f64>,
+    /// Do not echo the children's output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct ChildArgs {
+    #[arg(long)]
+    run_dir: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    index: usize,
+    #[arg(long, default_value_t = 0)]
+    incarnation: u32,
+}
+
+fn parse_duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let (num, unit) = s.split_at(s.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(s.len()));
+    let v: f64 = num.parse().map_err(|_| format!("`{s}` is not a duration (examples: 45s, 2m, 500ms)"))?;
+    let secs = match unit {
+        "ms" => v / 1000.0,
+        "" | "s" => v,
+        "m" | "min" => v * 60.0,
+        "h" => v * 3600.0,
+        other => return Err(format!("unknown unit `{other}` in `{s}` (use ms, s, m or h)")),
+    };
+    if !secs.is_finite() || secs <= 0.0 {
+        return Err(format!("`{s}`: a duration must be positive"));
+    }
+    Ok(Duration::from_secs_f64(secs))
 }
 
 #[derive(Debug, clap::Args)]
@@ -46,6 +111,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Plan(args) => plan(args),
+        Command::Run(args) => run(args),
+        Command::Ledger(a) => datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into),
+        Command::Allocator(a) => {
+            datamule_runtime::allocator::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
+        }
+        Command::Sink(a) => datamule_sinks::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
+        Command::Uav(a) => datamule_uavs::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -104,6 +176,28 @@ fn plan(args: PlanArgs) -> Result<()> {
     }
     if let Some(path) = &args.svg {
         println!("map written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let until = match (args.rounds, args.duration) {
+        (_, Some(d)) => Until::Wall(d),
+        (Some(n), None) => Until::Rounds(n),
+        (None, None) => Until::Rounds(3),
+    };
+    let opts = RunOptions {
+        scenario: args.scenario,
+        until,
+        run_dir: args.run_dir,
+        time_scale: args.time_scale,
+        echo: !args.quiet,
+        progress: true,
+    };
+    let summary = supervisor::run(&opts)?;
+    println!("{}", summary::render(&summary));
+    if !summary.accounting_holds {
+        anyhow::bail!("the accounting does not hold: readings were lost (see summary.json)");
     }
     Ok(())
 }

@@ -1,7 +1,28 @@
-//! The datamule runtime: the wire ABI, the supervisor, the allocator, the
-//! base-station ledger and the probes, over iceoryx2 (DESIGN.md).
+//! The datamule runtime: the plan flown in real time by separate processes
+//! that talk through iceoryx2 shared memory on one host (DESIGN.md).
 //!
-//! Not built yet: this crate is the subject of the runtime issue (#3). It
-//! exists now so that the workspace has its final shape and dependency
-//! direction (planner <- runtime <- sinks, uavs <- CLI); it exports nothing.
-#![forbid(unsafe_code)]
+//! - [`abi`]: the wire types, defined once.
+//! - [`ipc`]: service names, limits and the per-run iceoryx2 config.
+//! - [`clock`]: scenario time from the wall clock, shared by every process.
+//! - [`config`]: the scenario's `[runtime]` table.
+//! - [`ledger`], [`allocator`]: two of the processes; the sink and UAV
+//!   processes live in their own crates.
+//! - [`supervisor`]: `datamule run`: creates the services, starts and
+//!   restarts the children, drains, stops and reaps them, writes the summary.
+//! - [`summary`]: the end-of-run accounting, from the durable state on disk.
+//!
+//! Not here (yet): probes, soak and benchmarks (later issues).
+
+pub mod abi;
+pub mod allocator;
+pub mod clock;
+pub mod config;
+pub mod ipc;
+pub mod ledger;
+pub mod rundir;
+pub mod summary;
+pub mod supervisor;
+
+/// The line a child prints on stdout once it is ready; the supervisor
+/// counts a child as started only when it has seen it.
+pub const READY_LINE: &str = "datamule-ready";

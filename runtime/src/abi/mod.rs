@@ -1,0 +1,73 @@
+//! The wire ABI: the only `#[repr(C)]` + `ZeroCopySend` types of datamule,
+//! defined once so every process maps the same layout. Fixed-size fields
+//! only (no heap, no pointers); routes and reading batches are fixed-capacity
+//! arrays with a count. Modules are named by direction.
+//!
+//! Every type's iceoryx2 type name carries [`ABI_VERSION`]: a process built
+//! with another layout fails to connect (`IncompatibleTypes`) instead of
+//! misreading memory. Bump the version with any layout change.
+//!
+//! Domain types (planner indices, `Reading` batches in the sinks' buffers)
+//! are converted at the edges; nothing here knows the planner.
+
+pub mod allocator_to_uav;
+pub mod ledger_to_sink;
+pub mod sink_to_allocator;
+pub mod supervisor_to_all;
+pub mod uav_to_allocator;
+pub mod uav_to_ledger;
+pub mod uav_to_sink;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Layout version of every message type; part of each type name.
+pub const ABI_VERSION: u32 = 1;
+
+/// Stops in one assignment. Sized for 10,000 sinks over 100 UAVs (about
+/// 100 stops each) with room; a longer route is cut and re-planned.
+pub const MAX_ROUTE: usize = 160;
+/// Sinks flown over on a delivery path (complete graphs need one).
+pub const MAX_VIA: usize = 16;
+/// Readings in one hand-over or delivery message: 256 * 32 B = 8 KiB.
+pub const MAX_BATCH: usize = 256;
+/// Sinks per watermark message.
+pub const WATERMARK_CHUNK: usize = 128;
+
+/// Encoding of a planner node on the wire: bases `0..nb`, sinks `nb..`,
+/// [`NO_NODE`] for none.
+pub type WireNode = i32;
+pub const NO_NODE: WireNode = -1;
+
+/// Carried by every message, for probes (rate, loss, latency) and for
+/// receivers to drop replays and stale senders.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.Header")]
+pub struct Header {
+    /// Sender index within its role (UAV index, sink process index, ...).
+    pub sender: u32,
+    /// Restart count of the sending process (0 for its first start).
+    pub incarnation: u32,
+    /// Per-sender sequence number, from 1, reset on restart.
+    pub seq: u64,
+    /// Scenario time at publish, minutes.
+    pub sim_time: f64,
+    /// Wall clock at publish, ns since the Unix epoch.
+    pub wall_ns: u64,
+}
+
+/// One reading of a sink, as handed over and delivered.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.Reading")]
+pub struct Reading {
+    /// Sink index (planner order).
+    pub sink: u32,
+    /// Size in bytes of the payload it stands for.
+    pub bytes: u32,
+    /// Sequence number within its sink, from 1.
+    pub seq: u64,
+    /// Scenario time it was produced, minutes.
+    pub produced_at: f64,
+    pub _reserved: u64,
+}

@@ -1,0 +1,28 @@
+//! Readiness: a sink's pending data, published after production and
+//! hand-over. Telemetry-like (latest wins): overflow may drop old samples.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use super::Header;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.Readiness")]
+pub struct Readiness {
+    pub header: Header,
+    pub sink: u32,
+    /// Readings held and not yet handed to a UAV.
+    pub pending: u32,
+    pub pending_bytes: u64,
+    /// Readings held in all (handed or not), not yet below the watermark.
+    pub buffered: u64,
+    pub produced: u64,
+    pub dropped: u64,
+    /// Scenario time of the oldest pending reading (NaN: none).
+    pub oldest_pending_at: f64,
+    /// Scenario time of the last hand-over (negative: never).
+    pub last_collected_at: f64,
+    /// UAV index of the last hand-over (-1: never).
+    pub last_collected_by: i32,
+    pub _reserved: u32,
+}

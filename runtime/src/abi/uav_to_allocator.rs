@@ -1,0 +1,59 @@
+//! UAV telemetry at a fixed rate (10 Hz default). Telemetry-like.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use super::{Header, WireNode};
+
+/// What a UAV is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum UavPhase {
+    /// At a base, nothing to do.
+    Idle = 0,
+    Flying = 1,
+    /// At a sink, waiting for its data to mature.
+    Waiting = 2,
+    /// At a base, handing readings to the ledger.
+    Delivering = 3,
+}
+
+impl UavPhase {
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Idle),
+            1 => Some(Self::Flying),
+            2 => Some(Self::Waiting),
+            3 => Some(Self::Delivering),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.Telemetry")]
+pub struct Telemetry {
+    pub header: Header,
+    pub uav: u32,
+    /// [`UavPhase`] as u32.
+    pub phase: u32,
+    /// Position, metres (scenario frame).
+    pub pos: [f64; 3],
+    /// Node it stands at, or the leg it flies: from, to, metres left.
+    pub at: WireNode,
+    pub leg_from: WireNode,
+    pub leg_to: WireNode,
+    pub _pad: u32,
+    pub leg_remaining_m: f64,
+    /// Flight energy used this round.
+    pub energy_used: f64,
+    pub carried_readings: u32,
+    pub _pad2: u32,
+    pub carried_bytes: u64,
+    /// Assignment epoch being flown (0: none yet).
+    pub epoch: u64,
+    /// Stops of that assignment already collected.
+    pub done: u32,
+    /// Sink index of the last collection (-1: none since start).
+    pub last_collected: i32,
+}

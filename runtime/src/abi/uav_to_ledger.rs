@@ -1,0 +1,41 @@
+//! Delivery (request-response, UAV -> ledger): a batch of readings; the
+//! ledger commits it to SQLite before it acks. A UAV drops its copies only
+//! after the ack, and re-sends until it gets one: the ledger's key
+//! (sink, seq) makes a repeat harmless and countable.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use super::{Header, Reading, MAX_BATCH};
+
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.Delivery")]
+pub struct Delivery {
+    pub header: Header,
+    pub uav: u32,
+    pub base: u32,
+    pub count: u32,
+    pub _pad: u32,
+    pub readings: [Reading; MAX_BATCH],
+}
+
+impl Default for Delivery {
+    fn default() -> Self {
+        Delivery { header: Header::default(), uav: 0, base: 0, count: 0, _pad: 0, readings: [Reading::default(); MAX_BATCH] }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v1.DeliveryAck")]
+pub struct DeliveryAck {
+    pub header: Header,
+    /// Rows newly committed.
+    pub accepted: u32,
+    /// Readings already in the ledger.
+    pub duplicates: u32,
+    /// Readings refused as malformed (unknown sink, seq 0, NaN time).
+    pub rejected: u32,
+    /// 0: committed; 1: the ledger could not commit (retry).
+    pub status: u32,
+}

@@ -1,0 +1,125 @@
+//! The runtime's own table in a scenario file, `[runtime]` (SCENARIO.md
+//! leaves its fields to the runtime). Every field has a default; unknown
+//! fields are refused like the rest of a scenario.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// How a child is restarted (policy as data).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RestartPolicy {
+    /// First delay before a restart; doubles with each restart of the child.
+    pub initial_backoff_ms: u64,
+    pub max_backoff_ms: u64,
+    /// More than this many restarts (all children) within `window_s`
+    /// stops the run with an error.
+    pub max_restarts: u32,
+    pub window_s: u64,
+}
+
+impl Default for RestartPolicy {
+    fn default() -> Self {
+        RestartPolicy { initial_backoff_ms: 100, max_backoff_ms: 3_000, max_restarts: 20, window_s: 30 }
+    }
+}
+
+/// The `[runtime]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RuntimeConfig {
+    /// Scenario minutes per wall second (the CLI's `--time-scale`).
+    pub time_scale: f64,
+    /// UAV telemetry rate, per wall second.
+    pub telemetry_hz: f64,
+    /// UAV kinematics tick, wall milliseconds.
+    pub tick_ms: u64,
+    /// Sinks hosted by one sink process.
+    pub sinks_per_process: usize,
+    /// Readings each sink produces per scenario minute.
+    pub readings_per_min: f64,
+    /// Size of one reading, bytes.
+    pub reading_bytes: u32,
+    /// Readings a sink holds at most; beyond, the oldest is dropped (counted).
+    pub buffer_capacity: usize,
+    /// Length of a round, scenario minutes (default: 1.5 x the first
+    /// round's planned makespan, rounded up).
+    pub round_minutes: Option<f64>,
+    /// A reading handed to a UAV and not in the ledger after this many
+    /// scenario minutes is handed out again (its UAV may have died).
+    pub handover_lease_min: Option<f64>,
+    /// A UAV silent for this long (wall ms) is presumed dead; its sinks go
+    /// to others.
+    pub uav_silence_ms: u64,
+    /// SIGTERM, then SIGKILL after this long (wall ms).
+    pub stop_timeout_ms: u64,
+    /// A child that has not reported ready after this long has failed.
+    pub start_timeout_ms: u64,
+    pub restart: RestartPolicy,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            time_scale: 10.0,
+            telemetry_hz: 10.0,
+            tick_ms: 20,
+            sinks_per_process: 1,
+            readings_per_min: 2.0,
+            reading_bytes: 256,
+            buffer_capacity: 100_000,
+            round_minutes: None,
+            handover_lease_min: None,
+            uav_silence_ms: 1_500,
+            stop_timeout_ms: 3_000,
+            start_timeout_ms: 15_000,
+            restart: RestartPolicy::default(),
+        }
+    }
+}
+
+/// A `[runtime]` table that breaks a rule.
+#[derive(Debug, Error)]
+pub enum RuntimeConfigError {
+    #[error("{file}: [runtime]: {source}")]
+    Parse { file: String, source: serde_json::Error },
+    #[error("{file}: [runtime] field `{field}`: {rule}")]
+    Invalid { file: String, field: &'static str, rule: String },
+}
+
+impl RuntimeConfig {
+    /// Read the table (None: all defaults) and check its numbers.
+    pub fn from_table(table: Option<&serde_json::Value>, file: &str) -> Result<Self, RuntimeConfigError> {
+        let cfg: RuntimeConfig = match table {
+            None => RuntimeConfig::default(),
+            Some(v) => serde_json::from_value(v.clone())
+                .map_err(|source| RuntimeConfigError::Parse { file: file.to_owned(), source })?,
+        };
+        let bad = |field: &'static str, rule: String| RuntimeConfigError::Invalid { file: file.to_owned(), field, rule };
+        let positive = [
+            ("time_scale", cfg.time_scale),
+            ("telemetry_hz", cfg.telemetry_hz),
+            ("readings_per_min", cfg.readings_per_min),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(field, format!("must be a finite number greater than 0, got {v}")));
+            }
+        }
+        if let Some(r) = cfg.round_minutes {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(bad("round_minutes", format!("must be greater than 0, got {r}")));
+            }
+        }
+        if cfg.sinks_per_process == 0 {
+            return Err(bad("sinks_per_process", "must be at least 1".into()));
+        }
+        if cfg.tick_ms == 0 {
+            return Err(bad("tick_ms", "must be at least 1".into()));
+        }
+        if cfg.buffer_capacity == 0 {
+            return Err(bad("buffer_capacity", "must be at least 1".into()));
+        }
+        Ok(cfg)
+    }
+}
