@@ -57,6 +57,9 @@ struct RunArgs {
     /// Scenario minutes per wall second (default: the scenario's [runtime] time_scale, else 10).
     #[arg(long)]
     time_scale: Option<f64>,
+    /// Sinks hosted by one sink process (default: the scenario's [runtime] sinks_per_process, else 1).
+    #[arg(long)]
+    sinks_per_process: Option<usize>,
     /// Do not echo the children's output.
     #[arg(long)]
     quiet: bool,
@@ -109,10 +112,13 @@ struct PlanArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    datamule_runtime::quiet_iceoryx2();
     let result = match cli.command {
         Command::Plan(args) => plan(args),
         Command::Run(args) => run(args),
-        Command::Ledger(a) => datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into),
+        Command::Ledger(a) => {
+            datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
+        }
         Command::Allocator(a) => {
             datamule_runtime::allocator::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
@@ -191,6 +197,7 @@ fn run(args: RunArgs) -> Result<()> {
         until,
         run_dir: args.run_dir,
         time_scale: args.time_scale,
+        sinks_per_process: args.sinks_per_process,
         echo: !args.quiet,
         progress: true,
     };

@@ -231,7 +231,8 @@ impl<'a> Picture<'a> {
             .zip(&self.uavs)
             .map(|(u, v)| match (&v.last, v.alive) {
                 (Some(t), true) => {
-                    let at = match (node_from_wire(p, t.at), node_from_wire(p, t.leg_from), node_from_wire(p, t.leg_to)) {
+                    let at = match (node_from_wire(p, t.at), node_from_wire(p, t.leg_from), node_from_wire(p, t.leg_to))
+                    {
                         (Some(Node::Base(b)), _, _) => Location::Base(b),
                         (Some(Node::Sink(s)), _, _) => Location::Sink(s),
                         (None, Some(from), Some(to)) => {
@@ -279,7 +280,12 @@ impl<'a> Picture<'a> {
             if !self.uavs[r.uav].alive {
                 continue;
             }
-            let mut a = Assignment { epoch: self.epoch, uav: r.uav as u32, round: self.round.unwrap_or(0), ..Assignment::default() };
+            let mut a = Assignment {
+                epoch: self.epoch,
+                uav: r.uav as u32,
+                round: self.round.unwrap_or(0),
+                ..Assignment::default()
+            };
             let n = r.collect.len().min(MAX_ROUTE);
             a.n_collect = n as u32;
             for (k, &s) in r.collect.iter().take(n).enumerate() {
@@ -406,6 +412,7 @@ pub type AssignmentPublisher = Publisher<ipc::Ipc, Assignment, ()>;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::abi::NO_NODE;
     use datamule_planner::Scenario;
 
     fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {

@@ -95,7 +95,8 @@ impl RuntimeConfig {
             Some(v) => serde_json::from_value(v.clone())
                 .map_err(|source| RuntimeConfigError::Parse { file: file.to_owned(), source })?,
         };
-        let bad = |field: &'static str, rule: String| RuntimeConfigError::Invalid { file: file.to_owned(), field, rule };
+        let bad =
+            |field: &'static str, rule: String| RuntimeConfigError::Invalid { file: file.to_owned(), field, rule };
         let positive = [
             ("time_scale", cfg.time_scale),
             ("telemetry_hz", cfg.telemetry_hz),

@@ -159,7 +159,13 @@ struct Ledger<'a> {
 impl Ledger<'_> {
     fn header(&mut self) -> Header {
         self.seq += 1;
-        Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time: self.clock.now(), wall_ns: wall_ns() }
+        Header {
+            sender: 0,
+            incarnation: self.incarnation,
+            seq: self.seq,
+            sim_time: self.clock.now(),
+            wall_ns: wall_ns(),
+        }
     }
 
     fn publish_marks(&mut self) {

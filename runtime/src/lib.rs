@@ -26,3 +26,10 @@ pub mod supervisor;
 /// The line a child prints on stdout once it is ready; the supervisor
 /// counts a child as started only when it has seen it.
 pub const READY_LINE: &str = "datamule-ready";
+
+/// Keep iceoryx2's own log to errors: its warnings (a dead node found and
+/// cleaned, no config file) are expected events in a supervised run and
+/// would flood the children's logs.
+pub fn quiet_iceoryx2() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}

@@ -121,7 +121,8 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, RunDi
 /// or a crash never sees half of it.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
     let tmp = path.with_extension("tmp");
-    let text = serde_json::to_string_pretty(value).map_err(|source| RunDirError::Json { path: path.to_owned(), source })?;
+    let text =
+        serde_json::to_string_pretty(value).map_err(|source| RunDirError::Json { path: path.to_owned(), source })?;
     std::fs::write(&tmp, text).map_err(|source| RunDirError::Io { path: tmp.clone(), source })?;
     std::fs::rename(&tmp, path).map_err(|source| RunDirError::Io { path: path.to_owned(), source })
 }

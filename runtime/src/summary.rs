@@ -116,10 +116,13 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     if ledger.exists() {
         let db = open_ro(&ledger)?;
         let e = |source| SummaryError::Db { path: ledger.display().to_string(), source };
-        let index: std::collections::HashMap<&str, usize> = p.sinks.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
+        let index: std::collections::HashMap<&str, usize> =
+            p.sinks.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
         let mut q = db.prepare("SELECT sink, seq, produced_at, delivered_at FROM readings").map_err(e)?;
         let it = q
-            .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?, r.get::<_, f64>(2)?, r.get::<_, f64>(3)?)))
+            .query_map([], |r| {
+                Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?, r.get::<_, f64>(2)?, r.get::<_, f64>(3)?))
+            })
             .map_err(e)?;
         for row in it {
             let (sink, seq, produced, at) = row.map_err(e)?;
@@ -130,7 +133,8 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             ages.push(at - produced);
         }
         let counter = |name: &str| -> u64 {
-            db.query_row("SELECT value FROM counters WHERE name = ?1", [name], |r| r.get::<_, i64>(0)).unwrap_or(0) as u64
+            db.query_row("SELECT value FROM counters WHERE name = ?1", [name], |r| r.get::<_, i64>(0)).unwrap_or(0)
+                as u64
         };
         duplicates = counter("duplicates");
         rejected = counter("rejected");
@@ -174,7 +178,13 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             }
         }
     }
-    let mut summary = Summary { scenario: p.name.clone(), ledger_rows: rows, ledger_duplicates_refused: duplicates, ledger_rejected: rejected, ..Summary::default() };
+    let mut summary = Summary {
+        scenario: p.name.clone(),
+        ledger_rows: rows,
+        ledger_duplicates_refused: duplicates,
+        ledger_rejected: rejected,
+        ..Summary::default()
+    };
     let mut holds = true;
     for (i, sink) in p.sinks.iter().enumerate() {
         let mut c = Counts { produced: produced[i], ..Counts::default() };

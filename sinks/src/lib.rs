@@ -82,7 +82,14 @@ impl SinkStore {
             let c = db.query_row(
                 "SELECT produced, dropped, last_collected_at, last_collected_by FROM counters WHERE sink = ?1",
                 params![s],
-                |r| Ok(Counters { produced: r.get(0)?, dropped: r.get(1)?, last_collected_at: r.get(2)?, last_collected_by: r.get(3)? }),
+                |r| {
+                    Ok(Counters {
+                        produced: r.get(0)?,
+                        dropped: r.get(1)?,
+                        last_collected_at: r.get(2)?,
+                        last_collected_by: r.get(3)?,
+                    })
+                },
             )?;
             counters.insert(s, c);
         }
@@ -117,7 +124,10 @@ impl SinkStore {
                 )?;
                 dropped += over as u64;
             }
-            tx.execute("UPDATE counters SET produced = ?2, dropped = ?3 WHERE sink = ?1", params![sink, due as i64, dropped as i64])?;
+            tx.execute(
+                "UPDATE counters SET produced = ?2, dropped = ?3 WHERE sink = ?1",
+                params![sink, due as i64, dropped as i64],
+            )?;
         }
         tx.commit()?;
         let entry = self.counters.entry(sink).or_default();
@@ -150,7 +160,13 @@ impl SinkStore {
                  ORDER BY seq LIMIT ?3",
             )?;
             let rows = q.query_map(params![sink, now - lease, limit as i64], |r| {
-                Ok(Reading { sink, seq: r.get::<_, i64>(0)? as u64, produced_at: r.get(1)?, bytes: r.get(2)?, _reserved: 0 })
+                Ok(Reading {
+                    sink,
+                    seq: r.get::<_, i64>(0)? as u64,
+                    produced_at: r.get(1)?,
+                    bytes: r.get(2)?,
+                    _reserved: 0,
+                })
             })?;
             let mut total = 0u64;
             for r in rows {
@@ -185,7 +201,8 @@ impl SinkStore {
             params![sink, now - lease],
             |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
         )?;
-        let held: i64 = self.db.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
+        let held: i64 =
+            self.db.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
         Ok((n as u32, bytes as u64, held as u64, oldest.unwrap_or(f64::NAN)))
     }
 }
@@ -213,7 +230,13 @@ struct Proc {
 impl Proc {
     fn header(&mut self) -> Header {
         self.seq += 1;
-        Header { sender: self.index as u32, incarnation: self.incarnation, seq: self.seq, sim_time: self.clock.now(), wall_ns: wall_ns() }
+        Header {
+            sender: self.index as u32,
+            incarnation: self.incarnation,
+            seq: self.seq,
+            sim_time: self.clock.now(),
+            wall_ns: wall_ns(),
+        }
     }
 
     fn publish(&mut self, sink: u32) -> Result<(), rusqlite::Error> {
@@ -245,7 +268,8 @@ impl Proc {
         }
         for k in 0..self.sinks.len() {
             let sink = self.sinks[k];
-            let produced = if self.phase == Phase::Run { self.store.produce(sink, now, self.rate, self.bytes)? } else { 0 };
+            let produced =
+                if self.phase == Phase::Run { self.store.produce(sink, now, self.rate, self.bytes)? } else { 0 };
             if produced > 0 || republish {
                 self.publish(sink)?;
             }
@@ -265,10 +289,17 @@ impl Proc {
             let now = self.clock.now();
             let readings =
                 self.store.hand_over(r.sink, r.uav, now, self.lease, r.max_bytes, MAX_BATCH * MAX_COLLECT_BATCHES)?;
-            let chunks: Vec<&[Reading]> = if readings.is_empty() { vec![&[]] } else { readings.chunks(MAX_BATCH).collect() };
+            let chunks: Vec<&[Reading]> =
+                if readings.is_empty() { vec![&[]] } else { readings.chunks(MAX_BATCH).collect() };
             let last = chunks.len() - 1;
             for (i, chunk) in chunks.into_iter().enumerate() {
-                let mut b = CollectBatch { header: self.header(), sink: r.sink, count: chunk.len() as u32, more: u32::from(i < last), ..CollectBatch::default() };
+                let mut b = CollectBatch {
+                    header: self.header(),
+                    sink: r.sink,
+                    count: chunk.len() as u32,
+                    more: u32::from(i < last),
+                    ..CollectBatch::default()
+                };
                 b.readings[..chunk.len()].copy_from_slice(chunk);
                 let _ = req.send_copy(b);
             }

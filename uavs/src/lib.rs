@@ -76,9 +76,11 @@ struct Ports {
     wake_ledger: Notifier<ipc::Ipc>,
 }
 
+type CollectClient = Client<ipc::Ipc, CollectRequest, (), CollectBatch, ()>;
+
 /// Ports opened on first use: one collection client per sink process.
 struct SinkPorts {
-    collect: Vec<Option<Client<ipc::Ipc, CollectRequest, (), CollectBatch, ()>>>,
+    collect: Vec<Option<CollectClient>>,
     wake_sinks: Vec<Option<Notifier<ipc::Ipc>>>,
 }
 
@@ -108,7 +110,13 @@ struct Agent<'a> {
 impl Agent<'_> {
     fn header(&mut self) -> Header {
         self.seq += 1;
-        Header { sender: self.u as u32, incarnation: self.incarnation, seq: self.seq, sim_time: self.clock.now(), wall_ns: wall_ns() }
+        Header {
+            sender: self.u as u32,
+            incarnation: self.incarnation,
+            seq: self.seq,
+            sim_time: self.clock.now(),
+            wall_ns: wall_ns(),
+        }
     }
 
     fn carried_bytes(&self) -> u64 {
@@ -117,7 +125,9 @@ impl Agent<'_> {
 
     fn telemetry(&mut self, ports: &Ports) {
         let (from, to, remaining) = match (self.at, self.leg) {
-            (None, Some((a, b))) => (node_to_wire(self.p, a), node_to_wire(self.p, b), (self.p.pos(b) - self.pos).norm()),
+            (None, Some((a, b))) => {
+                (node_to_wire(self.p, a), node_to_wire(self.p, b), (self.p.pos(b) - self.pos).norm())
+            }
             _ => (NO_NODE, NO_NODE, 0.0),
         };
         let t = Telemetry {
@@ -158,7 +168,9 @@ impl Agent<'_> {
             return;
         }
         let n = (a.n_collect as usize).min(a.collect.len());
-        if a.collect[..n].iter().any(|&s| s as usize >= self.p.sinks.len()) || a.ready_at[..n].iter().any(|t| !t.is_finite()) {
+        if a.collect[..n].iter().any(|&s| s as usize >= self.p.sinks.len())
+            || a.ready_at[..n].iter().any(|t| !t.is_finite())
+        {
             return;
         }
         self.epoch = a.epoch;
@@ -289,7 +301,13 @@ fn collect(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts, sink: usi
 fn deliver(agent: &mut Agent<'_>, ports: &Ports, base: usize) -> bool {
     while !agent.carried.is_empty() {
         let n = agent.carried.len().min(MAX_BATCH);
-        let mut d = Delivery { header: agent.header(), uav: agent.u as u32, base: base as u32, count: n as u32, ..Delivery::default() };
+        let mut d = Delivery {
+            header: agent.header(),
+            uav: agent.u as u32,
+            base: base as u32,
+            count: n as u32,
+            ..Delivery::default()
+        };
         d.readings[..n].copy_from_slice(&agent.carried[..n]);
         let Ok(pending) = ports.deliver.send_copy(d) else { return false };
         let _ = ports.wake_ledger.notify();
@@ -337,10 +355,8 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     )?;
     println!("{}", datamule_runtime::READY_LINE);
     let Some(start) = ipc::await_start(&ports.node, &control, &ports.wake) else { return Ok(()) };
-    let saved: UavSaved = read_json(&dir.uav_state(u)).unwrap_or(UavSaved {
-        at: p.uavs[u].base as i32,
-        ..UavSaved::default()
-    });
+    let saved: UavSaved =
+        read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });
     let at = node_from_wire(p, saved.at).unwrap_or(Node::Base(p.uavs[u].base));
     let mut agent = Agent {
         u,

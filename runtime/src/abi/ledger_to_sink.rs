@@ -19,6 +19,12 @@ pub struct Watermarks {
 
 impl Default for Watermarks {
     fn default() -> Self {
-        Watermarks { header: Header::default(), count: 0, _pad: 0, sink: [0; WATERMARK_CHUNK], upto: [0; WATERMARK_CHUNK] }
+        Watermarks {
+            header: Header::default(),
+            count: 0,
+            _pad: 0,
+            sink: [0; WATERMARK_CHUNK],
+            upto: [0; WATERMARK_CHUNK],
+        }
     }
 }

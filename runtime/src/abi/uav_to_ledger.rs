@@ -21,7 +21,14 @@ pub struct Delivery {
 
 impl Default for Delivery {
     fn default() -> Self {
-        Delivery { header: Header::default(), uav: 0, base: 0, count: 0, _pad: 0, readings: [Reading::default(); MAX_BATCH] }
+        Delivery {
+            header: Header::default(),
+            uav: 0,
+            base: 0,
+            count: 0,
+            _pad: 0,
+            readings: [Reading::default(); MAX_BATCH],
+        }
     }
 }
 

@@ -33,6 +33,13 @@ pub struct CollectBatch {
 
 impl Default for CollectBatch {
     fn default() -> Self {
-        CollectBatch { header: Header::default(), sink: 0, count: 0, more: 0, status: 0, readings: [Reading::default(); MAX_BATCH] }
+        CollectBatch {
+            header: Header::default(),
+            sink: 0,
+            count: 0,
+            more: 0,
+            status: 0,
+            readings: [Reading::default(); MAX_BATCH],
+        }
     }
 }

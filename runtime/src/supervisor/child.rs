@@ -64,7 +64,17 @@ impl Supervised {
             Role::Ledger | Role::Allocator => role.name().to_owned(),
             _ => format!("{}-{index}", role.name()),
         };
-        Supervised { role, index, name, incarnation: 0, process: None, ready: false, spawned_at: Instant::now(), restart_at: None, restarts: 0 }
+        Supervised {
+            role,
+            index,
+            name,
+            incarnation: 0,
+            process: None,
+            ready: false,
+            spawned_at: Instant::now(),
+            restart_at: None,
+            restarts: 0,
+        }
     }
 
     pub fn pid(&self) -> Option<u32> {
@@ -72,7 +82,14 @@ impl Supervised {
     }
 
     /// Start (or restart) the child.
-    pub fn spawn(&mut self, slot: usize, exe: &Path, run_dir: &Path, echo: bool, ready_tx: &Sender<ReadyMsg>) -> std::io::Result<()> {
+    pub fn spawn(
+        &mut self,
+        slot: usize,
+        exe: &Path,
+        run_dir: &Path,
+        echo: bool,
+        ready_tx: &Sender<ReadyMsg>,
+    ) -> std::io::Result<()> {
         let mut cmd = Command::new(exe);
         cmd.arg(self.role.name())
             .arg("--run-dir")

@@ -22,6 +22,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{unbounded, Receiver};
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -55,6 +56,8 @@ pub struct RunOptions {
     pub run_dir: Option<PathBuf>,
     /// Scenario minutes per wall second (overrides `[runtime] time_scale`).
     pub time_scale: Option<f64>,
+    /// Sinks per sink process (overrides `[runtime] sinks_per_process`).
+    pub sinks_per_process: Option<usize>,
     /// Echo children's output on the console.
     pub echo: bool,
     /// Print progress lines.
@@ -117,7 +120,13 @@ impl Run {
             children: self
                 .children
                 .iter()
-                .map(|c| ChildEntry { name: &c.name, role: c.role.name(), pid: c.pid(), incarnation: c.incarnation, ready: c.ready })
+                .map(|c| ChildEntry {
+                    name: &c.name,
+                    role: c.role.name(),
+                    pid: c.pid(),
+                    incarnation: c.incarnation,
+                    ready: c.ready,
+                })
                 .collect(),
         };
         let _ = write_json(&self.dir.root.join("children.json"), &file);
@@ -157,11 +166,17 @@ impl Run {
                 c.process = None;
                 return Err(SupervisorError::Spawn {
                     name: c.name.clone(),
-                    source: std::io::Error::other(format!("exited with {status} before it was ready (see logs/{}.log)", c.name)),
+                    source: std::io::Error::other(format!(
+                        "exited with {status} before it was ready (see logs/{}.log)",
+                        c.name
+                    )),
                 });
             }
             if Instant::now() > deadline {
-                return Err(SupervisorError::StartTimeout { name: c.name.clone(), timeout_ms: self.cfg.start_timeout_ms });
+                return Err(SupervisorError::StartTimeout {
+                    name: c.name.clone(),
+                    timeout_ms: self.cfg.start_timeout_ms,
+                });
             }
         }
         self.write_children();
@@ -279,19 +294,26 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
     let (scenario, text, format) = match &opts.scenario {
         Some(path) => {
             let s = Scenario::load(path)?;
-            let text = std::fs::read_to_string(path).map_err(|source| RunDirError::Io { path: path.clone(), source })?;
-            let format = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) { Format::Json } else { Format::Toml };
+            let text =
+                std::fs::read_to_string(path).map_err(|source| RunDirError::Io { path: path.clone(), source })?;
+            let format = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+                Format::Json
+            } else {
+                Format::Toml
+            };
             (s, text, format)
         }
         None => (Scenario::default_scenario(), DEFAULT_SCENARIO.to_owned(), Format::Toml),
     };
     let mut cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
-    if let Some(x) = opts.time_scale {
-        cfg.time_scale = x;
-        RuntimeConfig::from_table(Some(&serde_json::to_value(&cfg).expect("serialisable")), "--time-scale")?;
+    if opts.time_scale.is_some() || opts.sinks_per_process.is_some() {
+        cfg.time_scale = opts.time_scale.unwrap_or(cfg.time_scale);
+        cfg.sinks_per_process = opts.sinks_per_process.unwrap_or(cfg.sinks_per_process);
+        cfg = RuntimeConfig::from_table(Some(&serde_json::to_value(&cfg).expect("serialisable")), "command line")?;
     }
     let p = &scenario.problem;
-    let root = opts.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("run-{}", wall_ns() / 1_000_000)));
+    let root =
+        opts.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("run-{}", wall_ns() / 1_000_000)));
     let dir = RunDir::new(&root);
     if dir.info_path().exists() {
         return Err(SupervisorError::RunDirInUse(root));
@@ -332,7 +354,16 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
     children.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
     children.extend((0..p.uavs.len()).map(|u| Supervised::new(Role::Uav, u)));
     let exe = std::env::current_exe().map_err(|source| SupervisorError::Spawn { name: "datamule".into(), source })?;
-    let mut run = Run { dir: dir.clone(), exe, cfg: cfg.clone(), children, ready_rx, ready_tx, echo: opts.echo, restart_times: Vec::new() };
+    let mut run = Run {
+        dir: dir.clone(),
+        exe,
+        cfg: cfg.clone(),
+        children,
+        ready_rx,
+        ready_tx,
+        echo: opts.echo,
+        restart_times: Vec::new(),
+    };
 
     let result = supervise_run(&mut run, &node, &control, &telemetry, &wakes, &mut info, opts, p.uavs.len());
     run.stop();
@@ -341,7 +372,10 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
     clean_stale(&config);
     let leftover = remove_shm(&info.prefix);
     if leftover > 0 && opts.progress {
-        println!("[run] removed {leftover} shared-memory entr{} of this run's domain", if leftover == 1 { "y" } else { "ies" });
+        println!(
+            "[run] removed {leftover} shared-memory entr{} of this run's domain",
+            if leftover == 1 { "y" } else { "ies" }
+        );
     }
     let (rounds, drained) = result?;
     let mut summary = summary::compute(&dir, p, sink_procs)?;
@@ -350,7 +384,8 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
     summary.wall_seconds = started.elapsed().as_secs_f64();
     let mut restarts = std::collections::BTreeMap::new();
     for role in [Role::Ledger, Role::Allocator, Role::Sink, Role::Uav] {
-        restarts.insert(role.name().to_owned(), run.children.iter().filter(|c| c.role == role).map(|c| c.restarts).sum());
+        restarts
+            .insert(role.name().to_owned(), run.children.iter().filter(|c| c.role == role).map(|c| c.restarts).sum());
     }
     restarts.insert("total".into(), run.children.iter().map(|c| c.restarts).sum());
     summary.restarts = restarts;
@@ -398,11 +433,16 @@ fn supervise_run(
     let drain_timeout = Duration::from_secs(30).max(clock.wall(4.0 * info.round_minutes));
     let ledger_db = run.dir.ledger_db();
     let mut delivered = 0u64;
+    let mut rounds_flown = 0;
     loop {
         if node.wait(Duration::from_millis(50)).is_err() {
             return Err(SupervisorError::Interrupted);
         }
         run.supervise()?;
+        // History (the run's phase and clock) reaches a late subscriber,
+        // such as a restarted child, only when the publisher looks for
+        // new connections: there are no background threads to do it.
+        let _ = control.update_connections();
         while let Ok(Some(t)) = telemetry.receive() {
             let t: Telemetry = *t.payload();
             if (t.uav as usize) < n_uavs {
@@ -416,7 +456,9 @@ fn supervise_run(
             if opts.progress {
                 let restarts: u32 = run.children.iter().map(|c| c.restarts).sum();
                 let phase = if draining.is_some() { "draining" } else { "running" };
-                println!("[run] {phase}: round {round}, t = {now_min:.1} min, delivered {delivered}, restarts {restarts}");
+                println!(
+                    "[run] {phase}: round {round}, t = {now_min:.1} min, delivered {delivered}, restarts {restarts}"
+                );
             }
             last_progress = Instant::now();
         }
@@ -427,6 +469,7 @@ fn supervise_run(
         if done && draining.is_none() {
             publish(Phase::Drain, &mut seq);
             draining = Some(Instant::now());
+            rounds_flown = round;
         }
         if let Some(since) = draining {
             // Re-publish so a child restarted during the drain sees it.
@@ -440,11 +483,11 @@ fn supervise_run(
                 });
                 let all_up = run.children.iter().all(|c| c.process.is_some() && c.ready);
                 if all_home && all_up {
-                    return Ok((round, true));
+                    return Ok((rounds_flown, true));
                 }
                 if since.elapsed() > drain_timeout {
                     eprintln!("supervisor: drain timed out after {:?}", since.elapsed());
-                    return Ok((round, false));
+                    return Ok((rounds_flown, false));
                 }
             }
         }

@@ -1,0 +1,176 @@
+//! The runtime end to end: the real supervisor, real child processes over
+//! iceoryx2, real SIGKILLs, the ledger on disk.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn fixture(name: &str) -> String {
+    format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("datamule-run-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn start(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts datamule")
+}
+
+fn finish(child: Child) -> Output {
+    child.wait_with_output().expect("datamule finishes")
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+/// The checks every finished run must pass.
+fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "run failed:\n{stdout}\n{stderr}");
+    let s = json(&dir.join("summary.json"));
+    let t = &s["totals"];
+    let n = |v: &serde_json::Value, k: &str| v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"));
+    assert!(n(t, "produced") > 0, "{s}");
+    assert!(n(t, "delivered") > 0, "{s}");
+    assert_eq!(n(t, "lost"), 0, "{s}");
+    assert_eq!(
+        n(t, "produced"),
+        n(t, "delivered") + n(t, "buffered") + n(t, "carried") + n(t, "dropped"),
+        "accounting: {s}"
+    );
+    assert_eq!(s["accounting_holds"], true);
+    for (id, c) in s["sinks"].as_object().unwrap() {
+        assert_eq!(
+            n(c, "produced"),
+            n(c, "delivered") + n(c, "buffered") + n(c, "carried") + n(c, "dropped"),
+            "sink {id}"
+        );
+    }
+    // The ledger on disk: no duplicate, as many rows as delivered.
+    let db = rusqlite::Connection::open(dir.join("ledger.sqlite")).unwrap();
+    let rows: i64 = db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get(0)).unwrap();
+    let distinct: i64 =
+        db.query_row("SELECT COUNT(*) FROM (SELECT DISTINCT sink, seq FROM readings)", [], |r| r.get(0)).unwrap();
+    assert_eq!(rows, distinct);
+    assert_eq!(rows as u64, n(t, "delivered"));
+    assert_eq!(rows as u64, n(&s, "ledger_rows"));
+    // Nothing left behind: no child process, no shared memory of the run.
+    let children = json(&dir.join("children.json"));
+    for c in children["children"].as_array().unwrap() {
+        if let Some(pid) = c["pid"].as_u64() {
+            assert!(!Path::new(&format!("/proc/{pid}")).exists() || is_zombie_free(pid), "{} still running", c["name"]);
+        }
+    }
+    let prefix = json(&dir.join("run.json"))["prefix"].as_str().unwrap().to_owned();
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "shared memory left: {left:?}");
+    assert!(stdout.contains("summary of"), "{stdout}");
+    s
+}
+
+/// A pid that exists but is not ours any more (reused) counts as gone.
+fn is_zombie_free(pid: u64) -> bool {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+    !stat.contains("datamule")
+}
+
+#[test]
+fn a_run_flies_rounds_and_accounts_for_every_reading() {
+    let dir = run_dir("e2e");
+    let out = finish(start(&[
+        "run",
+        &fixture("small-run.toml"),
+        "--rounds",
+        "3",
+        "--run-dir",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]));
+    let s = check_run(&dir, &out);
+    assert!(s["rounds"].as_u64().unwrap() >= 3);
+    assert_eq!(s["restarts"]["total"], 0);
+    assert_eq!(s["drained"], true);
+    assert!(s["age_of_information_min"]["max"].as_f64().unwrap() > 0.0);
+    assert!(s["replan_latency_us"]["count"].as_u64().unwrap() > 0);
+    // A second run into the same directory is refused.
+    let again =
+        finish(start(&["run", &fixture("small-run.toml"), "--rounds", "1", "--run-dir", dir.to_str().unwrap()]));
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already used"));
+}
+
+fn pid_of(dir: &Path, name: &str) -> Option<i32> {
+    let c = json(&dir.join("children.json"));
+    c["children"].as_array()?.iter().find(|c| c["name"] == name && c["ready"] == true)?["pid"]
+        .as_i64()
+        .map(|p| p as i32)
+}
+
+fn wait_ready(dir: &Path, name: &str, deadline: Instant) -> i32 {
+    loop {
+        if let Some(pid) = dir.join("children.json").exists().then(|| pid_of(dir, name)).flatten() {
+            if dir.join("run.json").exists() && json(&dir.join("run.json"))["epoch_ns"].as_u64().unwrap_or(0) > 0 {
+                return pid;
+            }
+        }
+        assert!(Instant::now() < deadline, "{name} never became ready");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn killed_children_are_restarted_and_nothing_is_lost() {
+    let dir = run_dir("faults");
+    let child =
+        start(&["run", &fixture("small-run.toml"), "--duration", "9s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    for name in ["uav-0", "allocator", "sink-2", "ledger"] {
+        let pid = wait_ready(&dir, name, deadline);
+        std::thread::sleep(Duration::from_millis(900));
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL).unwrap();
+        // Wait for the replacement before the next kill.
+        let t = Instant::now();
+        while pid_of(&dir, name) == Some(pid) || pid_of(&dir, name).is_none() {
+            assert!(t.elapsed() < Duration::from_secs(20), "{name} was not restarted");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    let s = check_run(&dir, &finish(child));
+    for role in ["uav", "allocator", "sink", "ledger"] {
+        assert!(s["restarts"][role].as_u64().unwrap() >= 1, "{role}: {s}");
+    }
+    // Deliveries went on after the last kill: more than one round's worth.
+    assert!(s["totals"]["delivered"].as_u64().unwrap() > 20, "{s}");
+}
+
+#[test]
+fn two_runs_at_once_do_not_see_each_other() {
+    let (a, b) = (run_dir("iso-a"), run_dir("iso-b"));
+    let ra = start(&["run", &fixture("small-run.toml"), "--rounds", "2", "--run-dir", a.to_str().unwrap(), "--quiet"]);
+    let rb = start(&["run", &fixture("other-run.json"), "--rounds", "2", "--run-dir", b.to_str().unwrap(), "--quiet"]);
+    let (sa, sb) = (check_run(&a, &finish(ra)), check_run(&b, &finish(rb)));
+    assert_ne!(json(&a.join("run.json"))["prefix"], json(&b.join("run.json"))["prefix"]);
+    let ids = |dir: &Path| -> Vec<String> {
+        let db = rusqlite::Connection::open(dir.join("ledger.sqlite")).unwrap();
+        let mut q = db.prepare("SELECT DISTINCT sink FROM readings ORDER BY sink").unwrap();
+        q.query_map([], |r| r.get(0)).unwrap().map(Result::unwrap).collect()
+    };
+    assert!(ids(&a).iter().all(|id| id.parse::<u32>().is_ok()), "{:?}", ids(&a));
+    assert_eq!(ids(&b), vec!["east".to_owned(), "north".to_owned()]);
+    assert_eq!(sa["scenario"], "small-run");
+    assert_eq!(sb["scenario"], "other-run");
+}
