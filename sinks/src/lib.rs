@@ -287,6 +287,11 @@ impl Proc {
                 continue;
             }
             let now = self.clock.now();
+            // Produce what came due since the last tick, so the UAV gets
+            // every reading made before it asked.
+            if self.phase == Phase::Run {
+                self.store.produce(r.sink, now, self.rate, self.bytes)?;
+            }
             let readings =
                 self.store.hand_over(r.sink, r.uav, now, self.lease, r.max_bytes, MAX_BATCH * MAX_COLLECT_BATCHES)?;
             let chunks: Vec<&[Reading]> =

@@ -309,9 +309,18 @@ fn deliver(agent: &mut Agent<'_>, ports: &Ports, base: usize) -> bool {
             ..Delivery::default()
         };
         d.readings[..n].copy_from_slice(&agent.carried[..n]);
-        let Ok(pending) = ports.deliver.send_copy(d) else { return false };
+        let pending = match ports.deliver.send_copy(d) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("uav {}: delivery not sent: {e:?}", agent.u);
+                return false;
+            }
+        };
         let _ = ports.wake_ledger.notify();
-        let Some(acks) = await_answers(agent, ports, &pending, |_| true) else { return false };
+        let Some(acks) = await_answers(agent, ports, &pending, |_| true) else {
+            eprintln!("uav {}: no delivery ack within {ANSWER_TIMEOUT:?}", agent.u);
+            return false;
+        };
         match acks.first() {
             Some(a) if a.status == 0 => {
                 agent.saved.delivered += a.accepted as u64;
@@ -421,6 +430,16 @@ fn step(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts) {
         return;
     };
     match reached {
+        Waypoint::Pass(Node::Base(base)) if !agent.carried.is_empty() => {
+            // Passing over a base with readings on board: deliver them.
+            agent.phase = UavPhase::Delivering;
+            if deliver(agent, ports, base) {
+                agent.waypoints.remove(0);
+                agent.energy_used = 0.0;
+                agent.save();
+                agent.telemetry(ports);
+            }
+        }
         Waypoint::Pass(_) => {
             agent.waypoints.remove(0);
             agent.save();
