@@ -132,6 +132,29 @@ fn recompute(p: &Problem, json: &PlanJson) {
     assert!((json.rounds[0].cost.total - total).abs() < 1e-6 * (1.0 + total));
 }
 
+/// Unvisited sinks never rise as the late bound L grows (data ready at
+/// once), and never fall as the maturity time T grows with no waiting.
+fn check_monotone(solver: &dyn Solver, raw: &RawScenario) -> Result<(), TestCaseError> {
+    let unvisited = |revisit: f64, max_wait: Option<f64>, max_late: Option<f64>| {
+        let mut r = raw.clone();
+        r.generate.as_mut().unwrap().revisit = Some(vec![revisit, revisit]);
+        solve(solver, &build(with_bounds(r, max_wait, max_late)).problem).unvisited.len()
+    };
+    let mut last = usize::MAX;
+    for l in [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 1e6] {
+        let n = unvisited(0.0, None, Some(l));
+        prop_assert!(n <= last, "{}: L = {l}: {n} unvisited, more than {last} at a smaller L", solver.name());
+        last = n;
+    }
+    let mut last = 0;
+    for t in [0.0, 0.3, 0.5, 0.7, 1.0, 2.0] {
+        let n = unvisited(t, Some(0.0), None);
+        prop_assert!(n >= last, "{}: T = {t}: {n} unvisited, fewer than {last} at a smaller T", solver.name());
+        last = n;
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(config())]
 
@@ -173,22 +196,7 @@ proptest! {
 
     #[test]
     fn exact_unvisited_is_monotone_in_the_bounds(raw in small()) {
-        let mut last = usize::MAX;
-        for l in [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 1e6] {
-            let mut r = raw.clone();
-            r.generate.as_mut().unwrap().revisit = Some(vec![0.0, 0.0]);
-            let n = solve(&Exact, &build(with_bounds(r, None, Some(l))).problem).unvisited.len();
-            prop_assert!(n <= last, "L = {l}: {n} unvisited, more than {last} at a smaller L");
-            last = n;
-        }
-        let mut last = 0;
-        for t in [0.0, 0.3, 0.5, 0.7, 1.0, 2.0] {
-            let mut r = raw.clone();
-            r.generate.as_mut().unwrap().revisit = Some(vec![t, t]);
-            let n = solve(&Exact, &build(with_bounds(r, Some(0.0), None)).problem).unvisited.len();
-            prop_assert!(n >= last, "T = {t}: {n} unvisited, fewer than {last} at a smaller T");
-            last = n;
-        }
+        check_monotone(&Exact, &raw)?;
     }
 
     #[test]
@@ -200,21 +208,6 @@ proptest! {
 
     #[test]
     fn cooperative_unvisited_is_monotone_in_the_bounds(raw in small_direct()) {
-        let mut last = usize::MAX;
-        for l in [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 1e6] {
-            let mut r = raw.clone();
-            r.generate.as_mut().unwrap().revisit = Some(vec![0.0, 0.0]);
-            let n = solve(&Cooperative, &build(with_bounds(r, None, Some(l))).problem).unvisited.len();
-            prop_assert!(n <= last, "L = {l}: {n} unvisited, more than {last} at a smaller L");
-            last = n;
-        }
-        let mut last = 0;
-        for t in [0.0, 0.3, 0.5, 0.7, 1.0, 2.0] {
-            let mut r = raw.clone();
-            r.generate.as_mut().unwrap().revisit = Some(vec![t, t]);
-            let n = solve(&Cooperative, &build(with_bounds(r, Some(0.0), None)).problem).unvisited.len();
-            prop_assert!(n >= last, "T = {t}: {n} unvisited, fewer than {last} at a smaller T");
-            last = n;
-        }
+        check_monotone(&Cooperative, &raw)?;
     }
 }

@@ -24,7 +24,6 @@ use datamule_planner::{Cooperative, Location, PlanState, Problem, SinkState, Sol
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use thiserror::Error;
 
 use crate::abi::allocator_to_uav::Assignment;
@@ -343,9 +342,9 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
     let wakes: Vec<Notifier<ipc::Ipc>> =
         (0..p.uavs.len()).map(|u| ipc::notifier(&node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?;
     let wake = ipc::listener(&node, ipc::WAKE_ALLOCATOR)?;
-    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| wait_err(&e))?;
-    let wake_guard = waitset.attach_notification(&wake).map_err(|e| wait_err(&e))?;
-    let _tick = waitset.attach_interval(TICK).map_err(|e| wait_err(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| ipc::wait_error(&e))?;
+    let wake_guard = waitset.attach_notification(&wake).map_err(|e| ipc::wait_error(&e))?;
+    let _tick = waitset.attach_interval(TICK).map_err(|e| ipc::wait_error(&e))?;
     let mut picture = Picture::new(p, info.round_minutes, cfg.uav_silence_ms);
     let mut latencies = std::fs::OpenOptions::new()
         .create(true)
@@ -357,7 +356,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
     let Some(start) = ipc::await_start(&node, &control, &wake) else { return Ok(()) };
     let clock = SimClock { epoch_ns: start.epoch_ns, scale: start.scale };
     picture.on_control(&start);
-    let mut on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
+    let on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
         if id.has_event_from(&wake_guard) {
             let _ = wake.try_wait(|_| {});
         }
@@ -393,17 +392,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
         }
         CallbackProgression::Continue
     };
-    loop {
-        match waitset.wait_and_process_once(&mut on_event) {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(()),
-            Ok(_) => {}
-            Err(e) => return Err(wait_err(&e).into()),
-        }
-    }
-}
-
-fn wait_err(e: &impl std::fmt::Debug) -> IpcError {
-    IpcError { action: "wait on", service: "waitset".into(), detail: format!("{e:?}") }
+    Ok(ipc::dispatch_until_stopped(&waitset, on_event)?)
 }
 
 /// Publish helper for tests and probes: the publisher type of assignments.
@@ -422,6 +411,7 @@ mod tests {
             at,
             leg_from: NO_NODE,
             leg_to: NO_NODE,
+            last_collected: -1,
             ..Telemetry::default()
         }
     }

@@ -298,3 +298,24 @@ pub fn await_start(
         let _ = wake.timed_wait(|_| {}, std::time::Duration::from_millis(100));
     }
 }
+
+/// A WaitSet failure as an [`IpcError`].
+pub fn wait_error(e: &impl Debug) -> IpcError {
+    err("wait on", "waitset", e)
+}
+
+/// Wait and dispatch until SIGTERM or SIGINT (Ok) or until the callback
+/// returns `CallbackProgression::Stop` (Ok as well: the caller knows why).
+pub fn dispatch_until_stopped<F: FnMut(WaitSetAttachmentId<Ipc>) -> CallbackProgression>(
+    waitset: &WaitSet<Ipc>,
+    mut on_event: F,
+) -> Result<(), IpcError> {
+    use iceoryx2::waitset::WaitSetRunResult as R;
+    loop {
+        match waitset.wait_and_process_once(&mut on_event) {
+            Ok(R::TerminationRequest | R::Interrupt | R::StopRequest) => return Ok(()),
+            Ok(R::AllEventsHandled) => {}
+            Err(e) => return Err(wait_error(&e)),
+        }
+    }
+}

@@ -16,7 +16,6 @@ use std::collections::{BTreeSet, HashMap};
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use rusqlite::{params, Connection};
 use thiserror::Error;
 
@@ -120,11 +119,11 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
         wm_pub: ipc::publisher(&wm, ipc::WATERMARK)?,
         uav_wakes: HashMap::new(),
     };
-    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| wait_err(&e))?;
-    let wake_guard = waitset.attach_notification(&wake).map_err(|e| wait_err(&e))?;
-    let tick = waitset.attach_interval(WATERMARK_PERIOD).map_err(|e| wait_err(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| ipc::wait_error(&e))?;
+    let wake_guard = waitset.attach_notification(&wake).map_err(|e| ipc::wait_error(&e))?;
+    let tick = waitset.attach_interval(WATERMARK_PERIOD).map_err(|e| ipc::wait_error(&e))?;
     ledger.publish_marks();
-    let mut on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
+    let on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
         if id.has_event_from(&wake_guard) {
             let _ = wake.try_wait(|_| {});
         }
@@ -134,13 +133,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
         ledger.serve(&node, &server);
         CallbackProgression::Continue
     };
-    loop {
-        match waitset.wait_and_process_once(&mut on_event) {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(()),
-            Ok(_) => {}
-            Err(e) => return Err(wait_err(&e).into()),
-        }
-    }
+    Ok(ipc::dispatch_until_stopped(&waitset, on_event)?)
 }
 
 type Server = iceoryx2::port::server::Server<ipc::Ipc, Delivery, (), DeliveryAck, ()>;
@@ -219,10 +212,6 @@ impl Ledger<'_> {
             self.publish_marks();
         }
     }
-}
-
-fn wait_err(e: &impl std::fmt::Debug) -> IpcError {
-    IpcError { action: "wait on", service: "waitset".into(), detail: format!("{e:?}") }
 }
 
 /// Commit one delivery; returns the ack and the (sink, seq) newly stored.

@@ -26,7 +26,6 @@ use datamule_runtime::ipc::{self, IpcError, MAX_COLLECT_BATCHES};
 use datamule_runtime::rundir::{RunDir, RunDirError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use rusqlite::{params, Connection};
 use thiserror::Error;
 
@@ -363,9 +362,9 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         uav_wakes: HashMap::new(),
         dropped_messages: 0,
     };
-    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| wait_err(&e))?;
-    let wake_guard = waitset.attach_notification(&wake).map_err(|e| wait_err(&e))?;
-    let tick = waitset.attach_interval(TICK).map_err(|e| wait_err(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| ipc::wait_error(&e))?;
+    let wake_guard = waitset.attach_notification(&wake).map_err(|e| ipc::wait_error(&e))?;
+    let tick = waitset.attach_interval(TICK).map_err(|e| ipc::wait_error(&e))?;
     proc.tick(&[], true).map_err(db_err)?;
     let mut ticks = 0u32;
     let mut failure: Option<rusqlite::Error> = None;
@@ -404,22 +403,11 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
             }
         }
     };
-    loop {
-        match waitset.wait_and_process_once(&mut on_event) {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
-            Ok(WaitSetRunResult::StopRequest) => break,
-            Ok(_) => {}
-            Err(e) => return Err(wait_err(&e).into()),
-        }
-    }
+    ipc::dispatch_until_stopped(&waitset, &mut on_event)?;
     match failure {
         Some(e) => Err(db_err(e)),
         None => Ok(()),
     }
-}
-
-fn wait_err(e: &impl std::fmt::Debug) -> IpcError {
-    IpcError { action: "wait on", service: "waitset".into(), detail: format!("{e:?}") }
 }
 
 #[cfg(test)]

@@ -32,7 +32,6 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -390,9 +389,9 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         last_telemetry: Instant::now(),
     };
     agent.save();
-    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| wait_err(&e))?;
-    let wake_guard = waitset.attach_notification(&ports.wake).map_err(|e| wait_err(&e))?;
-    let _tick = waitset.attach_interval(Duration::from_millis(cfg.tick_ms)).map_err(|e| wait_err(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| ipc::wait_error(&e))?;
+    let wake_guard = waitset.attach_notification(&ports.wake).map_err(|e| ipc::wait_error(&e))?;
+    let _tick = waitset.attach_interval(Duration::from_millis(cfg.tick_ms)).map_err(|e| ipc::wait_error(&e))?;
     let telemetry_period = Duration::from_secs_f64(1.0 / cfg.telemetry_hz);
     agent.telemetry(&ports);
     loop {
@@ -402,9 +401,12 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
             CallbackProgression::Continue
         });
         match result {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
+            Ok(
+                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                | iceoryx2::waitset::WaitSetRunResult::Interrupt,
+            ) => break,
             Ok(_) => {}
-            Err(e) => return Err(wait_err(&e).into()),
+            Err(e) => return Err(ipc::wait_error(&e).into()),
         }
         if woke {
             let _ = ports.wake.try_wait(|_| {});
@@ -469,8 +471,4 @@ fn step(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts) {
             }
         }
     }
-}
-
-fn wait_err(e: &impl std::fmt::Debug) -> IpcError {
-    IpcError { action: "wait on", service: "waitset".into(), detail: format!("{e:?}") }
 }
