@@ -1,6 +1,8 @@
 //! The `datamule` command line: parse arguments, call into the crates, map
 //! errors to a message and a non-zero exit. No behaviour lives here.
 
+mod render;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -27,6 +29,8 @@ enum Command {
     Plan(PlanArgs),
     /// Fly a scenario with the full process set over iceoryx2 (default: the paper's random network).
     Run(RunArgs),
+    /// Reproduce one of the paper's experiments (`datamule experiment list`).
+    Experiment(ExperimentArgs),
     /// (child of `run`) the base-station ledger.
     #[command(hide = true)]
     Ledger(ChildArgs),
@@ -63,6 +67,17 @@ struct RunArgs {
     /// Do not echo the children's output.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct ExperimentArgs {
+    /// The experiment, or `list`.
+    name: String,
+    /// The network to use as the paper's random network (default: the built-in one).
+    scenario: Option<PathBuf>,
+    /// Where to write the CSV and the figures.
+    #[arg(long, default_value = "experiments")]
+    out: PathBuf,
 }
 
 #[derive(Debug, clap::Args)]
@@ -116,6 +131,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Plan(args) => plan(args),
         Command::Run(args) => run(args),
+        Command::Experiment(args) => experiment(args),
         Command::Ledger(a) => {
             datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
@@ -206,5 +222,45 @@ fn run(args: RunArgs) -> Result<()> {
     if !summary.accounting_holds {
         anyhow::bail!("the accounting does not hold: readings were lost (see summary.json)");
     }
+    Ok(())
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use datamule_planner::experiments;
+    if args.name == "list" {
+        for (name, what) in experiments::EXPERIMENTS {
+            println!("{name:<20} {what}");
+        }
+        return Ok(());
+    }
+    if !experiments::EXPERIMENTS.iter().any(|(n, _)| *n == args.name) {
+        anyhow::bail!("unknown experiment `{}` (see `datamule experiment list`)", args.name);
+    }
+    let network = load(&args.scenario)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(args.name.clone());
+    let mut progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let out = experiments::run(&args.name, &network, &mut progress)?;
+    bar.finish_and_clear();
+    let csv = args.out.join(format!("{}.csv", args.name));
+    std::fs::write(&csv, out.csv.to_text()).with_context(|| format!("cannot write {}", csv.display()))?;
+    let mut written = vec![csv];
+    for (stem, svg) in &out.figures {
+        let path = args.out.join(format!("{stem}.svg"));
+        std::fs::write(&path, svg).with_context(|| format!("cannot write {}", path.display()))?;
+        let png = path.with_extension("png");
+        render::svg_to_png(svg, &png)?;
+        written.extend([path, png]);
+    }
+    print!("{}", out.table);
+    println!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
     Ok(())
 }

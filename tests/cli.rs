@@ -153,3 +153,26 @@ fn bad_arguments_are_refused() {
     let o = datamule(&["plan", "--rounds", "0"]);
     assert!(!o.status.success());
 }
+
+#[test]
+fn experiment_list_and_one_experiment_writes_csv_svg_and_png() {
+    let o = datamule(&["experiment", "list"]);
+    assert!(o.status.success());
+    let out = stdout(&o);
+    for name in ["paths", "speed-distribution", "parameters", "late-threshold", "waiting-threshold", "persistent"] {
+        assert!(out.contains(name), "{out}");
+    }
+    let dir = tmp("exp");
+    let o = datamule(&["experiment", "late-threshold", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("late-threshold.csv")).unwrap();
+    assert!(csv.starts_with("threshold_min,unvisited\n"));
+    assert!(std::fs::read_to_string(dir.join("late-threshold.svg")).unwrap().starts_with("<svg"));
+    let png = std::fs::read(dir.join("late-threshold.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let o = datamule(&["experiment", "persistent", "--out", dir.to_str().unwrap()]);
+    assert!(stdout(&o).lines().any(|l| l.contains("period")), "{}", stdout(&o));
+    let o = datamule(&["experiment", "bogus"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("unknown experiment `bogus`"));
+}

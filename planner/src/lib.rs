@@ -11,10 +11,12 @@
 #![forbid(unsafe_code)]
 
 pub mod cost;
+pub mod experiments;
 pub mod graph;
 pub mod model;
 pub mod output;
 pub mod plan;
+pub mod plot;
 pub mod rounds;
 pub mod scenario;
 pub mod solver;
