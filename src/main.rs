@@ -31,6 +31,8 @@ enum Command {
     Run(RunArgs),
     /// Reproduce one of the paper's experiments (`datamule experiment list`).
     Experiment(ExperimentArgs),
+    /// Run the process set under seeded SIGKILLs and freezes, checking invariants.
+    Soak(SoakArgs),
     /// (child of `run`) the base-station ledger.
     #[command(hide = true)]
     Ledger(ChildArgs),
@@ -67,6 +69,29 @@ struct RunArgs {
     /// Do not echo the children's output.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct SoakArgs {
+    /// Scenario file; omitted: the built-in paper-random network.
+    scenario: Option<PathBuf>,
+    /// Wall-clock length, e.g. 60s, 10m.
+    #[arg(long, value_parser = parse_duration)]
+    duration: Duration,
+    /// Mean time between SIGKILLs (roles in turn, the victim at random).
+    #[arg(long, value_parser = parse_duration, default_value = "5s")]
+    kill_every: Duration,
+    /// Mean time between freezes (SIGSTOP, then SIGCONT); omitted: none.
+    #[arg(long, value_parser = parse_duration)]
+    freeze_every: Option<Duration>,
+    /// Seed of the fault schedule.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Scenario minutes per wall second.
+    #[arg(long)]
+    time_scale: Option<f64>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -132,6 +157,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan(args),
         Command::Run(args) => run(args),
         Command::Experiment(args) => experiment(args),
+        Command::Soak(args) => soak(args),
         Command::Ledger(a) => {
             datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
@@ -262,5 +288,25 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     }
     print!("{}", out.table);
     println!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    Ok(())
+}
+
+fn soak(args: SoakArgs) -> Result<()> {
+    use datamule_runtime::soak;
+    let opts = soak::SoakOptions {
+        scenario: args.scenario,
+        duration: args.duration,
+        kill_every: args.kill_every,
+        freeze_every: args.freeze_every,
+        seed: args.seed,
+        run_dir: args.run_dir,
+        time_scale: args.time_scale,
+    };
+    let (report, dir) = soak::soak(&opts)?;
+    print!("{}", soak::render(&report));
+    println!("report: {}", dir.join("soak-report.json").display());
+    if !report.violations.is_empty() {
+        anyhow::bail!("{} invariant violation(s)", report.violations.len());
+    }
     Ok(())
 }

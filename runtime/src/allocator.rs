@@ -392,7 +392,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
         }
         CallbackProgression::Continue
     };
-    Ok(ipc::dispatch_until_stopped(&waitset, on_event)?)
+    Ok(ipc::dispatch_until_stopped(&node, &waitset, on_event)?)
 }
 
 /// Publish helper for tests and probes: the publisher type of assignments.

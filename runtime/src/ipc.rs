@@ -304,17 +304,30 @@ pub fn wait_error(e: &impl Debug) -> IpcError {
     err("wait on", "waitset", e)
 }
 
+/// Whether a WaitSet result means "stop": SIGTERM, SIGINT or the callback
+/// said so. `Interrupt` alone does not: any signal that interrupts the wait
+/// (a SIGCONT after a SIGSTOP, say) reports it, so the node is asked whether
+/// a termination was really requested.
+pub fn should_stop(node: &Node<Ipc>, result: &iceoryx2::waitset::WaitSetRunResult) -> bool {
+    use iceoryx2::waitset::WaitSetRunResult as R;
+    match result {
+        R::TerminationRequest | R::StopRequest => true,
+        R::Interrupt => node.wait(std::time::Duration::ZERO).is_err(),
+        R::AllEventsHandled => false,
+    }
+}
+
 /// Wait and dispatch until SIGTERM or SIGINT (Ok) or until the callback
 /// returns `CallbackProgression::Stop` (Ok as well: the caller knows why).
 pub fn dispatch_until_stopped<F: FnMut(WaitSetAttachmentId<Ipc>) -> CallbackProgression>(
+    node: &Node<Ipc>,
     waitset: &WaitSet<Ipc>,
     mut on_event: F,
 ) -> Result<(), IpcError> {
-    use iceoryx2::waitset::WaitSetRunResult as R;
     loop {
         match waitset.wait_and_process_once(&mut on_event) {
-            Ok(R::TerminationRequest | R::Interrupt | R::StopRequest) => return Ok(()),
-            Ok(R::AllEventsHandled) => {}
+            Ok(result) if should_stop(node, &result) => return Ok(()),
+            Ok(_) => {}
             Err(e) => return Err(wait_error(&e)),
         }
     }

@@ -133,7 +133,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
         ledger.serve(&node, &server);
         CallbackProgression::Continue
     };
-    Ok(ipc::dispatch_until_stopped(&waitset, on_event)?)
+    Ok(ipc::dispatch_until_stopped(&node, &waitset, on_event)?)
 }
 
 type Server = iceoryx2::port::server::Server<ipc::Ipc, Delivery, (), DeliveryAck, ()>;

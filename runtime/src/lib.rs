@@ -20,6 +20,7 @@ pub mod config;
 pub mod ipc;
 pub mod ledger;
 pub mod rundir;
+pub mod soak;
 pub mod summary;
 pub mod supervisor;
 

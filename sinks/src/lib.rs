@@ -403,7 +403,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
             }
         }
     };
-    ipc::dispatch_until_stopped(&waitset, &mut on_event)?;
+    ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
     match failure {
         Some(e) => Err(db_err(e)),
         None => Ok(()),

@@ -73,15 +73,13 @@ struct Ports {
     wake: Listener<ipc::Ipc>,
     wake_allocator: Notifier<ipc::Ipc>,
     wake_ledger: Notifier<ipc::Ipc>,
+    /// One collection client and wake-up per sink process, opened at start
+    /// so memory does not grow as the UAV meets new sinks.
+    collect: Vec<CollectClient>,
+    wake_sinks: Vec<Notifier<ipc::Ipc>>,
 }
 
 type CollectClient = Client<ipc::Ipc, CollectRequest, (), CollectBatch, ()>;
-
-/// Ports opened on first use: one collection client per sink process.
-struct SinkPorts {
-    collect: Vec<Option<CollectClient>>,
-    wake_sinks: Vec<Option<Notifier<ipc::Ipc>>>,
-}
 
 struct Agent<'a> {
     u: usize,
@@ -268,20 +266,9 @@ fn await_answers<Q: std::fmt::Debug + ZeroCopySend, R: std::fmt::Debug + ZeroCop
     None
 }
 
-fn collect(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts, sink: usize) -> bool {
+fn collect(agent: &mut Agent<'_>, ports: &Ports, sink: usize) -> bool {
     let k = sink / agent.per_proc;
-    if lazy.collect[k].is_none() {
-        let f = match ipc::open_rr::<CollectRequest, CollectBatch>(&ports.node, &ipc::collect_service(k)) {
-            Ok(f) => f,
-            Err(e) => {
-                eprintln!("uav {}: {e}", agent.u);
-                return false;
-            }
-        };
-        lazy.collect[k] = f.client_builder().create().ok();
-        lazy.wake_sinks[k] = ipc::notifier(&ports.node, &ipc::wake_sinks(k)).ok();
-    }
-    let (Some(client), Some(wake)) = (&lazy.collect[k], &lazy.wake_sinks[k]) else { return false };
+    let (Some(client), Some(wake)) = (ports.collect.get(k), ports.wake_sinks.get(k)) else { return false };
     let max_bytes = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
     let req = CollectRequest { header: agent.header(), uav: agent.u as u32, sink: sink as u32, max_bytes };
     let Ok(pending) = client.send_copy(req) else { return false };
@@ -340,11 +327,21 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let config = ipc::run_config(&info.prefix)?;
     let node = ipc::node(&config, &format!("uav-{u}-{incarnation}"))?;
     let deliver_f = ipc::open_rr::<Delivery, DeliveryAck>(&node, ipc::DELIVER)?;
-    let mut lazy = SinkPorts {
-        collect: (0..info.sink_procs).map(|_| None).collect(),
-        wake_sinks: (0..info.sink_procs).map(|_| None).collect(),
-    };
+    let mut collect = Vec::new();
+    let mut wake_sinks = Vec::new();
+    for k in 0..info.sink_procs {
+        let name = ipc::collect_service(k);
+        let f = ipc::open_rr::<CollectRequest, CollectBatch>(&node, &name)?;
+        collect.push(f.client_builder().create().map_err(|e| IpcError {
+            action: "be a client of",
+            service: name.clone(),
+            detail: format!("{e:?}"),
+        })?);
+        wake_sinks.push(ipc::notifier(&node, &ipc::wake_sinks(k))?);
+    }
     let ports = Ports {
+        collect,
+        wake_sinks,
         telemetry: ipc::publisher(&ipc::open_pubsub::<Telemetry>(&node, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
         assignments: ipc::subscriber(&ipc::open_pubsub::<Assignment>(&node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
         deliver: deliver_f.client_builder().create().map_err(|e| IpcError {
@@ -401,10 +398,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
             CallbackProgression::Continue
         });
         match result {
-            Ok(
-                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                | iceoryx2::waitset::WaitSetRunResult::Interrupt,
-            ) => break,
+            Ok(r) if ipc::should_stop(&ports.node, &r) => break,
             Ok(_) => {}
             Err(e) => return Err(ipc::wait_error(&e).into()),
         }
@@ -414,7 +408,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         while let Ok(Some(a)) = ports.assignments.receive() {
             agent.assign(a.payload());
         }
-        step(&mut agent, &ports, &mut lazy);
+        step(&mut agent, &ports);
         if agent.last_telemetry.elapsed() >= telemetry_period {
             agent.telemetry(&ports);
         }
@@ -424,7 +418,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
 }
 
 /// One tick of the state machine: fly, and act at a reached waypoint.
-fn step(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts) {
+fn step(agent: &mut Agent<'_>, ports: &Ports) {
     let Some(reached) = agent.fly() else {
         if agent.waypoints.is_empty() && matches!(agent.at, Some(Node::Base(_))) {
             agent.phase = UavPhase::Idle;
@@ -451,7 +445,7 @@ fn step(agent: &mut Agent<'_>, ports: &Ports, lazy: &mut SinkPorts) {
                 agent.phase = UavPhase::Waiting;
                 return;
             }
-            if collect(agent, ports, lazy, sink) {
+            if collect(agent, ports, sink) {
                 agent.waypoints.remove(0);
                 agent.done += 1;
                 agent.last_collected = sink as i32;

@@ -29,8 +29,8 @@ use nix::unistd::Pid;
 use serde::Serialize;
 use thiserror::Error;
 
-pub use child::{backoff, Role};
-use child::{ReadyMsg, Supervised};
+use child::ReadyMsg;
+pub use child::{backoff, Role, Supervised};
 
 use crate::abi::supervisor_to_all::{Control, Phase};
 use crate::abi::uav_to_allocator::{Telemetry, UavPhase};
@@ -190,9 +190,12 @@ impl Run {
         let policy = self.cfg.restart.clone();
         for slot in 0..self.children.len() {
             let c = &mut self.children[slot];
-            let exited = match c.process.as_mut() {
-                Some(p) => matches!(p.try_wait(), Ok(Some(_))),
-                None => false,
+            let exited = match c.process.as_mut().map(Child::try_wait) {
+                Some(Ok(Some(status))) => {
+                    eprintln!("supervisor: {} exited: {status}", c.name);
+                    true
+                }
+                _ => false,
             };
             let hung = c.process.is_some()
                 && !c.ready
@@ -288,8 +291,40 @@ fn makespan(s: &Scenario) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Something watching a run from inside the supervisor's loop (the soak's
+/// fault injector and invariant checks). Called on the supervisor's thread,
+/// so it may own iceoryx2 ports made from `Watch::node`.
+pub trait Watcher {
+    /// Every supervisor tick (about 50 ms) while the run goes on.
+    fn tick(&mut self, w: &Watch<'_>) -> Result<(), SupervisorError>;
+    /// Once before the children are stopped (e.g. resume a frozen one).
+    fn before_stop(&mut self, _children: &[Supervised]) {}
+}
+
+/// What a [`Watcher`] sees.
+#[derive(Debug)]
+pub struct Watch<'a> {
+    pub node: &'a Node<ipc::Ipc>,
+    pub children: &'a [Supervised],
+    pub dir: &'a RunDir,
+    pub info: &'a RunInfo,
+    /// Scenario time now, minutes.
+    pub now_min: f64,
+    /// Wall time since the run started (after every child was ready).
+    pub elapsed: Duration,
+    pub draining: bool,
+}
+
 /// Run a scenario with the full process set.
 pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
+    run_watched(opts, None)
+}
+
+/// Run a scenario with the full process set and an optional watcher.
+pub fn run_watched<'w>(
+    opts: &RunOptions,
+    mut watcher: Option<&mut (dyn Watcher + 'w)>,
+) -> Result<Summary, SupervisorError> {
     let started = Instant::now();
     let (scenario, text, format) = match &opts.scenario {
         Some(path) => {
@@ -365,7 +400,20 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
         restart_times: Vec::new(),
     };
 
-    let result = supervise_run(&mut run, &node, &control, &telemetry, &wakes, &mut info, opts, p.uavs.len());
+    let result = supervise_run(
+        &mut run,
+        &node,
+        &control,
+        &telemetry,
+        &wakes,
+        &mut info,
+        opts,
+        p.uavs.len(),
+        watcher.as_deref_mut(),
+    );
+    if let Some(w) = watcher {
+        w.before_stop(&run.children);
+    }
     run.stop();
     drop((control, telemetry, wakes, services));
     drop(node);
@@ -394,7 +442,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn supervise_run(
+fn supervise_run<'w>(
     run: &mut Run,
     node: &Node<ipc::Ipc>,
     control: &iceoryx2::port::publisher::Publisher<ipc::Ipc, Control, ()>,
@@ -403,6 +451,7 @@ fn supervise_run(
     info: &mut RunInfo,
     opts: &RunOptions,
     n_uavs: usize,
+    mut watcher: Option<&mut (dyn Watcher + 'w)>,
 ) -> Result<(u32, bool), SupervisorError> {
     for slot in 0..run.children.len() {
         run.start_and_wait(slot)?;
@@ -451,6 +500,18 @@ fn supervise_run(
         }
         let now_min = clock.now();
         let round = (now_min / info.round_minutes).floor().max(0.0) as u32;
+        if let Some(w) = watcher.as_deref_mut() {
+            let watch = Watch {
+                node,
+                children: &run.children,
+                dir: &run.dir,
+                info,
+                now_min,
+                elapsed: t0.elapsed(),
+                draining: draining.is_some(),
+            };
+            w.tick(&watch)?;
+        }
         if last_progress.elapsed() >= Duration::from_secs(1) {
             delivered = count_rows(&ledger_db).unwrap_or(delivered);
             if opts.progress {
