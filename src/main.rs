@@ -45,6 +45,9 @@ enum Command {
     /// (child of `run`) a UAV agent.
     #[command(hide = true)]
     Uav(ChildArgs),
+    /// (supervisor tests) a misbehaving child: crash, ignore-term or hang.
+    #[command(hide = true)]
+    Fixture(FixtureArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -69,6 +72,14 @@ struct RunArgs {
     /// Do not echo the children's output.
     #[arg(long)]
     quiet: bool,
+    /// (supervisor tests) run a misbehaving fixture instead of a child: NAME=KIND.
+    #[arg(long, hide = true, value_parser = parse_fixture)]
+    fixture: Vec<(String, String)>,
+}
+
+fn parse_fixture(s: &str) -> Result<(String, String), String> {
+    let (name, kind) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected NAME=KIND"))?;
+    Ok((name.to_owned(), kind.to_owned()))
 }
 
 #[derive(Debug, clap::Args)]
@@ -103,6 +114,15 @@ struct ExperimentArgs {
     /// Where to write the CSV and the figures.
     #[arg(long, default_value = "experiments")]
     out: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+struct FixtureArgs {
+    #[arg(long)]
+    kind: String,
+    /// The arguments a real child would get, ignored.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    rest: Vec<String>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -166,6 +186,7 @@ fn main() -> ExitCode {
         }
         Command::Sink(a) => datamule_sinks::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
         Command::Uav(a) => datamule_uavs::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
+        Command::Fixture(a) => std::process::exit(datamule_runtime::supervisor::fixture::run(&a.kind)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -242,6 +263,7 @@ fn run(args: RunArgs) -> Result<()> {
         sinks_per_process: args.sinks_per_process,
         echo: !args.quiet,
         progress: true,
+        fixtures: args.fixture,
     };
     let summary = supervisor::run(&opts)?;
     println!("{}", summary::render(&summary));

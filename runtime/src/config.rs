@@ -55,6 +55,9 @@ pub struct RuntimeConfig {
     pub stop_timeout_ms: u64,
     /// A child that has not reported ready after this long has failed.
     pub start_timeout_ms: u64,
+    /// Give up waiting for the final drain after this long (wall ms;
+    /// default: the longer of 30 s and 4 rounds).
+    pub drain_timeout_ms: Option<u64>,
     pub restart: RestartPolicy,
 }
 
@@ -73,6 +76,7 @@ impl Default for RuntimeConfig {
             uav_silence_ms: 1_500,
             stop_timeout_ms: 3_000,
             start_timeout_ms: 15_000,
+            drain_timeout_ms: None,
             restart: RestartPolicy::default(),
         }
     }

@@ -430,6 +430,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         sinks_per_process: None,
         echo: false,
         progress: true,
+        fixtures: Vec::new(),
     };
     let started = Instant::now();
     let summary = supervisor::run_watched(&opts, Some(&mut monitor))?;

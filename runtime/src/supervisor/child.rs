@@ -56,6 +56,8 @@ pub struct Supervised {
     /// When to start it again (after a death and its backoff).
     pub restart_at: Option<Instant>,
     pub restarts: u32,
+    /// Run this misbehaving fixture instead of the role (tests only).
+    pub fixture: Option<String>,
 }
 
 impl Supervised {
@@ -74,6 +76,7 @@ impl Supervised {
             spawned_at: Instant::now(),
             restart_at: None,
             restarts: 0,
+            fixture: None,
         }
     }
 
@@ -91,8 +94,11 @@ impl Supervised {
         ready_tx: &Sender<ReadyMsg>,
     ) -> std::io::Result<()> {
         let mut cmd = Command::new(exe);
-        cmd.arg(self.role.name())
-            .arg("--run-dir")
+        match &self.fixture {
+            Some(kind) => cmd.arg("fixture").arg("--kind").arg(kind),
+            None => cmd.arg(self.role.name()),
+        };
+        cmd.arg("--run-dir")
             .arg(run_dir)
             .arg("--index")
             .arg(self.index.to_string())

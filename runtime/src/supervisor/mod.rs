@@ -14,6 +14,7 @@
 //! 5. Compute and write the summary from the durable state.
 
 mod child;
+pub mod fixture;
 
 use std::path::{Path, PathBuf};
 use std::process::Child;
@@ -62,6 +63,9 @@ pub struct RunOptions {
     pub echo: bool,
     /// Print progress lines.
     pub progress: bool,
+    /// Misbehaving stand-ins for named children (the supervisor's own tests):
+    /// `(child name, kind)`, kinds as in [`fixture`].
+    pub fixtures: Vec<(String, String)>,
 }
 
 #[derive(Debug, Error)]
@@ -80,10 +84,8 @@ pub enum SupervisorError {
     RunDirInUse(PathBuf),
     #[error("cannot start {name}: {source}")]
     Spawn { name: String, source: std::io::Error },
-    #[error("{name} did not report ready within {timeout_ms} ms")]
-    StartTimeout { name: String, timeout_ms: u64 },
-    #[error("restart intensity exceeded: {restarts} restarts within {window_s} s (last: {name}); stopping the run")]
-    Intensity { name: String, restarts: u32, window_s: u64 },
+    #[error("restart intensity exceeded: {restarts} restarts within {window_s} s (last: {name}, which {why}); stopping the run")]
+    Intensity { name: String, why: String, restarts: u32, window_s: u64 },
     #[error("interrupted")]
     Interrupted,
 }
@@ -150,44 +152,71 @@ impl Run {
         self.write_children();
     }
 
-    /// Start one child and wait for its ready line.
-    fn start_and_wait(&mut self, slot: usize) -> Result<(), SupervisorError> {
-        self.spawn(slot)?;
-        let deadline = Instant::now() + Duration::from_millis(self.cfg.start_timeout_ms);
-        while !self.children[slot].ready {
-            if let Ok(m) = self.ready_rx.recv_timeout(Duration::from_millis(50)) {
-                let c = &mut self.children[m.slot];
-                if c.incarnation == m.incarnation {
-                    c.ready = true;
-                }
-            }
-            let c = &mut self.children[slot];
-            if let Some(Ok(Some(status))) = c.process.as_mut().map(Child::try_wait) {
-                c.process = None;
-                return Err(SupervisorError::Spawn {
-                    name: c.name.clone(),
-                    source: std::io::Error::other(format!(
-                        "exited with {status} before it was ready (see logs/{}.log)",
-                        c.name
-                    )),
-                });
-            }
-            if Instant::now() > deadline {
-                return Err(SupervisorError::StartTimeout {
-                    name: c.name.clone(),
-                    timeout_ms: self.cfg.start_timeout_ms,
-                });
-            }
+    /// Count a failure of child `slot` against the restart policy; returns
+    /// its backoff, or the intensity error.
+    fn note_failure(&mut self, slot: usize, why: &str) -> Result<Duration, SupervisorError> {
+        let policy = self.cfg.restart.clone();
+        let now = Instant::now();
+        let c = &mut self.children[slot];
+        c.process = None;
+        c.ready = false;
+        c.restarts += 1;
+        let delay = backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.restarts);
+        self.restart_times.push(now);
+        let window = Duration::from_secs(policy.window_s);
+        self.restart_times.retain(|t| now.duration_since(*t) <= window);
+        if self.restart_times.len() as u32 > policy.max_restarts {
+            return Err(SupervisorError::Intensity {
+                name: c.name.clone(),
+                why: why.to_owned(),
+                restarts: self.restart_times.len() as u32,
+                window_s: policy.window_s,
+            });
         }
-        self.write_children();
-        Ok(())
+        eprintln!("supervisor: {} {why}; restart {} in {} ms", c.name, c.restarts, delay.as_millis());
+        Ok(delay)
+    }
+
+    /// Start one child and wait for its ready line. A child that exits
+    /// first, or stays silent past the start deadline, has failed: it is
+    /// started again after its backoff, within the restart intensity.
+    fn start_and_wait(&mut self, slot: usize) -> Result<(), SupervisorError> {
+        loop {
+            self.spawn(slot)?;
+            let deadline = Instant::now() + Duration::from_millis(self.cfg.start_timeout_ms);
+            let why = loop {
+                if let Ok(m) = self.ready_rx.recv_timeout(Duration::from_millis(20)) {
+                    let c = &mut self.children[m.slot];
+                    if c.incarnation == m.incarnation {
+                        c.ready = true;
+                    }
+                }
+                let c = &mut self.children[slot];
+                if c.ready {
+                    self.write_children();
+                    return Ok(());
+                }
+                if let Some(Ok(Some(status))) = c.process.as_mut().map(Child::try_wait) {
+                    break format!("exited with {status} before it was ready (see logs/{}.log)", c.name);
+                }
+                if Instant::now() > deadline {
+                    if let Some(p) = c.process.as_mut() {
+                        let _ = p.kill();
+                        let _ = p.wait();
+                    }
+                    break format!("did not report ready within {} ms", self.cfg.start_timeout_ms);
+                }
+            };
+            let delay = self.note_failure(slot, &why)?;
+            std::thread::sleep(delay);
+            self.children[slot].incarnation += 1;
+        }
     }
 
     /// Reap dead children, schedule and perform restarts.
     fn supervise(&mut self) -> Result<(), SupervisorError> {
         self.drain_ready();
         let now = Instant::now();
-        let policy = self.cfg.restart.clone();
         for slot in 0..self.children.len() {
             let c = &mut self.children[slot];
             let exited = match c.process.as_mut().map(Child::try_wait) {
@@ -205,24 +234,11 @@ impl Run {
                     let _ = p.kill();
                     let _ = p.wait();
                 }
-                eprintln!("supervisor: {} did not report ready in time; restarting it", c.name);
             }
             if exited || hung {
-                c.process = None;
-                c.ready = false;
-                c.restarts += 1;
-                c.restart_at = Some(now + backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.restarts));
-                self.restart_times.push(now);
-                let window = Duration::from_secs(policy.window_s);
-                self.restart_times.retain(|t| now.duration_since(*t) <= window);
-                if self.restart_times.len() as u32 > policy.max_restarts {
-                    return Err(SupervisorError::Intensity {
-                        name: c.name.clone(),
-                        restarts: self.restart_times.len() as u32,
-                        window_s: policy.window_s,
-                    });
-                }
-                eprintln!("supervisor: {} died; restart {} in {:?}", c.name, c.restarts, c.restart_at.map(|t| t - now));
+                let why = if hung { "did not report ready in time" } else { "died" };
+                let delay = self.note_failure(slot, why)?;
+                self.children[slot].restart_at = Some(now + delay);
             }
             let c = &mut self.children[slot];
             if c.process.is_none() && c.restart_at.is_some_and(|t| now >= t) {
@@ -388,6 +404,12 @@ pub fn run_watched<'w>(
     let mut children = vec![Supervised::new(Role::Ledger, 0), Supervised::new(Role::Allocator, 0)];
     children.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
     children.extend((0..p.uavs.len()).map(|u| Supervised::new(Role::Uav, u)));
+    for (name, kind) in &opts.fixtures {
+        match children.iter_mut().find(|c| &c.name == name) {
+            Some(c) => c.fixture = Some(kind.clone()),
+            None => eprintln!("supervisor: --fixture names no child `{name}`"),
+        }
+    }
     let exe = std::env::current_exe().map_err(|source| SupervisorError::Spawn { name: "datamule".into(), source })?;
     let mut run = Run {
         dir: dir.clone(),
@@ -479,7 +501,10 @@ fn supervise_run<'w>(
     let mut last_progress = Instant::now();
     let mut latest: Vec<Option<Telemetry>> = vec![None; n_uavs];
     let mut draining: Option<Instant> = None;
-    let drain_timeout = Duration::from_secs(30).max(clock.wall(4.0 * info.round_minutes));
+    let drain_timeout = run
+        .cfg
+        .drain_timeout_ms
+        .map_or_else(|| Duration::from_secs(30).max(clock.wall(4.0 * info.round_minutes)), Duration::from_millis);
     let ledger_db = run.dir.ledger_db();
     let mut delivered = 0u64;
     let mut rounds_flown = 0;

@@ -1,0 +1,115 @@
+//! The supervisor's policy with purpose-built misbehaving children (the
+//! hidden `datamule fixture` role): one that crashes at once, one that
+//! ignores SIGTERM, one that never reports ready.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn fixture(name: &str) -> String {
+    format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("datamule-policy-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run_with(kind: &str, tag: &str) -> (Output, String, PathBuf) {
+    let dir = run_dir(tag);
+    let out = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture("policy.toml"), "--duration", "2s", "--quiet", "--fixture", &format!("sink-1={kind}")])
+        .arg("--run-dir")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, stderr, dir)
+}
+
+/// The delays of "restart N in D ms" lines, in order.
+fn backoffs(stderr: &str) -> Vec<u64> {
+    stderr.lines().filter_map(|l| l.split(" in ").last()?.strip_suffix(" ms")?.parse().ok()).collect()
+}
+
+fn no_fixture_left(dir: &PathBuf) {
+    let children: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("children.json")).unwrap()).unwrap();
+    for c in children["children"].as_array().unwrap() {
+        if let Some(pid) = c["pid"].as_u64() {
+            let cmd = std::fs::read_to_string(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            assert!(!cmd.contains("datamule"), "{} (pid {pid}) outlived the run", c["name"]);
+        }
+    }
+}
+
+#[test]
+fn a_child_that_crashes_at_once_backs_off_then_stops_the_run() {
+    let (out, stderr, dir) = run_with("crash", "crash");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("restart intensity exceeded: 5 restarts within 60 s"), "{stderr}");
+    assert!(stderr.contains("sink-1, which exited with exit status: 3 before it was ready"), "{stderr}");
+    // 50 ms, doubling, capped at 1 s by the scenario's policy.
+    assert_eq!(backoffs(&stderr), vec![50, 100, 200, 400], "{stderr}");
+    no_fixture_left(&dir);
+}
+
+#[test]
+fn a_child_that_never_reports_ready_fails_after_the_start_deadline() {
+    let (out, stderr, dir) = run_with("hang", "hang");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("sink-1 did not report ready within 1500 ms"), "{stderr}");
+    assert!(stderr.contains("restart intensity exceeded"), "{stderr}");
+    let b = backoffs(&stderr);
+    assert!(b.windows(2).all(|w| w[1] > w[0]), "backoff grows: {b:?}");
+    no_fixture_left(&dir);
+}
+
+#[test]
+fn a_child_that_ignores_sigterm_is_killed_after_the_timeout() {
+    let (out, stderr, dir) = run_with("ignore-term", "ignore");
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("sink-1 ignored SIGTERM; killing it"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["accounting_holds"], true);
+    no_fixture_left(&dir);
+}
+
+#[test]
+fn a_frozen_child_resumes_without_a_restart() {
+    // Regression: SIGCONT after SIGSTOP interrupts the WaitSet's wait
+    // (EINTR), which iceoryx2 reports as `Interrupt`; children took it for
+    // SIGINT and exited cleanly.
+    let dir = run_dir("freeze");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture("small-run.toml"), "--duration", "4s", "--quiet"])
+        .arg("--run-dir")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = loop {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let Ok(text) = std::fs::read_to_string(dir.join("children.json")) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
+        let all_ready = v["children"].as_array().is_some_and(|a| a.iter().all(|c| c["ready"] == true));
+        if all_ready {
+            break v["children"].as_array().unwrap().iter().find(|c| c["name"] == "sink-0").unwrap()["pid"]
+                .as_i64()
+                .unwrap();
+        }
+    };
+    let pid = nix::unistd::Pid::from_raw(pid as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGCONT).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["restarts"]["total"], 0, "{stderr}");
+    assert_eq!(summary["accounting_holds"], true);
+}
