@@ -32,7 +32,7 @@ fn backoffs(stderr: &str) -> Vec<u64> {
     stderr.lines().filter_map(|l| l.split(" in ").last()?.strip_suffix(" ms")?.parse().ok()).collect()
 }
 
-fn no_fixture_left(dir: &PathBuf) {
+fn no_fixture_left(dir: &std::path::Path) {
     let children: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("children.json")).unwrap()).unwrap();
     for c in children["children"].as_array().unwrap() {
@@ -82,7 +82,7 @@ fn a_frozen_child_resumes_without_a_restart() {
     // (EINTR), which iceoryx2 reports as `Interrupt`; children took it for
     // SIGINT and exited cleanly.
     let dir = run_dir("freeze");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_datamule"))
+    let child = Command::new(env!("CARGO_BIN_EXE_datamule"))
         .args(["run", &fixture("small-run.toml"), "--duration", "4s", "--quiet"])
         .arg("--run-dir")
         .arg(&dir)
