@@ -48,6 +48,9 @@ enum Command {
     /// (supervisor tests) a misbehaving child: crash, ignore-term or hang.
     #[command(hide = true)]
     Fixture(FixtureArgs),
+    /// (tests) send malformed messages into a live run, or connect with another ABI.
+    #[command(hide = true)]
+    Rogue(RogueArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -114,6 +117,15 @@ struct ExperimentArgs {
     /// Where to write the CSV and the figures.
     #[arg(long, default_value = "experiments")]
     out: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+struct RogueArgs {
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// messages or abi.
+    #[arg(long)]
+    attack: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -187,6 +199,9 @@ fn main() -> ExitCode {
         Command::Sink(a) => datamule_sinks::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
         Command::Uav(a) => datamule_uavs::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
         Command::Fixture(a) => std::process::exit(datamule_runtime::supervisor::fixture::run(&a.kind)),
+        Command::Rogue(a) => datamule_runtime::rogue::attack(&RunDir::new(&a.run_dir), &a.attack)
+            .map(|r| println!("rogue: sent {} messages; ledger accepted/rejected {:?}", r.sent, r.ledger_ack))
+            .map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -174,3 +174,85 @@ fn two_runs_at_once_do_not_see_each_other() {
     assert_eq!(sa["scenario"], "small-run");
     assert_eq!(sb["scenario"], "other-run");
 }
+
+#[test]
+fn malformed_messages_are_counted_and_dropped_and_other_abis_refused() {
+    let dir = run_dir("rogue");
+    let child =
+        start(&["run", &fixture("small-run.toml"), "--duration", "5s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    for name in ["ledger", "allocator", "sink-0", "uav-0"] {
+        wait_ready(&dir, name, deadline);
+    }
+    std::thread::sleep(Duration::from_millis(800));
+    let rogue = |attack: &str| {
+        Command::new(env!("CARGO_BIN_EXE_datamule"))
+            .args(["rogue", "--run-dir", dir.to_str().unwrap(), "--attack", attack])
+            .output()
+            .unwrap()
+    };
+    let sent = rogue("messages");
+    assert!(sent.status.success(), "{}", String::from_utf8_lossy(&sent.stderr));
+    assert!(
+        String::from_utf8_lossy(&sent.stdout).contains("accepted/rejected Some((0, 5))"),
+        "{}",
+        String::from_utf8_lossy(&sent.stdout)
+    );
+    let abi = rogue("abi");
+    assert!(!abi.status.success());
+    let err = String::from_utf8_lossy(&abi.stderr);
+    assert!(err.contains("incompatible message layout") && err.contains("datamule/telemetry"), "{err}");
+    let s = check_run(&dir, &finish(child));
+    assert_eq!(s["restarts"]["total"], 0, "no receiver crashed: {s}");
+    assert_eq!(s["ledger_rejected"], 5);
+    let counter = |name: &str| {
+        std::fs::read_to_string(dir.join("state").join(format!("dropped-{name}.txt")))
+            .unwrap()
+            .trim()
+            .parse::<u64>()
+            .unwrap()
+    };
+    // Unknown UAV, NaN position, replay, unknown sink.
+    assert!(counter("allocator") >= 4, "{}", counter("allocator"));
+    // The watermark beyond anything produced.
+    assert!(counter("sink-0") >= 1);
+    // A past epoch and an unknown sink.
+    assert!(json(&dir.join("state/uav-0.json"))["dropped_messages"].as_u64().unwrap() >= 2);
+    // The ledger holds only real readings.
+    let db = rusqlite::Connection::open(dir.join("ledger.sqlite")).unwrap();
+    let bad: i64 = db
+        .query_row(
+            "SELECT COUNT(*) FROM readings WHERE sink NOT IN ('1','2','3','4','5','6') OR seq <= 0 OR seq > 1000000",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(bad, 0);
+}
+
+#[test]
+fn the_run_directory_is_private_to_its_user() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = run_dir("perm");
+    let out = finish(start(&[
+        "run",
+        &fixture("small-run.toml"),
+        "--rounds",
+        "1",
+        "--run-dir",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]));
+    check_run(&dir, &out);
+    for path in [
+        dir.clone(),
+        dir.join("logs"),
+        dir.join("state"),
+        dir.join("ledger.sqlite"),
+        dir.join("logs/ledger.log"),
+        dir.join("summary.json"),
+    ] {
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode & 0o077, 0, "{} is mode {mode:o}", path.display());
+    }
+}

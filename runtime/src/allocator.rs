@@ -356,7 +356,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
     let Some(start) = ipc::await_start(&node, &control, &wake) else { return Ok(()) };
     let clock = SimClock { epoch_ns: start.epoch_ns, scale: start.scale };
     picture.on_control(&start);
-    let on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
+    let mut on_event = |id: WaitSetAttachmentId<ipc::Ipc>| {
         if id.has_event_from(&wake_guard) {
             let _ = wake.try_wait(|_| {});
         }
@@ -392,7 +392,10 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
         }
         CallbackProgression::Continue
     };
-    Ok(ipc::dispatch_until_stopped(&node, &waitset, on_event)?)
+    ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
+    drop(on_event);
+    let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped.to_string());
+    Ok(())
 }
 
 /// Publish helper for tests and probes: the publisher type of assignments.

@@ -225,9 +225,22 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
     Ok(RunServices { control, telemetry, readiness, assignment, watermark, deliver, collect, wakes })
 }
 
-/// Open a pub-sub service created by the supervisor.
+/// Open a pub-sub service created by the supervisor. A layout other than
+/// the run's (another ABI version) is refused here, at connect.
 pub fn open_pubsub<T: Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str) -> Result<PubSub<T>, IpcError> {
-    node.service_builder(&service_name(name)?).publish_subscribe::<T>().open().map_err(|e| err("open", name, e))
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    node.service_builder(&service_name(name)?).publish_subscribe::<T>().open().map_err(|e| match e {
+        E::IncompatibleTypes => IpcError {
+            action: "open",
+            service: name.to_owned(),
+            detail: format!(
+                "incompatible message layout: this binary speaks {} ({} bytes), the run's service another type or ABI version",
+                core::any::type_name::<T>(),
+                core::mem::size_of::<T>()
+            ),
+        },
+        e => err("open", name, e),
+    })
 }
 
 /// Open an event service created by the supervisor.

@@ -236,7 +236,10 @@ fn commit(
                 ack.rejected += 1;
                 continue;
             };
-            if r.seq == 0 || !r.produced_at.is_finite() || d.uav as usize >= p.uavs.len() {
+            // Nothing is produced in the future: sinks and ledger share the
+            // run's clock.
+            let from_the_future = r.produced_at > now + 1e-6;
+            if r.seq == 0 || !r.produced_at.is_finite() || from_the_future || d.uav as usize >= p.uavs.len() {
                 ack.rejected += 1;
                 continue;
             }

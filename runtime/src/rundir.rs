@@ -83,6 +83,10 @@ impl RunDir {
     pub fn uav_state(&self, uav: usize) -> PathBuf {
         self.state().join(format!("uav-{uav}.json"))
     }
+    /// Malformed or stale messages a child counted and dropped.
+    pub fn dropped_counter(&self, child: &str) -> PathBuf {
+        self.state().join(format!("dropped-{child}.txt"))
+    }
     pub fn allocator_stats(&self) -> PathBuf {
         self.state().join("allocator-latency.txt")
     }

@@ -383,10 +383,13 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                     let w: &Watermarks = w.payload();
                     let n = (w.count as usize).min(w.sink.len());
                     for k in 0..n {
-                        if proc.sinks.contains(&w.sink[k]) {
-                            marks.push((w.sink[k], w.upto[k]));
-                        } else if w.sink[k] as usize >= p.sinks.len() {
-                            proc.dropped_messages += 1;
+                        let produced = proc.store.counters.get(&w.sink[k]).map(|c| c.produced);
+                        match produced {
+                            // A watermark past what was ever produced is a lie.
+                            Some(p) if w.upto[k] > p => proc.dropped_messages += 1,
+                            Some(_) => marks.push((w.sink[k], w.upto[k])),
+                            None if w.sink[k] as usize >= p.sinks.len() => proc.dropped_messages += 1,
+                            None => {}
                         }
                     }
                 }
@@ -404,6 +407,8 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         }
     };
     ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
+    drop(on_event);
+    let _ = std::fs::write(dir.dropped_counter(&format!("sink-{index}")), proc.dropped_messages.to_string());
     match failure {
         Some(e) => Err(db_err(e)),
         None => Ok(()),

@@ -56,6 +56,10 @@ pub struct UavSaved {
     pub carried: Vec<(u32, u64)>,
     pub delivered: u64,
     pub duplicates: u64,
+    /// Assignments refused (a past epoch, unknown sinks or bases, non-finite
+    /// times); those addressed to another UAV are simply not ours.
+    #[serde(default)]
+    pub dropped_messages: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -161,13 +165,19 @@ impl Agent<'_> {
 
     /// Take a newer assignment.
     fn assign(&mut self, a: &Assignment) {
-        if a.uav as usize != self.u || a.epoch <= self.epoch {
+        if a.uav as usize != self.u {
             return;
         }
         let n = (a.n_collect as usize).min(a.collect.len());
-        if a.collect[..n].iter().any(|&s| s as usize >= self.p.sinks.len())
+        let malformed = a.collect[..n].iter().any(|&s| s as usize >= self.p.sinks.len())
             || a.ready_at[..n].iter().any(|t| !t.is_finite())
-        {
+            || (a.base >= 0 && a.base as usize >= self.p.bases.len());
+        if a.epoch < self.epoch || malformed {
+            self.saved.dropped_messages += 1;
+            return;
+        }
+        if a.epoch == self.epoch {
+            // A re-send of the assignment being flown.
             return;
         }
         self.epoch = a.epoch;

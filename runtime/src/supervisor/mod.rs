@@ -363,6 +363,9 @@ pub fn run_watched<'w>(
         cfg = RuntimeConfig::from_table(Some(&serde_json::to_value(&cfg).expect("serialisable")), "command line")?;
     }
     let p = &scenario.problem;
+    // The run directory, its logs, ledger and buffers are the user's alone:
+    // children inherit the mask.
+    nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077));
     let root =
         opts.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("run-{}", wall_ns() / 1_000_000)));
     let dir = RunDir::new(&root);
@@ -371,6 +374,9 @@ pub fn run_watched<'w>(
     }
     for d in [dir.root.clone(), dir.logs(), dir.state()] {
         std::fs::create_dir_all(&d).map_err(|source| RunDirError::Io { path: d.clone(), source })?;
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700))
+            .map_err(|source| RunDirError::Io { path: d.clone(), source })?;
     }
     let scenario_file = dir.write_scenario(&text, format)?;
     let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
