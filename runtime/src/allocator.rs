@@ -393,7 +393,6 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
         CallbackProgression::Continue
     };
     ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
-    drop(on_event);
     let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped.to_string());
     Ok(())
 }

@@ -407,7 +407,6 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         }
     };
     ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
-    drop(on_event);
     let _ = std::fs::write(dir.dropped_counter(&format!("sink-{index}")), proc.dropped_messages.to_string());
     match failure {
         Some(e) => Err(db_err(e)),
