@@ -46,3 +46,31 @@ mod tests {
         assert_eq!(c.wall(1.0), std::time::Duration::from_millis(100));
     }
 }
+
+/// Stamps outgoing messages of one sender: its identity, a rising sequence
+/// number, scenario and wall time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamper {
+    pub sender: u32,
+    pub incarnation: u32,
+    pub seq: u64,
+    pub clock: SimClock,
+}
+
+impl Stamper {
+    pub fn new(sender: u32, incarnation: u32, clock: SimClock) -> Self {
+        Stamper { sender, incarnation, seq: 0, clock }
+    }
+
+    /// The header of the next message.
+    pub fn next(&mut self) -> crate::abi::Header {
+        self.seq += 1;
+        crate::abi::Header {
+            sender: self.sender,
+            incarnation: self.incarnation,
+            seq: self.seq,
+            sim_time: self.clock.now(),
+            wall_ns: wall_ns(),
+        }
+    }
+}

@@ -23,7 +23,6 @@ use crate::abi::ledger_to_sink::Watermarks;
 use crate::abi::supervisor_to_all::Control;
 use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use crate::abi::{Header, WATERMARK_CHUNK};
-use crate::clock::wall_ns;
 use crate::ipc::{self, IpcError};
 use crate::rundir::{RunDir, RunDirError};
 
@@ -113,8 +112,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
         db,
         problem: p,
         marks,
-        seq: 0,
-        incarnation,
+        stamp: crate::clock::Stamper::new(0, incarnation, clock),
         clock,
         wm_pub: ipc::publisher(&wm, ipc::WATERMARK)?,
         uav_wakes: HashMap::new(),
@@ -142,8 +140,7 @@ struct Ledger<'a> {
     db: Connection,
     problem: &'a datamule_planner::Problem,
     marks: Vec<Mark>,
-    seq: u64,
-    incarnation: u32,
+    stamp: crate::clock::Stamper,
     clock: crate::clock::SimClock,
     wm_pub: iceoryx2::port::publisher::Publisher<ipc::Ipc, Watermarks, ()>,
     uav_wakes: HashMap<usize, iceoryx2::port::notifier::Notifier<ipc::Ipc>>,
@@ -151,14 +148,7 @@ struct Ledger<'a> {
 
 impl Ledger<'_> {
     fn header(&mut self) -> Header {
-        self.seq += 1;
-        Header {
-            sender: 0,
-            incarnation: self.incarnation,
-            seq: self.seq,
-            sim_time: self.clock.now(),
-            wall_ns: wall_ns(),
-        }
+        self.stamp.next()
     }
 
     fn publish_marks(&mut self) {

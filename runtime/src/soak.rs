@@ -54,10 +54,8 @@ pub struct SoakOptions {
 /// Recovery time statistics, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Recovery {
-    pub count: u64,
-    pub p50: f64,
-    pub p99: f64,
-    pub max: f64,
+    #[serde(flatten)]
+    pub spread: Spread,
     /// Kills whose replacement never sent a useful message.
     pub unrecovered: u64,
 }
@@ -489,10 +487,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         kills_by_role,
         freezes: m.freezes,
         recovery_ms: Recovery {
-            count: spread.count,
-            p50: spread.p50,
-            p99: spread.p99,
-            max: spread.max,
+            spread,
             unrecovered: m.kills.iter().filter(|k| k.recovered_ms.is_none()).count() as u64,
         },
         restarts: summary.restarts.clone(),
@@ -519,10 +514,10 @@ pub fn render(r: &SoakReport) -> String {
         r.kills_by_role,
         r.freezes,
         r.checks,
-        r.recovery_ms.p50,
-        r.recovery_ms.p99,
-        r.recovery_ms.max,
-        r.recovery_ms.count,
+        r.recovery_ms.spread.p50,
+        r.recovery_ms.spread.p99,
+        r.recovery_ms.spread.max,
+        r.recovery_ms.spread.count,
         r.recovery_ms.unrecovered,
         r.restarts,
         r.rss_growth_ratio.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>(),

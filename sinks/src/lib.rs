@@ -21,7 +21,7 @@ use datamule_runtime::abi::sink_to_allocator::Readiness;
 use datamule_runtime::abi::supervisor_to_all::{Control, Phase};
 use datamule_runtime::abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_runtime::abi::{Header, Reading, MAX_BATCH};
-use datamule_runtime::clock::{wall_ns, SimClock};
+use datamule_runtime::clock::SimClock;
 use datamule_runtime::ipc::{self, IpcError, MAX_COLLECT_BATCHES};
 use datamule_runtime::rundir::{RunDir, RunDirError};
 use iceoryx2::port::notifier::Notifier;
@@ -209,15 +209,13 @@ impl SinkStore {
 type Server = iceoryx2::port::server::Server<ipc::Ipc, CollectRequest, (), CollectBatch, ()>;
 
 struct Proc {
-    index: usize,
-    incarnation: u32,
     sinks: Vec<u32>,
     store: SinkStore,
     clock: SimClock,
     lease: f64,
     rate: f64,
     bytes: u32,
-    seq: u64,
+    stamp: datamule_runtime::clock::Stamper,
     phase: Phase,
     readiness: iceoryx2::port::publisher::Publisher<ipc::Ipc, Readiness, ()>,
     wake_allocator: Notifier<ipc::Ipc>,
@@ -228,14 +226,7 @@ struct Proc {
 
 impl Proc {
     fn header(&mut self) -> Header {
-        self.seq += 1;
-        Header {
-            sender: self.index as u32,
-            incarnation: self.incarnation,
-            seq: self.seq,
-            sim_time: self.clock.now(),
-            wall_ns: wall_ns(),
-        }
+        self.stamp.next()
     }
 
     fn publish(&mut self, sink: u32) -> Result<(), rusqlite::Error> {
@@ -347,15 +338,17 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     println!("{}", datamule_runtime::READY_LINE);
     let Some(start) = ipc::await_start(&node, &control, &wake) else { return Ok(()) };
     let mut proc = Proc {
-        index,
-        incarnation,
         sinks,
         store,
         clock: SimClock { epoch_ns: start.epoch_ns, scale: start.scale },
         lease: info.handover_lease_min,
         rate: cfg.readings_per_min,
         bytes: cfg.reading_bytes,
-        seq: 0,
+        stamp: datamule_runtime::clock::Stamper::new(
+            index as u32,
+            incarnation,
+            SimClock { epoch_ns: start.epoch_ns, scale: start.scale },
+        ),
         phase: if start.phase == Phase::Drain as u32 { Phase::Drain } else { Phase::Run },
         readiness,
         wake_allocator: ipc::notifier(&node, ipc::WAKE_ALLOCATOR)?,

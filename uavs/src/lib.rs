@@ -23,7 +23,7 @@ use datamule_runtime::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_runtime::abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_runtime::abi::{Header, Reading, MAX_BATCH, NO_NODE};
 use datamule_runtime::allocator::{node_from_wire, node_to_wire};
-use datamule_runtime::clock::{wall_ns, SimClock};
+use datamule_runtime::clock::SimClock;
 use datamule_runtime::ipc::{self, IpcError};
 use datamule_runtime::rundir::{read_json, write_json, RunDir, RunDirError};
 use iceoryx2::port::client::Client;
@@ -89,7 +89,6 @@ struct Agent<'a> {
     u: usize,
     p: &'a Problem,
     clock: SimClock,
-    incarnation: u32,
     per_proc: usize,
     dir: RunDir,
     pos: Pos,
@@ -102,7 +101,7 @@ struct Agent<'a> {
     energy_used: f64,
     carried: Vec<Reading>,
     phase: UavPhase,
-    seq: u64,
+    stamp: datamule_runtime::clock::Stamper,
     saved: UavSaved,
     last_tick: Instant,
     last_telemetry: Instant,
@@ -110,14 +109,7 @@ struct Agent<'a> {
 
 impl Agent<'_> {
     fn header(&mut self) -> Header {
-        self.seq += 1;
-        Header {
-            sender: self.u as u32,
-            incarnation: self.incarnation,
-            seq: self.seq,
-            sim_time: self.clock.now(),
-            wall_ns: wall_ns(),
-        }
+        self.stamp.next()
     }
 
     fn carried_bytes(&self) -> u64 {
@@ -377,7 +369,6 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         u,
         p,
         clock: SimClock { epoch_ns: start.epoch_ns, scale: start.scale },
-        incarnation,
         per_proc: cfg.sinks_per_process,
         dir: dir.clone(),
         pos: p.pos(at),
@@ -390,7 +381,11 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         energy_used: saved.energy_used,
         carried: Vec::new(),
         phase: if matches!(at, Node::Base(_)) { UavPhase::Idle } else { UavPhase::Waiting },
-        seq: 0,
+        stamp: datamule_runtime::clock::Stamper::new(
+            u as u32,
+            incarnation,
+            SimClock { epoch_ns: start.epoch_ns, scale: start.scale },
+        ),
         saved: UavSaved { carried: Vec::new(), ..saved },
         last_tick: Instant::now(),
         last_telemetry: Instant::now(),
