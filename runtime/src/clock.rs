@@ -63,7 +63,7 @@ impl Stamper {
     }
 
     /// The header of the next message.
-    pub fn next(&mut self) -> crate::abi::Header {
+    pub fn stamp(&mut self) -> crate::abi::Header {
         self.seq += 1;
         crate::abi::Header {
             sender: self.sender,

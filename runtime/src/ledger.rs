@@ -148,7 +148,7 @@ struct Ledger<'a> {
 
 impl Ledger<'_> {
     fn header(&mut self) -> Header {
-        self.stamp.next()
+        self.stamp.stamp()
     }
 
     fn publish_marks(&mut self) {

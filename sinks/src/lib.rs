@@ -226,7 +226,7 @@ struct Proc {
 
 impl Proc {
     fn header(&mut self) -> Header {
-        self.stamp.next()
+        self.stamp.stamp()
     }
 
     fn publish(&mut self, sink: u32) -> Result<(), rusqlite::Error> {

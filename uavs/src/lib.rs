@@ -109,7 +109,7 @@ struct Agent<'a> {
 
 impl Agent<'_> {
     fn header(&mut self) -> Header {
-        self.stamp.next()
+        self.stamp.stamp()
     }
 
     fn carried_bytes(&self) -> u64 {
