@@ -33,6 +33,8 @@ enum Command {
     Experiment(ExperimentArgs),
     /// Run the process set under seeded SIGKILLs and freezes, checking invariants.
     Soak(SoakArgs),
+    /// Attach read-only to a running run: list, echo, hz, latency, status.
+    Probe(ProbeArgs),
     /// (child of `run`) the base-station ledger.
     #[command(hide = true)]
     Ledger(ChildArgs),
@@ -83,6 +85,48 @@ struct RunArgs {
 fn parse_fixture(s: &str) -> Result<(String, String), String> {
     let (name, kind) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected NAME=KIND"))?;
     Ok((name.to_owned(), kind.to_owned()))
+}
+
+#[derive(Debug, clap::Args)]
+struct ProbeArgs {
+    #[command(subcommand)]
+    what: ProbeCommand,
+    /// The run to attach to (default: the only one running under ./runs).
+    #[arg(long, global = true)]
+    run_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum ProbeCommand {
+    /// The run's nodes (alive or dead) and services, with their ports.
+    List,
+    /// Decoded messages of a topic, one a line.
+    Echo {
+        /// telemetry, readiness, assignment, watermark or control.
+        topic: String,
+        #[arg(long, default_value_t = 10)]
+        count: usize,
+        /// JSON lines instead of human lines.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Message rate and period statistics of a topic.
+    Hz {
+        topic: String,
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// Publish-to-receive delay per topic, from the message header.
+    Latency {
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// A live table of UAVs and sinks, refreshing in place (Ctrl-C to stop).
+    Status {
+        /// Print one table and exit.
+        #[arg(long)]
+        once: bool,
+    },
 }
 
 #[derive(Debug, clap::Args)]
@@ -190,6 +234,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run(args),
         Command::Experiment(args) => experiment(args),
         Command::Soak(args) => soak(args),
+        Command::Probe(args) => probe(args),
         Command::Ledger(a) => {
             datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
@@ -344,6 +389,43 @@ fn soak(args: SoakArgs) -> Result<()> {
     println!("report: {}", dir.join("soak-report.json").display());
     if !report.violations.is_empty() {
         anyhow::bail!("{} invariant violation(s)", report.violations.len());
+    }
+    Ok(())
+}
+
+fn probe(args: ProbeArgs) -> Result<()> {
+    use datamule_runtime::probe;
+    let dir = probe::find_run(args.run_dir.as_deref())?;
+    match args.what {
+        ProbeCommand::List => print!("{}", probe::list(&dir)?),
+        ProbeCommand::Echo { topic, count, json } => probe::echo(&dir, &topic, count, json, |l| println!("{l}"))?,
+        ProbeCommand::Hz { topic, seconds } => {
+            let r = probe::hz(&dir, &topic, seconds)?;
+            println!(
+                "{topic}: {} messages in {seconds} s; average rate {:.3} Hz per sender\n  period mean {:.4} s, min {:.4} s, max {:.4} s, std dev {:.4} s",
+                r.messages, r.rate_hz, r.period_mean_s, r.period_min_s, r.period_max_s, r.period_std_s
+            );
+        }
+        ProbeCommand::Latency { seconds } => {
+            println!(
+                "{:<12} {:>8} {:>10} {:>10} {:>10} {:>10}",
+                "topic", "count", "p50 us", "p99 us", "p99.9 us", "max us"
+            );
+            for (topic, s) in probe::latency(&dir, seconds)? {
+                println!("{topic:<12} {:>8} {:>10.0} {:>10.0} {:>10.0} {:>10.0}", s.count, s.p50, s.p99, s.p999, s.max);
+            }
+        }
+        ProbeCommand::Status { once } => loop {
+            let table = probe::status(&dir, 0.3)?;
+            if once {
+                print!("{table}");
+                break;
+            }
+            print!("\x1b[2J\x1b[H{table}");
+            if !dir.info_path().exists() || dir.summary().exists() {
+                break;
+            }
+        },
     }
     Ok(())
 }

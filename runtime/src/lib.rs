@@ -19,6 +19,7 @@ pub mod clock;
 pub mod config;
 pub mod ipc;
 pub mod ledger;
+pub mod probe;
 pub mod rogue;
 pub mod rundir;
 pub mod soak;

@@ -54,6 +54,8 @@ pub struct Spread {
     pub p50: f64,
     pub p95: f64,
     pub p99: f64,
+    #[serde(default)]
+    pub p999: f64,
     pub max: f64,
 }
 
@@ -70,6 +72,7 @@ impl Spread {
             p50: q(0.5),
             p95: q(0.95),
             p99: q(0.99),
+            p999: q(0.999),
             max: *v.last().unwrap_or(&0.0),
         }
     }

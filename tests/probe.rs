@@ -1,0 +1,66 @@
+//! Probes against a live small run: list finds the services, echo decodes,
+//! hz sees at least the configured telemetry rate, latency and status read.
+
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn datamule(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_datamule")).args(args).output().unwrap()
+}
+
+#[test]
+fn probes_attach_to_a_live_run() {
+    let dir = std::env::temp_dir().join(format!("datamule-probe-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let fixture = format!("{}/tests/fixtures/small-run.toml", env!("CARGO_MANIFEST_DIR"));
+    let run = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture, "--duration", "10s", "--quiet", "--run-dir", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let info = std::fs::read_to_string(dir.join("run.json")).unwrap_or_default();
+        if info.contains("epoch_ns") && !info.contains("\"epoch_ns\": 0") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the run did not start");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let d = dir.to_str().unwrap();
+    let text = |o: &Output| String::from_utf8_lossy(&o.stdout).into_owned();
+
+    let list = datamule(&["probe", "list", "--run-dir", d]);
+    assert!(list.status.success(), "{}", String::from_utf8_lossy(&list.stderr));
+    let l = text(&list);
+    for want in
+        ["datamule/telemetry", "datamule/assignment", "datamule/collect/5", "uav-1-0", "ledger-0", "2 publishers"]
+    {
+        assert!(l.contains(want), "{want} missing in:\n{l}");
+    }
+
+    let echo = datamule(&["probe", "echo", "telemetry", "--count", "3", "--json", "--run-dir", d]);
+    let lines: Vec<serde_json::Value> = text(&echo).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    for v in &lines {
+        assert!(v["uav"].as_u64().unwrap() < 2);
+        assert!(v["pos"][0].as_f64().unwrap().is_finite());
+        assert!(["idle", "flying", "waiting", "delivering"].contains(&v["phase"].as_str().unwrap()));
+    }
+
+    let hz = datamule(&["probe", "hz", "telemetry", "--seconds", "2", "--run-dir", d]);
+    let h = text(&hz);
+    let rate: f64 = h.split("average rate ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    // 10 Hz configured, plus telemetry sent at once on arrival and delivery.
+    assert!((8.0..60.0).contains(&rate), "{h}");
+
+    let lat = datamule(&["probe", "latency", "--seconds", "1", "--run-dir", d]);
+    assert!(text(&lat).lines().any(|l| l.starts_with("telemetry")), "{}", text(&lat));
+
+    let status = datamule(&["probe", "status", "--once", "--run-dir", d]);
+    let s = text(&status);
+    assert!(s.contains("U1") && s.contains("U2") && s.contains("pending"), "{s}");
+    assert!(run.wait_with_output().unwrap().status.success());
+}
