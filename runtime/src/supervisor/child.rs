@@ -56,6 +56,9 @@ pub struct Supervised {
     /// When to start it again (after a death and its backoff).
     pub restart_at: Option<Instant>,
     pub restarts: u32,
+    /// Failures in a row: the backoff's exponent. A child that ran for a
+    /// whole intensity window before failing starts again at the first step.
+    pub streak: u32,
     /// Run this misbehaving fixture instead of the role (tests only).
     pub fixture: Option<String>,
 }
@@ -76,6 +79,7 @@ impl Supervised {
             spawned_at: Instant::now(),
             restart_at: None,
             restarts: 0,
+            streak: 0,
             fixture: None,
         }
     }

@@ -158,12 +158,16 @@ impl Run {
         let policy = self.cfg.restart.clone();
         let now = Instant::now();
         let c = &mut self.children[slot];
+        let window = Duration::from_secs(policy.window_s);
+        if c.ready && now.duration_since(c.spawned_at) > window {
+            c.streak = 0;
+        }
         c.process = None;
         c.ready = false;
         c.restarts += 1;
-        let delay = backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.restarts);
+        c.streak += 1;
+        let delay = backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.streak);
         self.restart_times.push(now);
-        let window = Duration::from_secs(policy.window_s);
         self.restart_times.retain(|t| now.duration_since(*t) <= window);
         if self.restart_times.len() as u32 > policy.max_restarts {
             return Err(SupervisorError::Intensity {
