@@ -35,6 +35,8 @@ enum Command {
     Soak(SoakArgs),
     /// Attach read-only to a running run: list, echo, hz, latency, status.
     Probe(ProbeArgs),
+    /// Measure the transports side by side: message hops and bulk hand-over.
+    Bench(BenchArgs),
     /// (child of `run`) the base-station ledger.
     #[command(hide = true)]
     Ledger(ChildArgs),
@@ -85,6 +87,13 @@ struct RunArgs {
 fn parse_fixture(s: &str) -> Result<(String, String), String> {
     let (name, kind) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected NAME=KIND"))?;
     Ok((name.to_owned(), kind.to_owned()))
+}
+
+#[derive(Debug, clap::Args)]
+struct BenchArgs {
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -235,6 +244,7 @@ fn main() -> ExitCode {
         Command::Experiment(args) => experiment(args),
         Command::Soak(args) => soak(args),
         Command::Probe(args) => probe(args),
+        Command::Bench(args) => bench(args),
         Command::Ledger(a) => {
             datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
@@ -426,6 +436,21 @@ fn probe(args: ProbeArgs) -> Result<()> {
                 break;
             }
         },
+    }
+    Ok(())
+}
+
+fn bench(args: BenchArgs) -> Result<()> {
+    use datamule_runtime::bench;
+    let report = bench::run(|case| {
+        if !args.json {
+            eprintln!("bench: {case}");
+        }
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", bench::render(&report));
     }
     Ok(())
 }

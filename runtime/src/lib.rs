@@ -15,6 +15,7 @@
 
 pub mod abi;
 pub mod allocator;
+pub mod bench;
 pub mod clock;
 pub mod config;
 pub mod ipc;
