@@ -11,8 +11,12 @@
 //!    against a Unix socket that copies it through the kernel; the receiver
 //!    answers with an 8-byte ack. Reported: the round trip.
 //!
+//! 3. Idle CPU: a `datamule run` of the built-in network at a time scale
+//!    so slow that nothing happens (0.001 scenario minutes per second); each
+//!    process kind's CPU share over 10 s, from /proc.
+//!
 //! Not here yet (issue #4): the busy-poll floor and adaptive wait, live
-//! re-plan latency at scale, idle CPU per process kind.
+//! re-plan latency at scale.
 
 use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
@@ -45,6 +49,8 @@ pub struct BenchReport {
     pub hop: Vec<Case>,
     pub bulk: Vec<Case>,
     pub ratios: std::collections::BTreeMap<String, f64>,
+    /// Percent of one core, mean per process of each kind, while idle.
+    pub idle_cpu_percent: std::collections::BTreeMap<String, f64>,
 }
 
 fn machine() -> String {
@@ -304,7 +310,72 @@ pub fn run(mut progress: impl FnMut(&str)) -> Result<BenchReport, IpcError> {
     );
     ratios
         .insert("unix_socket_over_runtime".into(), p50(&bulk, "unix socket", 4 << 20) / p50(&bulk, "runtime", 4 << 20));
-    Ok(BenchReport { machine: machine(), hop, bulk, ratios })
+    progress("idle CPU (10 s)");
+    let idle_cpu_percent = idle_cpu().map_err(io)?;
+    Ok(BenchReport { machine: machine(), hop, bulk, ratios, idle_cpu_percent })
+}
+
+/// CPU time (utime + stime, clock ticks) of a process.
+fn cpu_ticks(pid: u64) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// Run the process set with nothing to do and measure each kind's CPU.
+fn idle_cpu() -> std::io::Result<std::collections::BTreeMap<String, f64>> {
+    let dir = std::env::temp_dir().join(format!("datamule-bench-idle-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut run = std::process::Command::new(std::env::current_exe()?)
+        .args(["run", "--duration", "1h", "--time-scale", "0.001", "--quiet", "--run-dir"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    let children = || -> Vec<(String, u64)> {
+        let text = std::fs::read_to_string(dir.join("children.json")).unwrap_or_default();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        v["children"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|c| Some((c["role"].as_str()?.to_owned(), c["pid"].as_u64()?)))
+            .collect()
+    };
+    let start = Instant::now();
+    while dir
+        .join("run.json")
+        .exists()
+        .then(|| std::fs::read_to_string(dir.join("run.json")).unwrap_or_default())
+        .is_none_or(|t| t.contains("\"epoch_ns\": 0"))
+    {
+        if start.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let before: Vec<(String, u64, u64)> =
+        children().into_iter().filter_map(|(r, p)| Some((r, p, cpu_ticks(p)?))).collect();
+    let t0 = Instant::now();
+    std::thread::sleep(Duration::from_secs(10));
+    let secs = t0.elapsed().as_secs_f64();
+    let hz = 100.0; // USER_HZ on Linux
+    let mut by_kind: std::collections::BTreeMap<String, (f64, f64)> = std::collections::BTreeMap::new();
+    for (role, pid, t) in before {
+        if let Some(t1) = cpu_ticks(pid) {
+            let e = by_kind.entry(role).or_default();
+            e.0 += (t1.saturating_sub(t)) as f64 / hz / secs * 100.0;
+            e.1 += 1.0;
+        }
+    }
+    // Nothing would ever drain at this time scale: stop the run (SIGTERM to
+    // the supervisor stops its children in order and cleans up).
+    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGTERM);
+    let _ = run.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(by_kind.into_iter().map(|(k, (sum, n))| (k, sum / n)).collect())
 }
 
 /// The printed table.
@@ -328,6 +399,10 @@ pub fn render(r: &BenchReport) -> String {
     s.push_str(&format!("\n(each figure: the median over {TRIALS} interleaved trials; max over all)\nratios\n"));
     for (k, v) in &r.ratios {
         s.push_str(&format!("  {k}: {v:.2}\n"));
+    }
+    s.push_str("\nidle CPU over 10 s, % of one core per process (nothing to do: time scale 0.001)\n");
+    for (k, v) in &r.idle_cpu_percent {
+        s.push_str(&format!("  {k:<10} {v:.2}%\n"));
     }
     s
 }
