@@ -221,7 +221,7 @@ fn parse_duration(s: &str) -> Result<Duration, String> {
 struct PlanArgs {
     /// Scenario file (.toml or .json); omitted: the built-in paper-random network.
     scenario: Option<PathBuf>,
-    /// Solver: cooperative (the paper's heuristic) or exact (small instances).
+    /// Solver: cooperative (the paper's heuristic), local (local search from it) or exact (small instances).
     #[arg(long, default_value = "cooperative")]
     solver: SolverKind,
     /// Persistent rounds to chain (each starts where the last ended).

@@ -10,7 +10,7 @@ use datamule_planner::scenario::raw::{
     RawBaseSink, RawBaseSinkRule, RawCost, RawGenerate, RawLinks, RawScenario, RawUav,
 };
 use datamule_planner::scenario::Format;
-use datamule_planner::{Cooperative, Exact, PlanState, Scenario, Solver};
+use datamule_planner::{Cooperative, Exact, Local, PlanState, Scenario, Solver};
 
 fn network(seed: u64, weight: f64) -> Scenario {
     let raw = RawScenario {
@@ -46,40 +46,44 @@ fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(200);
     println!("{n} random networks, 8 sinks, 3 UAVs (500/600/800 m/min), 3 bases each linked to 3 nearest sinks");
     println!(
-        "{:>14}  {:>10}  {:>10}  {:>10}  {:>9}  {:>12}",
-        "alpha = beta", "mean gap", "median", "max gap", "optimal", "UAVs flown"
+        "{:>12}  {:>12}  {:>10}  {:>10}  {:>10}  {:>9}  {:>12}",
+        "alpha = beta", "solver", "mean gap", "median", "max gap", "optimal", "UAVs flown"
     );
     for weight in [0.5, 100.0] {
-        let mut gaps = Vec::new();
-        let (mut optimal, mut flown_g, mut flown_e) = (0, 0, 0);
-        for seed in 0..n {
-            let s = network(seed, weight);
-            let state = PlanState::round_start(&s.problem);
-            let g = Cooperative.solve(&s.problem, &state).expect("solves");
-            let e = Exact.solve(&s.problem, &state).expect("solves");
-            assert!(g.unvisited.len() >= e.unvisited.len());
-            let gap = (g.cost.total - e.cost.total) / e.cost.total;
-            assert!(gap >= -1e-9, "heuristic beat the exact solver on seed {seed}");
-            if gap < 1e-9 {
-                optimal += 1;
+        let solvers: [&dyn Solver; 2] = [&Cooperative, &Local::default()];
+        for solver in solvers {
+            let mut gaps = Vec::new();
+            let (mut optimal, mut flown_h, mut flown_e) = (0, 0, 0);
+            for seed in 0..n {
+                let s = network(seed, weight);
+                let state = PlanState::round_start(&s.problem);
+                let h = solver.solve(&s.problem, &state).expect("solves");
+                let e = Exact.solve(&s.problem, &state).expect("solves");
+                assert!(h.unvisited.len() >= e.unvisited.len());
+                let gap = (h.cost.total - e.cost.total) / e.cost.total;
+                assert!(gap >= -1e-9, "{} beat the exact solver on seed {seed}", solver.name());
+                if gap < 1e-9 {
+                    optimal += 1;
+                }
+                flown_h += h.routes.iter().filter(|r| !r.collect.is_empty()).count();
+                flown_e += e.routes.iter().filter(|r| !r.collect.is_empty()).count();
+                gaps.push(gap);
             }
-            flown_g += g.routes.iter().filter(|r| !r.collect.is_empty()).count();
-            flown_e += e.routes.iter().filter(|r| !r.collect.is_empty()).count();
-            gaps.push(gap);
+            gaps.sort_by(f64::total_cmp);
+            let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+            println!(
+                "{:>12}  {:>12}  {:>9.1}%  {:>9.1}%  {:>9.1}%  {:>4}/{:<4}  {:>5.2} / {:.2}",
+                weight,
+                solver.name(),
+                100.0 * mean,
+                100.0 * gaps[gaps.len() / 2],
+                100.0 * gaps.last().unwrap(),
+                optimal,
+                n,
+                flown_h as f64 / n as f64,
+                flown_e as f64 / n as f64
+            );
         }
-        gaps.sort_by(f64::total_cmp);
-        let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
-        println!(
-            "{:>14}  {:>9.1}%  {:>9.1}%  {:>9.1}%  {:>4}/{:<4}  {:>5.2} / {:.2}",
-            weight,
-            100.0 * mean,
-            100.0 * gaps[gaps.len() / 2],
-            100.0 * gaps.last().unwrap(),
-            optimal,
-            n,
-            flown_g as f64 / n as f64,
-            flown_e as f64 / n as f64
-        );
     }
-    println!("(UAVs flown: cooperative / exact, mean per instance)");
+    println!("(UAVs flown: the solver's / exact's, mean per instance)");
 }

@@ -26,5 +26,5 @@ pub mod svg;
 pub use model::{Node, Problem};
 pub use plan::{RoundPlan, Route};
 pub use scenario::{Scenario, ScenarioLoadError};
-pub use solver::{Cooperative, Exact, SolveError, Solver, SolverKind};
+pub use solver::{Cooperative, Exact, Local, SolveError, Solver, SolverKind};
 pub use state::{Location, PlanState, SinkState, UavState};

@@ -9,7 +9,7 @@ use datamule_planner::cost::EPS;
 use datamule_planner::model::Node;
 use datamule_planner::output::PlanJson;
 use datamule_planner::scenario::raw::{RawBounds, RawScenario};
-use datamule_planner::{Cooperative, Exact, PlanState, Problem, RoundPlan, Solver};
+use datamule_planner::{Cooperative, Exact, Local, PlanState, Problem, RoundPlan, Solver};
 use proptest::prelude::*;
 
 fn config() -> ProptestConfig {
@@ -184,6 +184,17 @@ proptest! {
         check_plan(&s.problem, &exact);
         let (g, e) = (greedy.key(), exact.key());
         prop_assert!(g.0 > e.0 || (g.0 == e.0 && g.1 >= e.1 - EPS), "cooperative {g:?} beats exact {e:?}");
+    }
+
+    #[test]
+    fn local_search_is_between_cooperative_and_exact(raw in small(), late in prop_oneof![Just(None), (0.0f64..3.0).prop_map(Some)]) {
+        let s = build(with_bounds(raw, None, late));
+        let greedy = solve(&Cooperative, &s.problem).key();
+        let local_plan = solve(&Local::default(), &s.problem);
+        check_plan(&s.problem, &local_plan);
+        let (l, e) = (local_plan.key(), solve(&Exact, &s.problem).key());
+        prop_assert!(l.0 < greedy.0 || (l.0 == greedy.0 && l.1 <= greedy.1 + EPS), "local {l:?} worse than cooperative {greedy:?}");
+        prop_assert!(l.0 > e.0 || (l.0 == e.0 && l.1 >= e.1 - EPS), "local {l:?} beats exact {e:?}");
     }
 
     #[test]

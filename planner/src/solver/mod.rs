@@ -4,6 +4,7 @@
 mod cooperative;
 mod delivery;
 mod exact;
+mod local;
 mod pool;
 
 use std::str::FromStr;
@@ -16,6 +17,7 @@ use crate::state::PlanState;
 
 pub use cooperative::Cooperative;
 pub use exact::{Exact, EXACT_MAX_SINKS, EXACT_MAX_UAVS};
+pub use local::Local;
 
 /// A round planner.
 pub trait Solver {
@@ -39,6 +41,7 @@ pub enum SolveError {
 pub enum SolverKind {
     Cooperative,
     Exact,
+    Local,
 }
 
 impl SolverKind {
@@ -47,6 +50,7 @@ impl SolverKind {
         match self {
             SolverKind::Cooperative => Box::new(Cooperative),
             SolverKind::Exact => Box::new(Exact),
+            SolverKind::Local => Box::new(Local::default()),
         }
     }
 }
@@ -57,7 +61,8 @@ impl FromStr for SolverKind {
         match s {
             "cooperative" => Ok(SolverKind::Cooperative),
             "exact" => Ok(SolverKind::Exact),
-            other => Err(format!("unknown solver `{other}` (expected cooperative or exact)")),
+            "local" => Ok(SolverKind::Local),
+            other => Err(format!("unknown solver `{other}` (expected cooperative, local or exact)")),
         }
     }
 }
