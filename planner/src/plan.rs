@@ -76,8 +76,8 @@ impl RoundPlan {
         self.routes.iter().all(|r| r.eval.violations.is_empty())
     }
 
-    /// The base each UAV ends at, or its start node index where it does not
-    /// end at a base (never for a complete plan).
+    /// The base each UAV ends at (None where a route does not end at a
+    /// base, which no solver's plan from a round start does).
     pub fn end_bases(&self) -> Vec<Option<usize>> {
         self.routes.iter().map(Route::end_base).collect()
     }

@@ -22,7 +22,6 @@ use std::time::Duration;
 use datamule_planner::model::Node;
 use datamule_planner::{Cooperative, Location, PlanState, Problem, SinkState, Solver, UavState};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
@@ -396,9 +395,6 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
     let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped.to_string());
     Ok(())
 }
-
-/// Publish helper for tests and probes: the publisher type of assignments.
-pub type AssignmentPublisher = Publisher<ipc::Ipc, Assignment, ()>;
 
 #[cfg(test)]
 mod tests {

@@ -325,11 +325,7 @@ pub fn rate_of(samples: &[(u64, Decoded)], seconds: f64) -> Rate {
         messages: samples.len(),
         rate_hz: if mean > 0.0 { 1.0 / mean } else { samples.len() as f64 / seconds.max(1e-9) },
         period_mean_s: mean,
-        period_min_s: periods.iter().copied().fold(f64::INFINITY, f64::min).min(if periods.is_empty() {
-            0.0
-        } else {
-            f64::INFINITY
-        }),
+        period_min_s: periods.iter().copied().reduce(f64::min).unwrap_or(0.0),
         period_max_s: periods.iter().copied().fold(0.0, f64::max),
         period_std_s: var.sqrt(),
     }

@@ -385,13 +385,14 @@ impl Watcher for Monitor {
         self.open_ports(w)?;
         self.observe();
         self.inject(w);
-        if self.rss_warm.is_none() && w.elapsed >= self.warm_after {
-            self.rss_warm = Some(rss_by_pid(w.children));
-        }
-        if !w.draining {
-            self.rss_end = rss_by_pid(w.children);
-        }
         if self.last_check.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            // /proc is read at the check's 1 s cadence, not every tick.
+            if self.rss_warm.is_none() && w.elapsed >= self.warm_after {
+                self.rss_warm = Some(rss_by_pid(w.children));
+            }
+            if !w.draining {
+                self.rss_end = rss_by_pid(w.children);
+            }
             self.check(w.dir);
             self.last_check = Some(Instant::now());
         }

@@ -44,15 +44,19 @@ pub(crate) fn deliver(
     }
     let mut out: Vec<Option<DeliveryPath>> = vec![None; n];
     let mut blocked = vec![false; problem.sinks.len()];
-    let mut cache: Vec<Option<Vec<Option<DeliveryPath>>>> = vec![None; n];
+    // Per UAV: its delivery paths from its last node and the energy left
+    // for them; recomputed only when blocking or a dropped sink changes them.
+    let mut cache: Vec<Option<(Vec<Option<DeliveryPath>>, f64)>> = vec![None; n];
     let mut given_up = Vec::new();
     while !pending.is_empty() {
         let mut best: Option<(f64, usize, usize, DeliveryPath)> = None;
         let mut stuck = None;
         for &u in &pending {
             let last = routes[u].last().map_or(origins[u], |&s| Node::Sink(s));
-            let paths = cache[u].get_or_insert_with(|| problem.metric.delivery_paths(last, &blocked));
-            let budget = battery_budget(problem, state, u, &routes[u]);
+            let (paths, budget) = cache[u].get_or_insert_with(|| {
+                (problem.metric.delivery_paths(last, &blocked), battery_budget(problem, state, u, &routes[u]))
+            });
+            let budget = *budget;
             let k = problem.uavs[u].energy_per_m;
             let mut any = false;
             for p in paths.iter().flatten() {
@@ -103,7 +107,7 @@ pub(crate) fn deliver(
         // Paths that touch a newly blocked sink are no longer valid.
         for c in cache.iter_mut() {
             let stale =
-                c.as_ref().is_some_and(|ps| ps.iter().flatten().any(|p| p.via.iter().any(|s| newly.contains(s))));
+                c.as_ref().is_some_and(|(ps, _)| ps.iter().flatten().any(|p| p.via.iter().any(|s| newly.contains(s))));
             if stale {
                 *c = None;
             }

@@ -143,13 +143,18 @@ impl Run {
     }
 
     fn drain_ready(&mut self) {
+        let mut changed = false;
         while let Ok(m) = self.ready_rx.try_recv() {
             let c = &mut self.children[m.slot];
-            if c.incarnation == m.incarnation && c.process.is_some() {
+            if c.incarnation == m.incarnation && c.process.is_some() && !c.ready {
                 c.ready = true;
+                changed = true;
             }
         }
-        self.write_children();
+        // Every spawn writes the file itself; here only a new ready flag.
+        if changed {
+            self.write_children();
+        }
     }
 
     /// Count a failure of child `slot` against the restart policy; returns
