@@ -136,6 +136,23 @@ enum ProbeCommand {
         #[arg(long)]
         once: bool,
     },
+    /// Record the allocator's inputs and decisions to FILE, until the run ends (or Ctrl-C).
+    Record {
+        file: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
+    /// Replay a recording into a fresh allocator and check it decides what it decided live.
+    Replay {
+        file: PathBuf,
+        /// Keep the replay's run directory here (default: a temporary one, removed).
+        #[arg(long)]
+        keep_dir: Option<PathBuf>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, clap::Args)]
@@ -198,6 +215,9 @@ struct ChildArgs {
     index: usize,
     #[arg(long, default_value_t = 0)]
     incarnation: u32,
+    /// (allocator) take inputs from a replayer instead of the run.
+    #[arg(long)]
+    replay: bool,
 }
 
 fn parse_duration(s: &str) -> Result<Duration, String> {
@@ -249,7 +269,7 @@ fn main() -> ExitCode {
             datamule_runtime::ledger::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
         }
         Command::Allocator(a) => {
-            datamule_runtime::allocator::run(&RunDir::new(&a.run_dir), a.incarnation).map_err(Into::into)
+            datamule_runtime::allocator::run(&RunDir::new(&a.run_dir), a.incarnation, a.replay).map_err(Into::into)
         }
         Command::Sink(a) => datamule_sinks::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
         Command::Uav(a) => datamule_uavs::run(&RunDir::new(&a.run_dir), a.index, a.incarnation).map_err(Into::into),
@@ -404,7 +424,30 @@ fn soak(args: SoakArgs) -> Result<()> {
 }
 
 fn probe(args: ProbeArgs) -> Result<()> {
-    use datamule_runtime::probe;
+    use datamule_runtime::{probe, recording};
+    if let ProbeCommand::Replay { file, keep_dir, json } = &args.what {
+        let r = recording::replay(file, keep_dir.as_deref())?;
+        if *json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!(
+                "replayed {}: {} inputs, {} steps in {:.2} s; decisions recorded {}, replayed {}",
+                r.recording, r.inputs, r.steps, r.seconds, r.decisions_recorded, r.decisions_replayed
+            );
+            if let Some(g) = &r.stopped_at_gap {
+                println!("the recording has a gap at {g}; replayed up to it");
+            }
+        }
+        return match &r.first_difference {
+            None => {
+                if !*json {
+                    println!("identical: the allocator decided exactly what it decided live");
+                }
+                Ok(())
+            }
+            Some(d) => Err(anyhow::anyhow!("the replayed allocator decided differently: {d}")),
+        };
+    }
     let dir = probe::find_run(args.run_dir.as_deref())?;
     match args.what {
         ProbeCommand::List => print!("{}", probe::list(&dir)?),
@@ -436,6 +479,35 @@ fn probe(args: ProbeArgs) -> Result<()> {
                 break;
             }
         },
+        ProbeCommand::Record { file, seconds } => {
+            let bar = indicatif::ProgressBar::new_spinner();
+            let stats = recording::record(&dir, &file, seconds, |s| {
+                bar.set_message(format!(
+                    "{:.0} s: {} records ({} steps, {} decisions), {} chunks lost",
+                    s.seconds, s.records, s.steps, s.decisions, s.lost_chunks
+                ));
+                bar.tick();
+            })?;
+            bar.finish_and_clear();
+            println!(
+                "recorded {} records in {:.1} s to {}: {} snapshots, {} inputs, {} steps, {} decisions, {} bytes",
+                stats.records,
+                stats.seconds,
+                file.display(),
+                stats.snapshots,
+                stats.inputs,
+                stats.steps,
+                stats.decisions,
+                stats.bytes
+            );
+            if stats.lost_chunks > 0 {
+                println!("warning: {} chunks lost (the recorder fell behind); replay stops there", stats.lost_chunks);
+            }
+            if stats.records == 0 {
+                anyhow::bail!("nothing recorded: the allocator never sent a snapshot (is it running?)");
+            }
+        }
+        ProbeCommand::Replay { .. } => unreachable!("handled above"),
     }
     Ok(())
 }

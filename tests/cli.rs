@@ -176,3 +176,19 @@ fn experiment_list_and_one_experiment_writes_csv_svg_and_png() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("unknown experiment `bogus`"));
 }
+
+#[test]
+fn replay_refuses_a_file_that_is_not_a_whole_recording() {
+    let junk = tmp("junk.rec");
+    std::fs::write(&junk, "this is not a recording").unwrap();
+    let o = datamule(&["probe", "replay", junk.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("junk.rec: not a datamule recording"), "{}", stderr(&o));
+
+    // Magic and a header frame that stops short.
+    let cut = tmp("cut.rec");
+    std::fs::write(&cut, b"datamule-rec\n\x40\x00\x00\x00abc").unwrap();
+    let o = datamule(&["probe", "replay", cut.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
+}

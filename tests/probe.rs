@@ -1,5 +1,7 @@
 //! Probes against a live small run: list finds the services, echo decodes,
-//! hz sees at least the configured telemetry rate, latency and status read.
+//! hz sees at least the configured telemetry rate, latency and status read,
+//! and a recording (taken across an allocator SIGKILL) replays into a fresh
+//! allocator process that decides exactly what the live one decided.
 
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -30,6 +32,13 @@ fn probes_attach_to_a_live_run() {
     }
     std::thread::sleep(Duration::from_millis(500));
     let d = dir.to_str().unwrap();
+    let recording = dir.with_extension("rec");
+    let recorder = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["probe", "record", recording.to_str().unwrap(), "--run-dir", d])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let text = |o: &Output| String::from_utf8_lossy(&o.stdout).into_owned();
 
     let list = datamule(&["probe", "list", "--run-dir", d]);
@@ -62,5 +71,26 @@ fn probes_attach_to_a_live_run() {
     let status = datamule(&["probe", "status", "--once", "--run-dir", d]);
     let s = text(&status);
     assert!(s.contains("U1") && s.contains("U2") && s.contains("pending"), "{s}");
+
+    // The recorder must follow an allocator restart: kill the allocator.
+    let children: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("children.json")).unwrap()).unwrap();
+    let allocator = children["children"].as_array().unwrap().iter().find(|c| c["role"] == "allocator").unwrap();
+    let pid = allocator["pid"].as_i64().unwrap() as i32;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL).unwrap();
     assert!(run.wait_with_output().unwrap().status.success());
+
+    let rec = recorder.wait_with_output().unwrap();
+    let r = text(&rec);
+    assert!(rec.status.success(), "{r}{}", String::from_utf8_lossy(&rec.stderr));
+    let snapshots: u32 = r.split(" snapshots").next().unwrap().rsplit(' ').next().unwrap().parse().unwrap();
+    assert_eq!(snapshots, 2, "one snapshot at attach, one after the restart: {r}");
+    let replay = datamule(&["probe", "replay", recording.to_str().unwrap(), "--json"]);
+    assert!(replay.status.success(), "{}{}", text(&replay), String::from_utf8_lossy(&replay.stderr));
+    let v: serde_json::Value = serde_json::from_str(&text(&replay)).unwrap();
+    assert_eq!(v["identical"], true, "{v}");
+    assert!(v["decisions_recorded"].as_u64().unwrap() > 10, "{v}");
+    assert_eq!(v["decisions_recorded"], v["decisions_replayed"]);
+    assert!(v["stopped_at_gap"].is_null(), "{v}");
+    let _ = std::fs::remove_file(&recording);
 }

@@ -25,13 +25,16 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
+use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::sink_to_allocator::Readiness;
 use crate::abi::supervisor_to_all::{Control, Phase};
 use crate::abi::uav_to_allocator::Telemetry;
 use crate::abi::{Header, WireNode, MAX_ROUTE, MAX_VIA};
 use crate::clock::{wall_ns, SimClock};
+use crate::codec;
 use crate::ipc::{self, IpcError};
+use crate::journal::{Assembled, JournalWriter, Reassembler, Record};
 use crate::rundir::{RunDir, RunDirError};
 
 /// How often the allocator checks deadlines, rounds and retransmissions.
@@ -66,13 +69,34 @@ pub fn node_to_wire(p: &Problem, n: Node) -> WireNode {
     }
 }
 
-#[derive(Debug, Clone, Default)]
-struct UavView {
-    last: Option<Telemetry>,
-    seen_wall: u64,
-    alive: bool,
+/// What the allocator knows of one UAV.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UavView {
+    pub last: Option<Telemetry>,
+    pub seen_wall: u64,
+    pub alive: bool,
     /// Last base it was known to stand at (where a dead UAV is planned).
-    base: usize,
+    pub base: usize,
+}
+
+/// Everything the allocator knows besides the problem: what a journal
+/// snapshot carries, so a replay can start in the middle of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PictureState {
+    pub round: Option<u32>,
+    pub phase: Phase,
+    pub epoch: u64,
+    pub uavs: Vec<UavView>,
+    /// Round in which each sink was last collected.
+    pub collected_round: Vec<Option<u32>>,
+    pub readiness: Vec<Option<Readiness>>,
+    pub current: Vec<Option<Assignment>>,
+    pub sent_wall: Vec<u64>,
+    pub dirty: bool,
+    /// Receipt time of the readiness that made the picture dirty.
+    pub trigger_wall: Option<u64>,
+    /// Malformed or stale messages dropped.
+    pub dropped: u64,
 }
 
 /// The allocator's picture and decisions, fed by messages and time: no
@@ -82,20 +106,7 @@ pub struct Picture<'a> {
     problem: &'a Problem,
     round_minutes: f64,
     silence_ns: u64,
-    round: Option<u32>,
-    phase: Phase,
-    epoch: u64,
-    uavs: Vec<UavView>,
-    /// Round in which each sink was last collected.
-    collected_round: Vec<Option<u32>>,
-    readiness: Vec<Option<Readiness>>,
-    current: Vec<Option<Assignment>>,
-    sent_wall: Vec<u64>,
-    dirty: bool,
-    /// Receipt time of the readiness that made the picture dirty.
-    trigger_wall: Option<u64>,
-    /// Malformed or stale messages dropped.
-    pub dropped: u64,
+    st: PictureState,
 }
 
 impl<'a> Picture<'a> {
@@ -105,18 +116,46 @@ impl<'a> Picture<'a> {
             problem,
             round_minutes,
             silence_ns: silence_ms * 1_000_000,
-            round: None,
-            phase: Phase::Run,
-            epoch: 0,
-            uavs: problem.uavs.iter().map(|u| UavView { base: u.base, ..UavView::default() }).collect(),
-            collected_round: vec![None; problem.sinks.len()],
-            readiness: vec![None; problem.sinks.len()],
-            current: vec![None; nu],
-            sent_wall: vec![0; nu],
-            dirty: false,
-            trigger_wall: None,
-            dropped: 0,
+            st: PictureState {
+                round: None,
+                phase: Phase::Run,
+                epoch: 0,
+                uavs: problem.uavs.iter().map(|u| UavView { base: u.base, ..UavView::default() }).collect(),
+                collected_round: vec![None; problem.sinks.len()],
+                readiness: vec![None; problem.sinks.len()],
+                current: vec![None; nu],
+                sent_wall: vec![0; nu],
+                dirty: false,
+                trigger_wall: None,
+                dropped: 0,
+            },
         }
+    }
+
+    /// Malformed or stale messages dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.st.dropped
+    }
+
+    /// A copy of the state, for a journal snapshot.
+    pub fn snapshot(&self) -> PictureState {
+        self.st.clone()
+    }
+
+    /// Take over a snapshot's state; refused (false) if it was taken for
+    /// a problem of another size.
+    pub fn restore(&mut self, st: &PictureState) -> bool {
+        let p = self.problem;
+        let fits = st.uavs.len() == p.uavs.len()
+            && st.current.len() == p.uavs.len()
+            && st.sent_wall.len() == p.uavs.len()
+            && st.readiness.len() == p.sinks.len()
+            && st.collected_round.len() == p.sinks.len()
+            && st.uavs.iter().all(|u| u.base < p.bases.len());
+        if fits {
+            self.st = st.clone();
+        }
+        fits
     }
 
     fn round_of(&self, t: f64) -> u32 {
@@ -125,14 +164,14 @@ impl<'a> Picture<'a> {
 
     /// A readiness message.
     pub fn on_readiness(&mut self, r: &Readiness, recv_wall: u64) {
-        let Some(slot) = self.readiness.get_mut(r.sink as usize) else {
-            self.dropped += 1;
+        let Some(slot) = self.st.readiness.get_mut(r.sink as usize) else {
+            self.st.dropped += 1;
             return;
         };
         if let Some(prev) = slot {
             let same_sender = prev.header.incarnation == r.header.incarnation;
             if same_sender && r.header.seq <= prev.header.seq && prev.header.sender == r.header.sender {
-                self.dropped += 1;
+                self.st.dropped += 1;
                 return;
             }
         }
@@ -141,8 +180,8 @@ impl<'a> Picture<'a> {
         if r.last_collected_at >= 0.0 && r.last_collected_at.is_finite() {
             let round = self.round_of(r.last_collected_at);
             let s = r.sink as usize;
-            if self.collected_round[s].is_none_or(|c| c < round) {
-                self.collected_round[s] = Some(round);
+            if self.st.collected_round[s].is_none_or(|c| c < round) {
+                self.st.collected_round[s] = Some(round);
             }
         }
         if changed {
@@ -153,18 +192,18 @@ impl<'a> Picture<'a> {
     /// A telemetry message.
     pub fn on_telemetry(&mut self, t: &Telemetry, recv_wall: u64) {
         let u = t.uav as usize;
-        if u >= self.uavs.len() || !t.pos.iter().all(|x| x.is_finite()) || !t.energy_used.is_finite() {
-            self.dropped += 1;
+        if u >= self.st.uavs.len() || !t.pos.iter().all(|x| x.is_finite()) || !t.energy_used.is_finite() {
+            self.st.dropped += 1;
             return;
         }
-        let view = &mut self.uavs[u];
+        let view = &mut self.st.uavs[u];
         let mut replan = !view.alive;
         if let Some(prev) = &view.last {
             let h = &t.header;
             if h.incarnation < prev.header.incarnation
                 || (h.incarnation == prev.header.incarnation && h.seq <= prev.header.seq)
             {
-                self.dropped += 1;
+                self.st.dropped += 1;
                 return;
             }
             replan |= h.incarnation != prev.header.incarnation || t.done != prev.done || t.phase != prev.phase;
@@ -175,9 +214,9 @@ impl<'a> Picture<'a> {
         if let Some(Node::Base(b)) = node_from_wire(self.problem, t.at) {
             view.base = b;
         }
-        if t.last_collected >= 0 && (t.last_collected as usize) < self.collected_round.len() {
+        if t.last_collected >= 0 && (t.last_collected as usize) < self.st.collected_round.len() {
             let round = self.round_of(t.header.sim_time);
-            let c = &mut self.collected_round[t.last_collected as usize];
+            let c = &mut self.st.collected_round[t.last_collected as usize];
             if c.is_none_or(|c| c < round) && replan {
                 *c = Some(round);
             }
@@ -190,30 +229,30 @@ impl<'a> Picture<'a> {
     /// The run's phase.
     pub fn on_control(&mut self, c: &Control) {
         let phase = if c.phase == Phase::Drain as u32 { Phase::Drain } else { Phase::Run };
-        if phase != self.phase {
-            self.phase = phase;
+        if phase != self.st.phase {
+            self.st.phase = phase;
             self.mark_dirty(None);
         }
     }
 
     fn mark_dirty(&mut self, trigger: Option<u64>) {
-        self.dirty = true;
+        self.st.dirty = true;
         if let Some(t) = trigger {
-            self.trigger_wall.get_or_insert(t);
+            self.st.trigger_wall.get_or_insert(t);
         }
     }
 
     /// Time passes: round starts and silent UAVs.
     pub fn on_tick(&mut self, now: f64, wall: u64) {
         let round = self.round_of(now);
-        if self.round != Some(round) {
-            self.round = Some(round);
+        if self.st.round != Some(round) {
+            self.st.round = Some(round);
             self.mark_dirty(None);
         }
-        for v in &mut self.uavs {
+        for v in &mut self.st.uavs {
             if v.alive && wall.saturating_sub(v.seen_wall) > self.silence_ns {
                 v.alive = false;
-                self.dirty = true;
+                self.st.dirty = true;
             }
         }
     }
@@ -221,12 +260,12 @@ impl<'a> Picture<'a> {
     /// The planner's view of now.
     pub fn state(&self, now: f64) -> PlanState {
         let p = self.problem;
-        let round = self.round.unwrap_or(0);
+        let round = self.st.round.unwrap_or(0);
         let round_start = round as f64 * self.round_minutes;
         let uavs = p
             .uavs
             .iter()
-            .zip(&self.uavs)
+            .zip(&self.st.uavs)
             .map(|(u, v)| match (&v.last, v.alive) {
                 (Some(t), true) => {
                     let at = match (node_from_wire(p, t.at), node_from_wire(p, t.leg_from), node_from_wire(p, t.leg_to))
@@ -254,8 +293,8 @@ impl<'a> Picture<'a> {
             .enumerate()
             .map(|(i, s)| SinkState {
                 ready_at: round_start + s.revisit,
-                taken: self.phase == Phase::Drain || self.collected_round[i] == Some(round),
-                bytes: self.readiness[i].map_or(s.bytes, |r| r.pending_bytes),
+                taken: self.st.phase == Phase::Drain || self.st.collected_round[i] == Some(round),
+                bytes: self.st.readiness[i].map_or(s.bytes, |r| r.pending_bytes),
             })
             .collect();
         PlanState { now, uavs, sinks }
@@ -264,24 +303,24 @@ impl<'a> Picture<'a> {
     /// Plan if something changed; returns the new assignments and, when a
     /// readiness message triggered it, the wall time it was received.
     pub fn plan(&mut self, now: f64, wall: u64) -> Option<(Vec<Assignment>, Option<u64>)> {
-        if !self.dirty || self.round.is_none() {
+        if !self.st.dirty || self.st.round.is_none() {
             return None;
         }
-        self.dirty = false;
-        let trigger = self.trigger_wall.take();
+        self.st.dirty = false;
+        let trigger = self.st.trigger_wall.take();
         let p = self.problem;
         let state = self.state(now);
         let plan = Cooperative.solve(p, &state).ok()?;
-        self.epoch = (wall / 1_000).max(self.epoch + 1);
+        self.st.epoch = (wall / 1_000).max(self.st.epoch + 1);
         let mut out = Vec::new();
         for r in &plan.routes {
-            if !self.uavs[r.uav].alive {
+            if !self.st.uavs[r.uav].alive {
                 continue;
             }
             let mut a = Assignment {
-                epoch: self.epoch,
+                epoch: self.st.epoch,
                 uav: r.uav as u32,
-                round: self.round.unwrap_or(0),
+                round: self.st.round.unwrap_or(0),
                 ..Assignment::default()
             };
             let n = r.collect.len().min(MAX_ROUTE);
@@ -303,8 +342,8 @@ impl<'a> Picture<'a> {
                     a.via[k] = s as u32;
                 }
             }
-            self.current[r.uav] = Some(a);
-            self.sent_wall[r.uav] = wall;
+            self.st.current[r.uav] = Some(a);
+            self.st.sent_wall[r.uav] = wall;
             out.push(a);
         }
         Some((out, trigger))
@@ -313,44 +352,108 @@ impl<'a> Picture<'a> {
     /// Assignments to send again: the UAV's telemetry shows an older epoch.
     pub fn resends(&mut self, wall: u64) -> Vec<Assignment> {
         let mut out = Vec::new();
-        for (u, a) in self.current.iter().enumerate() {
-            let (Some(a), v) = (a, &self.uavs[u]) else { continue };
+        for (u, a) in self.st.current.iter().enumerate() {
+            let (Some(a), v) = (a, &self.st.uavs[u]) else { continue };
             let behind = v.last.is_none_or(|t| t.epoch < a.epoch);
-            if v.alive && behind && wall.saturating_sub(self.sent_wall[u]) > RESEND_NS {
+            if v.alive && behind && wall.saturating_sub(self.st.sent_wall[u]) > RESEND_NS {
                 out.push(*a);
             }
         }
         for a in &out {
-            self.sent_wall[a.uav as usize] = wall;
+            self.st.sent_wall[a.uav as usize] = wall;
         }
         out
     }
 }
 
-/// Run the allocator until SIGTERM.
-pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
+/// What one journal record made the allocator do.
+#[derive(Debug, Default)]
+pub struct Applied {
+    /// Assignments to send, in order (new plan first, then re-sends).
+    pub sent: Vec<Assignment>,
+    /// Receipt time of the readiness that triggered the new plan.
+    pub trigger: Option<u64>,
+    /// A snapshot that does not fit the problem was refused.
+    pub refused: bool,
+}
+
+impl Picture<'_> {
+    /// Feed one journal record: the single path from inputs to decisions,
+    /// live and in a replay.
+    pub fn apply(&mut self, r: &Record) -> Applied {
+        let mut out = Applied::default();
+        match r {
+            Record::Snapshot(st) => out.refused = !self.restore(st),
+            Record::Control(c) => self.on_control(c),
+            Record::Readiness { msg, recv_wall } => self.on_readiness(msg, *recv_wall),
+            Record::Telemetry { msg, recv_wall } => self.on_telemetry(msg, *recv_wall),
+            Record::Step { now, wall } => {
+                self.on_tick(*now, *wall);
+                if let Some((assignments, trigger)) = self.plan(*now, *wall) {
+                    out.sent = assignments;
+                    out.trigger = trigger;
+                }
+                out.sent.extend(self.resends(*wall));
+            }
+            Record::Decision(_) | Record::End | Record::Gap { .. } => {}
+        }
+        out
+    }
+}
+
+/// Ports the allocator sends assignments through.
+struct Outbox {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Ipc, Assignment, ()>,
+    wakes: Vec<Notifier<ipc::Ipc>>,
+    incarnation: u32,
+    seq: u64,
+}
+
+impl Outbox {
+    fn send(&mut self, a: &Assignment, sim_time: f64) {
+        self.seq += 1;
+        let mut a = *a;
+        a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, wall_ns: wall_ns() };
+        let _ = self.publisher.send_copy(a);
+        if let Some(w) = self.wakes.get(a.uav as usize) {
+            let _ = w.notify();
+        }
+    }
+}
+
+/// Run the allocator until SIGTERM. With `replay`, its inputs come from a
+/// replayer's journal (`probe replay`) instead of the run's services and
+/// its clock: it applies each record, sends what it decides and journals
+/// its decisions back, and answers each step with the step itself.
+pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), AllocatorRunError> {
     let info = dir.read_info()?;
     let (scenario, cfg) = dir.scenario(&info)?;
     let p = &scenario.problem;
     let config = ipc::run_config(&info.prefix)?;
     let node = ipc::node(&config, &format!("allocator-{incarnation}"))?;
-    let readiness = ipc::subscriber(&ipc::open_pubsub::<Readiness>(&node, ipc::READINESS)?, ipc::READINESS)?;
-    let telemetry = ipc::subscriber(&ipc::open_pubsub::<Telemetry>(&node, ipc::TELEMETRY)?, ipc::TELEMETRY)?;
-    let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
-    let assign_pub = ipc::publisher(&ipc::open_pubsub::<Assignment>(&node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?;
-    let wakes: Vec<Notifier<ipc::Ipc>> =
-        (0..p.uavs.len()).map(|u| ipc::notifier(&node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?;
+    let mut outbox = Outbox {
+        publisher: ipc::publisher(&ipc::open_pubsub::<Assignment>(&node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+        wakes: (0..p.uavs.len()).map(|u| ipc::notifier(&node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?,
+        incarnation,
+        seq: 0,
+    };
+    let mut journal = JournalWriter::open(&node, ipc::JOURNAL, incarnation, false)?;
     let wake = ipc::listener(&node, ipc::WAKE_ALLOCATOR)?;
     let waitset = WaitSetBuilder::new().create::<ipc::Ipc>().map_err(|e| ipc::wait_error(&e))?;
     let wake_guard = waitset.attach_notification(&wake).map_err(|e| ipc::wait_error(&e))?;
-    let _tick = waitset.attach_interval(TICK).map_err(|e| ipc::wait_error(&e))?;
     let mut picture = Picture::new(p, info.round_minutes, cfg.uav_silence_ms);
+    if replay {
+        return run_replay(&node, &waitset, &wake, &mut picture, &mut outbox, &mut journal);
+    }
+    let readiness = ipc::subscriber(&ipc::open_pubsub::<Readiness>(&node, ipc::READINESS)?, ipc::READINESS)?;
+    let telemetry = ipc::subscriber(&ipc::open_pubsub::<Telemetry>(&node, ipc::TELEMETRY)?, ipc::TELEMETRY)?;
+    let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
+    let _tick = waitset.attach_interval(TICK).map_err(|e| ipc::wait_error(&e))?;
     let mut latencies = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(dir.allocator_stats())
         .map_err(|source| RunDirError::Io { path: dir.allocator_stats(), source })?;
-    let mut seq = 0u64;
     println!("{}", crate::READY_LINE);
     let Some(start) = ipc::await_start(&node, &control, &wake) else { return Ok(()) };
     let clock = SimClock { epoch_ns: start.epoch_ns, scale: start.scale };
@@ -359,40 +462,95 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), AllocatorRunError> {
         if id.has_event_from(&wake_guard) {
             let _ = wake.try_wait(|_| {});
         }
+        // Journal only while someone records; a new recorder first gets
+        // the whole state.
+        let (recorders, fresh) = journal.poll();
+        if fresh {
+            journal.send(&Record::Snapshot(Box::new(picture.snapshot())), clock.now());
+        }
+        let mut feed = |r: Record| {
+            if recorders > 0 {
+                journal.send(&r, clock.now());
+            }
+            picture.apply(&r)
+        };
         while let Ok(Some(s)) = control.receive() {
-            picture.on_control(s.payload());
+            feed(Record::Control(*s.payload()));
         }
         while let Ok(Some(s)) = readiness.receive() {
-            picture.on_readiness(s.payload(), wall_ns());
+            feed(Record::Readiness { msg: *s.payload(), recv_wall: wall_ns() });
         }
         while let Ok(Some(s)) = telemetry.receive() {
-            picture.on_telemetry(s.payload(), wall_ns());
+            feed(Record::Telemetry { msg: *s.payload(), recv_wall: wall_ns() });
         }
-        let (now, wall) = (clock.now(), wall_ns());
-        picture.on_tick(now, wall);
-        let send = |a: &Assignment, seq: &mut u64| {
-            *seq += 1;
-            let mut a = *a;
-            a.header = Header { sender: 0, incarnation, seq: *seq, sim_time: clock.now(), wall_ns: wall_ns() };
-            let _ = assign_pub.send_copy(a);
-            let _ = wakes[a.uav as usize].notify();
-        };
-        if let Some((assignments, trigger)) = picture.plan(now, wall) {
-            for a in &assignments {
-                send(a, &mut seq);
-            }
-            if let Some(t) = trigger {
-                let us = wall_ns().saturating_sub(t) / 1_000;
-                let _ = writeln!(latencies, "{us}");
+        let now = clock.now();
+        let out = feed(Record::Step { now, wall: wall_ns() });
+        for a in &out.sent {
+            outbox.send(a, clock.now());
+            if recorders > 0 {
+                journal.send(&Record::Decision(Box::new(*a)), now);
             }
         }
-        for a in picture.resends(wall) {
-            send(&a, &mut seq);
+        if let Some(t) = out.trigger {
+            let us = wall_ns().saturating_sub(t) / 1_000;
+            let _ = writeln!(latencies, "{us}");
         }
         CallbackProgression::Continue
     };
     ipc::dispatch_until_stopped(&node, &waitset, &mut on_event)?;
-    let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped.to_string());
+    let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped().to_string());
+    Ok(())
+}
+
+fn run_replay(
+    node: &iceoryx2::node::Node<ipc::Ipc>,
+    waitset: &WaitSet<ipc::Ipc>,
+    wake: &iceoryx2::port::listener::Listener<ipc::Ipc>,
+    picture: &mut Picture<'_>,
+    outbox: &mut Outbox,
+    journal: &mut JournalWriter,
+) -> Result<(), AllocatorRunError> {
+    let input = ipc::subscriber(&ipc::open_pubsub::<JournalChunk>(node, ipc::REPLAY)?, ipc::REPLAY)?;
+    let answered = ipc::notifier(node, ipc::WAKE_REPLAYER)?;
+    let mut reassembler = Reassembler::default();
+    let mut pieces = Vec::new();
+    let mut undecodable = 0u64;
+    println!("{}", crate::READY_LINE);
+    ipc::dispatch_until_stopped(node, waitset, |_| {
+        let _ = wake.try_wait(|_| {});
+        journal.poll();
+        while let Ok(Some(c)) = input.receive() {
+            reassembler.push(c.payload(), &mut pieces);
+        }
+        for piece in pieces.drain(..) {
+            let Assembled::Record(bytes) = piece else { continue };
+            let Ok(r) = codec::decode_record(&bytes) else {
+                undecodable += 1;
+                continue;
+            };
+            let out = picture.apply(&r);
+            match &r {
+                Record::Step { now, .. } => {
+                    for a in &out.sent {
+                        outbox.send(a, *now);
+                        journal.send(&Record::Decision(Box::new(*a)), *now);
+                    }
+                    journal.send(&r, *now);
+                    let _ = answered.notify();
+                }
+                Record::End => {
+                    journal.send(&r, 0.0);
+                    let _ = answered.notify();
+                }
+                Record::Snapshot(_) if out.refused => eprintln!("allocator: a snapshot does not fit the scenario"),
+                _ => {}
+            }
+        }
+        CallbackProgression::Continue
+    })?;
+    if undecodable > 0 {
+        eprintln!("allocator: {undecodable} undecodable records dropped");
+    }
     Ok(())
 }
 
@@ -427,7 +585,7 @@ mod tests {
         nan.pos[0] = f64::NAN;
         pic.on_telemetry(&nan, 0);
         pic.on_telemetry(&telemetry(99, 9, 0), 0);
-        assert_eq!(pic.dropped, 3);
+        assert_eq!(pic.dropped(), 3);
         pic.on_tick(0.0, 0);
         let (assignments, _) = pic.plan(0.0, 1_000_000).expect("a round start plans");
         assert_eq!(assignments.len(), p.uavs.len());

@@ -17,6 +17,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use thiserror::Error;
 
+use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::ledger_to_sink::Watermarks;
 use crate::abi::sink_to_allocator::Readiness;
@@ -45,8 +46,16 @@ pub const TELEMETRY: &str = "datamule/telemetry";
 pub const ASSIGNMENT: &str = "datamule/assignment";
 pub const WATERMARK: &str = "datamule/watermark";
 pub const DELIVER: &str = "datamule/deliver";
+/// The allocator's journal (`probe record` subscribes).
+pub const JOURNAL: &str = "datamule/allocator/journal";
+/// A replay's input to its allocator (`probe replay` only).
+pub const REPLAY: &str = "datamule/replay/input";
+/// Chunks a journal subscriber may hold unread (4 KiB each).
+pub const JOURNAL_BUFFER: usize = 512;
 pub const WAKE_ALLOCATOR: &str = "datamule/wake/allocator";
 pub const WAKE_LEDGER: &str = "datamule/wake/ledger";
+/// A replay's allocator notifies this after each answered step.
+pub const WAKE_REPLAYER: &str = "datamule/wake/replayer";
 
 pub fn collect_service(sink_proc: usize) -> String {
     format!("datamule/collect/{sink_proc}")
@@ -121,6 +130,7 @@ pub struct RunServices {
     pub readiness: PubSub<Readiness>,
     pub assignment: PubSub<Assignment>,
     pub watermark: PubSub<Watermarks>,
+    pub journal: PubSub<JournalChunk>,
     pub deliver: ReqRes<Delivery, DeliveryAck>,
     pub collect: Vec<ReqRes<CollectRequest, CollectBatch>>,
     pub wakes: Vec<Event>,
@@ -178,6 +188,17 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         .max_nodes(nodes)
         .create()
         .map_err(|e| err("create", WATERMARK, e))?;
+    // Lossy: a slow recorder loses chunks (and sees the gap), the
+    // allocator never waits for it.
+    let journal = pubsub(JOURNAL)?
+        .publish_subscribe::<JournalChunk>()
+        .max_publishers(1 + RESTART_SLACK)
+        .max_subscribers(PROBE_SLOTS + RESTART_SLACK)
+        .history_size(0)
+        .subscriber_max_buffer_size(JOURNAL_BUFFER)
+        .max_nodes(nodes)
+        .create()
+        .map_err(|e| err("create", JOURNAL, e))?;
     let deliver = pubsub(DELIVER)?
         .request_response::<Delivery, DeliveryAck>()
         .enable_safe_overflow_for_requests(false)
@@ -222,7 +243,28 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
                 .map_err(|e| err("create", name, e))?,
         );
     }
-    Ok(RunServices { control, telemetry, readiness, assignment, watermark, deliver, collect, wakes })
+    Ok(RunServices { control, telemetry, readiness, assignment, watermark, journal, deliver, collect, wakes })
+}
+
+/// The input service of a replay and the replayer's wake-up (replayer
+/// only): lossless, one publisher.
+pub fn create_replay(node: &Node<Ipc>) -> Result<(PubSub<JournalChunk>, Event), IpcError> {
+    let wake = node
+        .service_builder(&service_name(WAKE_REPLAYER)?)
+        .event()
+        .create()
+        .map_err(|e| err("create", WAKE_REPLAYER, e))?;
+    let input = node
+        .service_builder(&service_name(REPLAY)?)
+        .publish_subscribe::<JournalChunk>()
+        .enable_safe_overflow(false)
+        .max_publishers(1)
+        .max_subscribers(1 + PROBE_SLOTS + RESTART_SLACK)
+        .history_size(0)
+        .subscriber_max_buffer_size(JOURNAL_BUFFER)
+        .create()
+        .map_err(|e| err("create", REPLAY, e))?;
+    Ok((input, wake))
 }
 
 /// Open a pub-sub service created by the supervisor. A layout other than

@@ -44,6 +44,11 @@ pub enum ProbeError {
     Topic(String),
 }
 
+/// Whether a run is still going: its supervisor lives and no summary yet.
+pub fn is_live(dir: &RunDir, info: &RunInfo) -> bool {
+    Path::new(&format!("/proc/{}", info.supervisor_pid)).exists() && !dir.summary().exists()
+}
+
 /// The run to attach to: the given directory, or the only live run under
 /// `./runs`.
 pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
@@ -54,11 +59,8 @@ pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
     let mut live = Vec::new();
     for e in std::fs::read_dir(&root).into_iter().flatten().flatten() {
         let dir = RunDir::new(e.path());
-        if let Ok(info) = dir.read_info() {
-            let alive = Path::new(&format!("/proc/{}", info.supervisor_pid)).exists();
-            if alive && !dir.summary().exists() {
-                live.push(dir);
-            }
+        if dir.read_info().is_ok_and(|info| is_live(&dir, &info)) {
+            live.push(dir);
         }
     }
     match live.len() {
@@ -70,7 +72,7 @@ pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
     }
 }
 
-fn attach(dir: &RunDir) -> Result<(RunInfo, Node<Ipc>), ProbeError> {
+pub(crate) fn attach(dir: &RunDir) -> Result<(RunInfo, Node<Ipc>), ProbeError> {
     let info = dir.read_info()?;
     let config = ipc::run_config(&info.prefix)?;
     let node = ipc::node(&config, &format!("probe-{}", std::process::id()))?;

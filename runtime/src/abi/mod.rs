@@ -10,6 +10,7 @@
 //! Domain types (planner indices, `Reading` batches in the sinks' buffers)
 //! are converted at the edges; nothing here knows the planner.
 
+pub mod allocator_journal;
 pub mod allocator_to_uav;
 pub mod ledger_to_sink;
 pub mod sink_to_allocator;

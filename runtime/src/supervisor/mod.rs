@@ -297,7 +297,8 @@ impl Run {
     }
 }
 
-fn fresh_prefix() -> String {
+/// A new iceoryx2 prefix, unique on this host.
+pub(crate) fn fresh_prefix() -> String {
     let n = wall_ns() ^ ((std::process::id() as u64) << 32);
     format!("dm{:012x}_", n & 0xffff_ffff_ffff)
 }
@@ -619,12 +620,12 @@ pub fn shm_entries(prefix: &str) -> Vec<PathBuf> {
 /// Remove what is left of a run's domain once every process of it is gone:
 /// iceoryx2 keeps a per-domain management segment (its node counter) by
 /// design, and the prefix is this run's alone.
-fn remove_shm(prefix: &str) -> usize {
+pub(crate) fn remove_shm(prefix: &str) -> usize {
     shm_entries(prefix).into_iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
 }
 
 /// Remove what dead nodes of this run left behind.
-fn clean_stale(config: &iceoryx2::config::Config) {
+pub(crate) fn clean_stale(config: &iceoryx2::config::Config) {
     let _ = Node::<ipc::Ipc>::list(config, |state| {
         if let NodeState::Dead(view) = state {
             let _ = view.try_remove_stale_resources();

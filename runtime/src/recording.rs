@@ -1,0 +1,511 @@
+//! `probe record FILE` and `probe replay FILE`.
+//!
+//! Recording subscribes to the allocator's journal (see [`crate::journal`])
+//! and writes its records to a file (format in [`crate::codec`]), headed by
+//! the run's `run.json` and scenario. It starts at the allocator's next
+//! snapshot, follows allocator restarts (each new incarnation snapshots
+//! again) and ends when the run ends, at `--seconds`, or on Ctrl-C.
+//!
+//! Replaying makes a fresh run directory and iceoryx2 prefix, creates the
+//! run's services there, starts a real allocator process in replay mode and
+//! feeds it the recording's inputs in lockstep (each step is answered
+//! before the next is sent). The allocator publishes its assignments on the
+//! fresh prefix as it would live, and journals its decisions back; the
+//! replayer compares them, in order, with the decisions recorded live.
+
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::abi::allocator_journal::JournalChunk;
+use crate::abi::allocator_to_uav::Assignment;
+use crate::abi::ABI_VERSION;
+use crate::clock::wall_ns;
+use crate::codec::{self, CodecError};
+use crate::ipc::{self, Ipc, IpcError, Limits};
+use crate::journal::{Assembled, JournalWriter, Reassembler, Record, RecordingHeader};
+use crate::probe::{self, ProbeError};
+use crate::rundir::{write_json, RunDir, RunDirError, RunInfo};
+
+/// How long the replayer waits for the allocator to answer one step.
+const STEP_TIMEOUT: Duration = Duration::from_secs(20);
+
+#[derive(Debug, Error)]
+pub enum RecordingError {
+    #[error(transparent)]
+    Probe(#[from] ProbeError),
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Codec { path: PathBuf, source: CodecError },
+    #[error("{path}: recorded with wire ABI {found}, this build speaks {ABI_VERSION}")]
+    Abi { path: PathBuf, found: u32 },
+    #[error("{path}: no allocator snapshot in the recording: nothing to replay from")]
+    NoSnapshot { path: PathBuf },
+    #[error("{path}: the recording's run.json: {source}")]
+    Info { path: PathBuf, source: serde_json::Error },
+    #[error("replay allocator: {0}")]
+    Allocator(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {
+    move |source| RecordingError::Io { path: path.to_owned(), source }
+}
+
+/// What a recording holds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RecordStats {
+    pub records: u64,
+    pub snapshots: u64,
+    pub inputs: u64,
+    pub steps: u64,
+    pub decisions: u64,
+    /// Chunks the recorder lost (it fell behind); replay stops there.
+    pub lost_chunks: u64,
+    /// Records seen before the first snapshot, not kept.
+    pub skipped: u64,
+    pub allocator_restarts: u64,
+    pub bytes: u64,
+    pub seconds: f64,
+}
+
+impl RecordStats {
+    fn count(&mut self, r: &Record) {
+        self.records += 1;
+        match r {
+            Record::Snapshot(_) => self.snapshots += 1,
+            Record::Control(_) | Record::Readiness { .. } | Record::Telemetry { .. } => self.inputs += 1,
+            Record::Step { .. } => self.steps += 1,
+            Record::Decision(_) => self.decisions += 1,
+            Record::Gap { lost_chunks } => self.lost_chunks += lost_chunks,
+            Record::End => {}
+        }
+    }
+}
+
+/// `probe record FILE`: record the allocator's journal until the run ends,
+/// `seconds` pass, or SIGINT. `progress` is called about once a second.
+pub fn record(
+    dir: &RunDir,
+    out: &Path,
+    seconds: Option<f64>,
+    mut progress: impl FnMut(&RecordStats),
+) -> Result<RecordStats, RecordingError> {
+    let (info, node) = probe::attach(dir)?;
+    let header = RecordingHeader {
+        format: codec::FORMAT_VERSION,
+        abi: ABI_VERSION,
+        info_json: std::fs::read_to_string(dir.info_path()).map_err(io(&dir.info_path()))?,
+        scenario_text: {
+            let p = dir.root.join(&info.scenario_file);
+            std::fs::read_to_string(&p).map_err(io(&p))?
+        },
+        source: dir.root.display().to_string(),
+        started_wall_ns: wall_ns(),
+    };
+    let sub = ipc::subscriber(&ipc::open_pubsub::<JournalChunk>(&node, ipc::JOURNAL)?, ipc::JOURNAL)?;
+    let mut file = BufWriter::new(std::fs::File::create(out).map_err(io(out))?);
+    codec::write_header(&mut file, &header).map_err(io(out))?;
+    let mut stats = RecordStats::default();
+    let mut reassembler = Reassembler::default();
+    let mut pieces = Vec::new();
+    let mut synced = false;
+    let start = Instant::now();
+    let mut last_report = Instant::now();
+    let mut ended = false;
+    loop {
+        while let Ok(Some(c)) = sub.receive() {
+            reassembler.push(c.payload(), &mut pieces);
+        }
+        for piece in pieces.drain(..) {
+            let (r, bytes) = match piece {
+                Assembled::Record(bytes) => match codec::decode_record(&bytes) {
+                    Ok(r) => (r, bytes),
+                    Err(_) => {
+                        stats.skipped += 1;
+                        continue;
+                    }
+                },
+                Assembled::Gap { lost_chunks } => {
+                    let r = Record::Gap { lost_chunks };
+                    let bytes = codec::encode_record(&r);
+                    (r, bytes)
+                }
+                Assembled::Restart => {
+                    stats.allocator_restarts += 1;
+                    synced = false;
+                    continue;
+                }
+            };
+            synced |= matches!(r, Record::Snapshot(_));
+            if !synced {
+                stats.skipped += 1;
+                continue;
+            }
+            codec::write_record_bytes(&mut file, &bytes).map_err(io(out))?;
+            stats.bytes += bytes.len() as u64 + 4;
+            stats.count(&r);
+        }
+        if ended {
+            break;
+        }
+        if last_report.elapsed() >= Duration::from_secs(1) {
+            last_report = Instant::now();
+            stats.seconds = start.elapsed().as_secs_f64();
+            progress(&stats);
+            // One more pass after the run ends, for what is in flight.
+            ended = !probe::is_live(dir, &info);
+        }
+        if seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s) || node.wait(Duration::from_millis(2)).is_err() {
+            ended = true;
+        }
+    }
+    file.flush().map_err(io(out))?;
+    stats.seconds = start.elapsed().as_secs_f64();
+    Ok(stats)
+}
+
+/// A recording read back.
+#[derive(Debug)]
+pub struct Recording {
+    pub header: RecordingHeader,
+    pub info: RunInfo,
+    pub records: Vec<Record>,
+}
+
+/// Read a whole recording file.
+pub fn read(path: &Path) -> Result<Recording, RecordingError> {
+    let codec_err = |source| RecordingError::Codec { path: path.to_owned(), source };
+    let mut r = BufReader::new(std::fs::File::open(path).map_err(io(path))?);
+    let header = codec::read_header(&mut r).map_err(codec_err)?;
+    if header.abi != ABI_VERSION {
+        return Err(RecordingError::Abi { path: path.to_owned(), found: header.abi });
+    }
+    let info = serde_json::from_str(&header.info_json)
+        .map_err(|source| RecordingError::Info { path: path.to_owned(), source })?;
+    let mut records = Vec::new();
+    while let Some(rec) = codec::read_record(&mut r).map_err(codec_err)? {
+        records.push(rec);
+    }
+    if !records.iter().any(|r| matches!(r, Record::Snapshot(_))) {
+        return Err(RecordingError::NoSnapshot { path: path.to_owned() });
+    }
+    Ok(Recording { header, info, records })
+}
+
+/// The inputs to feed and the decisions to expect: everything up to the
+/// first gap (after one, the allocator's state is no longer known).
+pub fn split(records: &[Record]) -> (Vec<&Record>, Vec<Assignment>, Option<usize>) {
+    let gap = records.iter().position(|r| matches!(r, Record::Gap { .. }));
+    let upto = &records[..gap.unwrap_or(records.len())];
+    let inputs = upto.iter().filter(|r| !matches!(r, Record::Decision(_) | Record::End)).collect();
+    let decisions = upto
+        .iter()
+        .filter_map(|r| match r {
+            Record::Decision(a) => Some(**a),
+            _ => None,
+        })
+        .collect();
+    (inputs, decisions, gap)
+}
+
+/// The first difference between two decision sequences, in words.
+pub fn first_difference(recorded: &[Assignment], replayed: &[Assignment]) -> Option<String> {
+    for (k, (a, b)) in recorded.iter().zip(replayed).enumerate() {
+        if a != b {
+            fn route(x: &Assignment) -> &[u32] {
+                &x.collect[..(x.n_collect as usize).min(x.collect.len())]
+            }
+            return Some(format!(
+                "decision {k}: recorded epoch {} UAV {} route {:?} base {}, replayed epoch {} UAV {} route {:?} base {}",
+                a.epoch,
+                a.uav,
+                route(a),
+                a.base,
+                b.epoch,
+                b.uav,
+                route(b),
+                b.base
+            ));
+        }
+    }
+    (recorded.len() != replayed.len())
+        .then(|| format!("{} decisions recorded, {} replayed", recorded.len(), replayed.len()))
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    pub recording: String,
+    pub run_dir: String,
+    pub inputs: usize,
+    pub steps: usize,
+    pub decisions_recorded: usize,
+    pub decisions_replayed: usize,
+    pub identical: bool,
+    pub first_difference: Option<String>,
+    /// Set when the recording has a gap: only what precedes it was replayed.
+    pub stopped_at_gap: Option<String>,
+    pub seconds: f64,
+}
+
+/// `probe replay FILE`: feed a recording to a fresh allocator process and
+/// compare its decisions with the recorded ones. The run directory is
+/// `run_dir`, or a temporary one removed afterwards.
+pub fn replay(path: &Path, run_dir: Option<&Path>) -> Result<ReplayReport, RecordingError> {
+    let started = Instant::now();
+    let rec = read(path)?;
+    let (inputs, expected, gap) = split(&rec.records);
+    let keep = run_dir.is_some();
+    let root = run_dir.map_or_else(
+        || std::env::temp_dir().join(format!("datamule-replay-{}-{}", std::process::id(), wall_ns())),
+        Path::to_path_buf,
+    );
+    let dir = RunDir::new(&root);
+    if dir.info_path().exists() {
+        return Err(RecordingError::Allocator(format!("{} is already a run directory", root.display())));
+    }
+    for d in [dir.root.clone(), dir.logs(), dir.state()] {
+        std::fs::create_dir_all(&d).map_err(io(&d))?;
+    }
+    let mut info = rec.info.clone();
+    info.prefix = crate::supervisor::fresh_prefix();
+    info.supervisor_pid = std::process::id();
+    let scenario_path = dir.root.join(&info.scenario_file);
+    std::fs::write(&scenario_path, &rec.header.scenario_text).map_err(io(&scenario_path))?;
+    write_json(&dir.info_path(), &info)?;
+    let (scenario, _) = dir.scenario(&info)?;
+    let p = &scenario.problem;
+    let config = ipc::run_config(&info.prefix)?;
+    let result = (|| {
+        let node = ipc::node(&config, "replayer")?;
+        let limits = Limits {
+            uavs: p.uavs.len(),
+            sinks: p.sinks.len(),
+            sink_procs: info.sink_procs,
+            sinks_per_proc: p.sinks.len().div_ceil(info.sink_procs.max(1)),
+        };
+        let services = ipc::create_all(&node, &limits)?;
+        let _input = ipc::create_replay(&node)?;
+        let answers = ipc::subscriber(&services.journal, ipc::JOURNAL)?;
+        let answered = ipc::listener(&node, ipc::WAKE_REPLAYER)?;
+        let wake = ipc::notifier(&node, ipc::WAKE_ALLOCATOR)?;
+        let mut feed = JournalWriter::open(&node, ipc::REPLAY, 0, true)?;
+        let mut allocator = spawn_allocator(&dir)?;
+        let fed = feed_all(&mut feed, &wake, &answers, &answered, &inputs, &mut allocator);
+        let _ = nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(allocator.child.id() as i32),
+            nix::sys::signal::Signal::SIGTERM,
+        );
+        let _ = allocator.child.wait();
+        drop(services);
+        fed
+    })();
+    crate::supervisor::clean_stale(&config);
+    crate::supervisor::remove_shm(&info.prefix);
+    if !keep {
+        let _ = std::fs::remove_dir_all(&root);
+    }
+    let replayed = result?;
+    let first_difference = first_difference(&expected, &replayed);
+    Ok(ReplayReport {
+        recording: path.display().to_string(),
+        run_dir: if keep { root.display().to_string() } else { String::new() },
+        inputs: inputs.iter().filter(|r| !matches!(r, Record::Step { .. } | Record::Snapshot(_))).count(),
+        steps: inputs.iter().filter(|r| matches!(r, Record::Step { .. })).count(),
+        decisions_recorded: expected.len(),
+        decisions_replayed: replayed.len(),
+        identical: first_difference.is_none(),
+        first_difference,
+        stopped_at_gap: gap.map(|k| format!("record {k} of {}: the recorder lost chunks there", rec.records.len())),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+struct Spawned {
+    child: std::process::Child,
+    log: PathBuf,
+}
+
+fn spawn_allocator(dir: &RunDir) -> Result<Spawned, RecordingError> {
+    let exe = std::env::current_exe().map_err(|e| RecordingError::Allocator(e.to_string()))?;
+    let log = dir.logs().join("allocator.log");
+    let stderr = std::fs::File::create(&log).map_err(io(&log))?;
+    let mut child = Command::new(exe)
+        .arg("allocator")
+        .arg("--run-dir")
+        .arg(&dir.root)
+        .arg("--replay")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .map_err(|e| RecordingError::Allocator(format!("cannot start: {e}")))?;
+    let stdout = child.stdout.take().expect("stdout is piped");
+    let (tx, rx) = crossbeam_channel::bounded(1);
+    std::thread::spawn(move || {
+        let ready = BufReader::new(stdout).lines().map_while(Result::ok).any(|l| l.trim() == crate::READY_LINE);
+        let _ = tx.send(ready);
+    });
+    match rx.recv_timeout(Duration::from_secs(30)) {
+        Ok(true) => Ok(Spawned { child, log }),
+        _ => {
+            let _ = child.kill();
+            let _ = child.wait();
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            Err(RecordingError::Allocator(format!("never became ready; its log ({}):\n{text}", log.display())))
+        }
+    }
+}
+
+/// Feed every input; after each step (and the end) wait for the
+/// allocator's answer. Returns the decisions it journaled.
+fn feed_all(
+    feed: &mut JournalWriter,
+    wake: &iceoryx2::port::notifier::Notifier<Ipc>,
+    answers: &iceoryx2::port::subscriber::Subscriber<Ipc, JournalChunk, ()>,
+    answered: &iceoryx2::port::listener::Listener<Ipc>,
+    inputs: &[&Record],
+    allocator: &mut Spawned,
+) -> Result<Vec<Assignment>, RecordingError> {
+    while feed.poll().0 == 0 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let mut decisions = Vec::new();
+    let mut reassembler = Reassembler::default();
+    let mut pieces = Vec::new();
+    let (mut asked, mut answered_steps, mut ended) = (0usize, 0usize, false);
+    let end = Record::End;
+    for r in inputs.iter().copied().chain(std::iter::once(&end)) {
+        feed.send(r, 0.0);
+        let _ = wake.notify();
+        let is_end = matches!(r, Record::End);
+        if !matches!(r, Record::Step { .. }) && !is_end {
+            continue;
+        }
+        asked += usize::from(!is_end);
+        let since = Instant::now();
+        while answered_steps < asked || (is_end && !ended) {
+            let _ = answered.timed_wait(|_| {}, Duration::from_millis(50));
+            while let Ok(Some(c)) = answers.receive() {
+                reassembler.push(c.payload(), &mut pieces);
+            }
+            for piece in pieces.drain(..) {
+                match piece {
+                    Assembled::Record(bytes) => match codec::decode_record(&bytes) {
+                        Ok(Record::Decision(a)) => decisions.push(*a),
+                        Ok(Record::Step { .. }) => answered_steps += 1,
+                        Ok(Record::End) => ended = true,
+                        Ok(_) => {}
+                        Err(e) => return Err(RecordingError::Allocator(format!("undecodable answer: {e}"))),
+                    },
+                    Assembled::Gap { lost_chunks } => {
+                        return Err(RecordingError::Allocator(format!("{lost_chunks} answer chunks lost")))
+                    }
+                    Assembled::Restart => return Err(RecordingError::Allocator("restarted".into())),
+                }
+            }
+            if since.elapsed() > STEP_TIMEOUT || allocator.child.try_wait().ok().flatten().is_some() {
+                let text = std::fs::read_to_string(&allocator.log).unwrap_or_default();
+                return Err(RecordingError::Allocator(format!(
+                    "no answer to step {asked} within {STEP_TIMEOUT:?}; its log ({}):\n{text}",
+                    allocator.log.display()
+                )));
+            }
+        }
+    }
+    Ok(decisions)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::abi::uav_to_allocator::Telemetry;
+    use crate::abi::{Header, NO_NODE};
+    use crate::allocator::Picture;
+    use datamule_planner::{Problem, Scenario};
+
+    fn telemetry(u: usize, seq: u64, at: i32, recv_wall: u64) -> Record {
+        let msg = Telemetry {
+            header: Header { sender: u as u32, seq, ..Header::default() },
+            uav: u as u32,
+            at,
+            leg_from: NO_NODE,
+            leg_to: NO_NODE,
+            last_collected: -1,
+            ..Telemetry::default()
+        };
+        Record::Telemetry { msg, recv_wall }
+    }
+
+    /// A live allocator's journal: inputs, steps, and what it decided.
+    fn live(p: &Problem) -> Vec<Record> {
+        let mut pic = Picture::new(p, 10.0, 1_000);
+        let mut journal = vec![Record::Snapshot(Box::new(pic.snapshot()))];
+        let mut inputs: Vec<Record> =
+            (0..p.uavs.len()).map(|u| telemetry(u, 1, p.uavs[u].base as i32, 1_000_000)).collect();
+        inputs.push(Record::Step { now: 0.0, wall: 2_000_000 });
+        // UAV 0 goes silent; the others report again; time passes.
+        inputs.extend((1..p.uavs.len()).map(|u| telemetry(u, 2, p.uavs[u].base as i32, 1_400_000_000)));
+        inputs.push(Record::Step { now: 0.5, wall: 1_500_000_000 });
+        inputs.push(Record::Step { now: 10.0, wall: 1_600_000_000 });
+        for r in inputs {
+            let out = pic.apply(&r);
+            journal.push(r);
+            journal.extend(out.sent.into_iter().map(|a| Record::Decision(Box::new(a))));
+        }
+        journal
+    }
+
+    fn replay_in_process(p: &Problem, records: &[Record]) -> (Vec<Assignment>, Vec<Assignment>) {
+        let (inputs, expected, _) = split(records);
+        let mut pic = Picture::new(p, 10.0, 1_000);
+        let replayed = inputs.into_iter().flat_map(|r| pic.apply(r).sent).collect();
+        (expected, replayed)
+    }
+
+    #[test]
+    fn a_faithful_journal_replays_identically_and_a_changed_input_is_caught() {
+        let s = Scenario::default_scenario();
+        let p = &s.problem;
+        let journal = live(p);
+        let (expected, replayed) = replay_in_process(p, &journal);
+        assert!(expected.len() > p.uavs.len(), "several plans: {}", expected.len());
+        assert_eq!(first_difference(&expected, &replayed), None);
+
+        // UAV 1 reported from another base: the replay plans differently.
+        let mut changed = journal.clone();
+        let k = changed.iter().position(|r| matches!(r, Record::Telemetry { msg, .. } if msg.uav == 1)).unwrap();
+        changed[k] = telemetry(1, 1, ((p.uavs[1].base + 1) % p.bases.len()) as i32, 1_000_000);
+        let (expected, replayed) = replay_in_process(p, &changed);
+        let diff = first_difference(&expected, &replayed).expect("a changed input changes a decision");
+        assert!(diff.starts_with("decision "), "{diff}");
+
+        // A lost step (wall time) changes the silence decision.
+        let mut dropped = journal.clone();
+        let k = dropped.iter().rposition(|r| matches!(r, Record::Step { .. })).unwrap();
+        dropped.remove(k);
+        let (expected, replayed) = replay_in_process(p, &dropped);
+        assert!(first_difference(&expected, &replayed).is_some());
+    }
+
+    #[test]
+    fn a_gap_ends_what_can_be_replayed() {
+        let s = Scenario::default_scenario();
+        let mut journal = live(&s.problem);
+        let first_step = journal.iter().position(|r| matches!(r, Record::Step { .. })).unwrap();
+        journal.insert(first_step + 1, Record::Gap { lost_chunks: 3 });
+        let (inputs, decisions, gap) = split(&journal);
+        assert_eq!(gap, Some(first_step + 1));
+        assert_eq!(inputs.len(), first_step + 1);
+        assert!(decisions.is_empty(), "the first step's decisions come after the gap");
+    }
+}
