@@ -65,8 +65,13 @@ fn probes_attach_to_a_live_run() {
     // 10 Hz configured, plus telemetry sent at once on arrival and delivery.
     assert!((8.0..60.0).contains(&rate), "{h}");
 
-    let lat = datamule(&["probe", "latency", "--seconds", "1", "--run-dir", d]);
-    assert!(text(&lat).lines().any(|l| l.starts_with("telemetry")), "{}", text(&lat));
+    let lat = datamule(&["probe", "latency", "--seconds", "2", "--run-dir", d]);
+    let l = text(&lat);
+    assert!(l.lines().any(|l| l.starts_with("telemetry")), "{l}");
+    // The re-plan path: readiness published -> assignment at the UAV.
+    let path = l.lines().find(|l| l.starts_with("readiness->uav")).unwrap_or_else(|| panic!("{l}"));
+    let count: u64 = path.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(count > 0, "no re-plan seen in 2 s:\n{l}");
 
     let status = datamule(&["probe", "status", "--once", "--run-dir", d]);
     let s = text(&status);

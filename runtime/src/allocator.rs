@@ -95,6 +95,8 @@ pub struct PictureState {
     pub dirty: bool,
     /// Receipt time of the readiness that made the picture dirty.
     pub trigger_wall: Option<u64>,
+    /// And its publish time (its header's wall clock).
+    pub trigger_published: Option<u64>,
     /// Malformed or stale messages dropped.
     pub dropped: u64,
 }
@@ -127,6 +129,7 @@ impl<'a> Picture<'a> {
                 sent_wall: vec![0; nu],
                 dirty: false,
                 trigger_wall: None,
+                trigger_published: None,
                 dropped: 0,
             },
         }
@@ -185,7 +188,7 @@ impl<'a> Picture<'a> {
             }
         }
         if changed {
-            self.mark_dirty(Some(recv_wall));
+            self.mark_dirty(Some((recv_wall, r.header.wall_ns)));
         }
     }
 
@@ -235,10 +238,14 @@ impl<'a> Picture<'a> {
         }
     }
 
-    fn mark_dirty(&mut self, trigger: Option<u64>) {
+    /// `trigger`: (receipt, publish) wall times of a readiness message.
+    fn mark_dirty(&mut self, trigger: Option<(u64, u64)>) {
         self.st.dirty = true;
-        if let Some(t) = trigger {
-            self.st.trigger_wall.get_or_insert(t);
+        if let Some((received, published)) = trigger {
+            if self.st.trigger_wall.is_none() {
+                self.st.trigger_wall = Some(received);
+                self.st.trigger_published = Some(published);
+            }
         }
     }
 
@@ -308,6 +315,7 @@ impl<'a> Picture<'a> {
         }
         self.st.dirty = false;
         let trigger = self.st.trigger_wall.take();
+        let published = self.st.trigger_published.take().unwrap_or(0);
         let p = self.problem;
         let state = self.state(now);
         let plan = Cooperative.solve(p, &state).ok()?;
@@ -321,6 +329,7 @@ impl<'a> Picture<'a> {
                 epoch: self.st.epoch,
                 uav: r.uav as u32,
                 round: self.st.round.unwrap_or(0),
+                trigger_published_ns: published,
                 ..Assignment::default()
             };
             let n = r.collect.len().min(MAX_ROUTE);

@@ -106,9 +106,23 @@ fields!(Telemetry {
     epoch,
     done,
     last_collected,
+    epoch_recv_ns,
 });
 fields!(Control { header, phase, _pad, epoch_ns, scale });
-fields!(Assignment { header, epoch, uav, round, n_collect, base, collect, ready_at, n_via, _pad, via });
+fields!(Assignment {
+    header,
+    epoch,
+    uav,
+    round,
+    n_collect,
+    base,
+    collect,
+    ready_at,
+    n_via,
+    _pad,
+    via,
+    trigger_published_ns
+});
 fields!(UavView { last, seen_wall, alive, base });
 fields!(PictureState {
     round,
@@ -121,6 +135,7 @@ fields!(PictureState {
     sent_wall,
     dirty,
     trigger_wall,
+    trigger_published,
     dropped,
 });
 fields!(RecordingHeader { format, abi, info_json, scenario_text, source, started_wall_ns });
@@ -295,6 +310,7 @@ mod tests {
             sent_wall: vec![1, 2],
             dirty: true,
             trigger_wall: Some(44),
+            trigger_published: Some(40),
             dropped: 3,
         };
         vec![

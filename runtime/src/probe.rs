@@ -165,7 +165,7 @@ fn decode_telemetry(t: &Telemetry) -> Value {
     json!({"header": header_json(&t.header), "uav": t.uav, "phase": phase, "pos": t.pos, "at": t.at,
            "leg": [t.leg_from, t.leg_to, t.leg_remaining_m], "energy_used": t.energy_used,
            "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "epoch": t.epoch,
-           "done": t.done, "last_collected": t.last_collected})
+           "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns})
 }
 
 fn decode_readiness(r: &Readiness) -> Value {
@@ -179,7 +179,7 @@ fn decode_assignment(a: &Assignment) -> Value {
     let n = (a.n_collect as usize).min(a.collect.len());
     json!({"header": header_json(&a.header), "epoch": a.epoch, "uav": a.uav, "round": a.round,
            "collect": &a.collect[..n], "ready_at": &a.ready_at[..n], "base": a.base,
-           "via": &a.via[..(a.n_via as usize).min(a.via.len())]})
+           "via": &a.via[..(a.n_via as usize).min(a.via.len())], "trigger_published_ns": a.trigger_published_ns})
 }
 
 fn decode_watermarks(w: &Watermarks) -> Value {
@@ -343,13 +343,22 @@ pub fn hz(dir: &RunDir, topic: &str, seconds: f64) -> Result<Rate, ProbeError> {
     Ok(rate_of(&got, seconds))
 }
 
+/// The re-plan path's name in [`latency`]'s table.
+pub const REPLAN_PATH: &str = "readiness->uav";
+
 /// `probe latency --seconds S`: publish-to-receive delay per topic, from
-/// the header's wall time, in microseconds.
+/// the header's wall time, in microseconds; and the re-plan path
+/// ([`REPLAN_PATH`]): a readiness published until the UAV received the
+/// assignment it triggered (the assignment names its trigger's publish
+/// time, the UAV's telemetry the receipt time of its epoch).
 pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, ProbeError> {
     let (_, node) = attach(dir)?;
     let taps: Vec<(String, Tap)> =
         TOPICS.iter().map(|t| Ok(((*t).to_owned(), Tap::open(&node, t)?))).collect::<Result<_, ProbeError>>()?;
     let mut delays: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    // (uav, epoch) -> trigger publish time; -> receipt at the UAV.
+    let mut triggered: BTreeMap<(u64, u64), u64> = BTreeMap::new();
+    let mut received: BTreeMap<(u64, u64), u64> = BTreeMap::new();
     let start = Instant::now();
     // History arrives on connect, published long before: not a delay. The
     // first samples after connecting are skipped for the same reason.
@@ -358,16 +367,32 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
         for (name, tap) in &taps {
             let mut got = Vec::new();
             tap.drain(&mut got);
-            let fresh = got.iter().filter(|(_, d)| d.header.wall_ns >= since);
+            let fresh: Vec<_> = got.iter().filter(|(_, d)| d.header.wall_ns >= since).collect();
+            for (_, d) in &fresh {
+                let u64_of = |k: &str| d.json.get(k).and_then(Value::as_u64).unwrap_or(0);
+                let key = (u64_of("uav"), u64_of("epoch"));
+                match name.as_str() {
+                    "assignment" if u64_of("trigger_published_ns") >= since => {
+                        triggered.entry(key).or_insert(u64_of("trigger_published_ns"));
+                    }
+                    "telemetry" if u64_of("epoch_recv_ns") > 0 => {
+                        received.entry(key).or_insert(u64_of("epoch_recv_ns"));
+                    }
+                    _ => {}
+                }
+            }
             delays
                 .entry(name.clone())
                 .or_default()
-                .extend(fresh.map(|(at, d)| at.saturating_sub(d.header.wall_ns) as f64 / 1e3));
+                .extend(fresh.iter().map(|(at, d)| at.saturating_sub(d.header.wall_ns) as f64 / 1e3));
         }
         if node.wait(Duration::from_millis(1)).is_err() {
             break;
         }
     }
+    let path: Vec<f64> =
+        triggered.iter().filter_map(|(k, &t)| received.get(k).map(|&r| r.saturating_sub(t) as f64 / 1e3)).collect();
+    delays.insert(REPLAN_PATH.to_owned(), path);
     Ok(delays.into_iter().map(|(k, v)| (k, Spread::of(v))).collect())
 }
 

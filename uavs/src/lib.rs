@@ -96,6 +96,8 @@ struct Agent<'a> {
     leg: Option<(Node, Node)>,
     waypoints: Vec<Waypoint>,
     epoch: u64,
+    /// When the assignment of `epoch` arrived (wall ns).
+    epoch_recv_ns: u64,
     done: u32,
     last_collected: i32,
     energy_used: f64,
@@ -140,6 +142,7 @@ impl Agent<'_> {
             epoch: self.epoch,
             done: self.done,
             last_collected: self.last_collected,
+            epoch_recv_ns: self.epoch_recv_ns,
         };
         let _ = ports.telemetry.send_copy(t);
         let _ = ports.wake_allocator.notify();
@@ -173,6 +176,7 @@ impl Agent<'_> {
             return;
         }
         self.epoch = a.epoch;
+        self.epoch_recv_ns = datamule_runtime::clock::wall_ns();
         self.done = 0;
         let mut w = Vec::new();
         if let (None, Some((_, to))) = (self.at, self.leg) {
@@ -376,6 +380,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         leg: None,
         waypoints: Vec::new(),
         epoch: 0,
+        epoch_recv_ns: 0,
         done: 0,
         last_collected: -1,
         energy_used: saved.energy_used,

@@ -8,7 +8,7 @@ use super::{Header, MAX_ROUTE, MAX_VIA};
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v1.Assignment")]
+#[type_name("datamule.v2.Assignment")]
 pub struct Assignment {
     pub header: Header,
     /// Plan epoch: strictly increasing across allocator restarts.
@@ -24,6 +24,9 @@ pub struct Assignment {
     pub n_via: u32,
     pub _pad: u32,
     pub via: [u32; MAX_VIA],
+    /// Publish time (wall ns) of the readiness that triggered this plan
+    /// (0: another event did), so probes can time readiness -> assignment.
+    pub trigger_published_ns: u64,
 }
 
 impl Default for Assignment {
@@ -40,6 +43,7 @@ impl Default for Assignment {
             n_via: 0,
             _pad: 0,
             via: [0; MAX_VIA],
+            trigger_published_ns: 0,
         }
     }
 }

@@ -22,7 +22,7 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 
 /// Stops in one assignment. Sized for 10,000 sinks over 100 UAVs (about
 /// 100 stops each) with room; a longer route is cut and re-planned.
@@ -43,7 +43,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v1.Header")]
+#[type_name("datamule.v2.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -60,7 +60,7 @@ pub struct Header {
 /// One reading of a sink, as handed over and delivered.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v1.Reading")]
+#[type_name("datamule.v2.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

@@ -16,7 +16,7 @@ pub enum Phase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v1.Control")]
+#[type_name("datamule.v2.Control")]
 pub struct Control {
     pub header: Header,
     /// [`Phase`] as u32.

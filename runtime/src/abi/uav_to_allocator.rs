@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v1.Telemetry")]
+#[type_name("datamule.v2.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,
@@ -56,4 +56,6 @@ pub struct Telemetry {
     pub done: u32,
     /// Sink index of the last collection (-1: none since start).
     pub last_collected: i32,
+    /// When this UAV received the assignment of `epoch` (wall ns; 0: none).
+    pub epoch_recv_ns: u64,
 }
