@@ -94,6 +94,14 @@ struct BenchArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    /// Run only these parts, comma-separated: hop, bulk, floor, answer, replan, idle (default: all).
+    #[arg(long, value_delimiter = ',', value_parser = parse_part)]
+    only: Vec<datamule_runtime::bench::Part>,
+}
+
+fn parse_part(s: &str) -> Result<datamule_runtime::bench::Part, String> {
+    datamule_runtime::bench::Part::parse(s)
+        .ok_or_else(|| format!("`{s}`: expected one of hop, bulk, floor, answer, replan, idle"))
 }
 
 #[derive(Debug, clap::Args)]
@@ -514,7 +522,8 @@ fn probe(args: ProbeArgs) -> Result<()> {
 
 fn bench(args: BenchArgs) -> Result<()> {
     use datamule_runtime::bench;
-    let report = bench::run(|case| {
+    let parts = if args.only.is_empty() { bench::Part::ALL.to_vec() } else { args.only };
+    let report = bench::run(&parts, |case| {
         if !args.json {
             eprintln!("bench: {case}");
         }

@@ -387,3 +387,25 @@ pub fn dispatch_until_stopped<F: FnMut(WaitSetAttachmentId<Ipc>) -> CallbackProg
         }
     }
 }
+
+/// How long a request-response client spins for its answer before it
+/// blocks on its wake-up (see `datamule bench`, "answer wait"): long enough
+/// to catch a server that answers at once, short enough to cost little when
+/// it does not. Only after a request: an idle process never spins.
+pub const ANSWER_SPIN: std::time::Duration = std::time::Duration::from_micros(50);
+
+/// Poll `ready` until it says yes or `budget` passes, spinning; whether it
+/// said yes. The first half of an adaptive wait: the caller blocks on its
+/// wake-up event afterwards.
+pub fn spin_for(budget: std::time::Duration, mut ready: impl FnMut() -> bool) -> bool {
+    let start = std::time::Instant::now();
+    loop {
+        if ready() {
+            return true;
+        }
+        if start.elapsed() >= budget {
+            return false;
+        }
+        std::hint::spin_loop();
+    }
+}

@@ -273,9 +273,7 @@ pub fn replay(path: &Path, run_dir: Option<&Path>) -> Result<ReplayReport, Recor
     if dir.info_path().exists() {
         return Err(RecordingError::Allocator(format!("{} is already a run directory", root.display())));
     }
-    for d in [dir.root.clone(), dir.logs(), dir.state()] {
-        std::fs::create_dir_all(&d).map_err(io(&d))?;
-    }
+    dir.create()?;
     let mut info = rec.info.clone();
     info.prefix = crate::supervisor::fresh_prefix();
     info.supervisor_pid = std::process::id();

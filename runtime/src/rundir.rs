@@ -91,6 +91,18 @@ impl RunDir {
         self.state().join("allocator-latency.txt")
     }
 
+    /// Make the directory and its `logs/` and `state/`, readable by the
+    /// owner only (the ledger and logs are the mission's data).
+    pub fn create(&self) -> Result<(), RunDirError> {
+        use std::os::unix::fs::PermissionsExt;
+        for d in [self.root.clone(), self.logs(), self.state()] {
+            std::fs::create_dir_all(&d).map_err(|source| RunDirError::Io { path: d.clone(), source })?;
+            std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700))
+                .map_err(|source| RunDirError::Io { path: d.clone(), source })?;
+        }
+        Ok(())
+    }
+
     pub fn read_info(&self) -> Result<RunInfo, RunDirError> {
         read_json(&self.info_path())
     }

@@ -252,14 +252,24 @@ fn await_answers<Q: std::fmt::Debug + ZeroCopySend, R: std::fmt::Debug + ZeroCop
     let start = Instant::now();
     let mut out = Vec::new();
     let period = Duration::from_secs_f64(1.0 / 10.0);
-    while start.elapsed() < ANSWER_TIMEOUT {
+    let take = |out: &mut Vec<R>| {
         while let Ok(Some(r)) = pending.receive() {
             let r = *r.payload();
-            let finished = done(&r);
             out.push(r);
-            if finished {
-                return Some(out);
+            if done(&r) {
+                return true;
             }
+        }
+        false
+    };
+    // A server that answers at once is caught spinning, without a wake-up
+    // on either side (`datamule bench --only answer`).
+    if ipc::spin_for(ipc::ANSWER_SPIN, || take(&mut out)) {
+        return Some(out);
+    }
+    while start.elapsed() < ANSWER_TIMEOUT {
+        if take(&mut out) {
+            return Some(out);
         }
         if ports.node.wait(Duration::ZERO).is_err() {
             return None;

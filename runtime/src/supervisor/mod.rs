@@ -382,12 +382,7 @@ pub fn run_watched<'w>(
     if dir.info_path().exists() {
         return Err(SupervisorError::RunDirInUse(root));
     }
-    for d in [dir.root.clone(), dir.logs(), dir.state()] {
-        std::fs::create_dir_all(&d).map_err(|source| RunDirError::Io { path: d.clone(), source })?;
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700))
-            .map_err(|source| RunDirError::Io { path: d.clone(), source })?;
-    }
+    dir.create()?;
     let scenario_file = dir.write_scenario(&text, format)?;
     let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
     let sink_procs = p.sinks.len().div_ceil(cfg.sinks_per_process);
