@@ -351,11 +351,33 @@ impl<'a> Picture<'a> {
                     a.via[k] = s as u32;
                 }
             }
+            if self.flying_it_already(r.uav, &a) {
+                continue;
+            }
             self.st.current[r.uav] = Some(a);
             self.st.sent_wall[r.uav] = wall;
             out.push(a);
         }
         Some((out, trigger))
+    }
+
+    /// Whether the UAV already flies `a`'s route: it has acknowledged its
+    /// current assignment, and what is left of that (past the stops it has
+    /// done) is `a` stop for stop. Then it keeps its epoch and is not
+    /// woken; a re-plan sends only the routes that changed.
+    fn flying_it_already(&self, u: usize, a: &Assignment) -> bool {
+        let (Some(cur), Some(t)) = (&self.st.current[u], &self.st.uavs[u].last) else { return false };
+        if t.epoch != cur.epoch || cur.round != a.round || cur.base != a.base || cur.n_via != a.n_via {
+            return false;
+        }
+        let total = (cur.n_collect as usize).min(MAX_ROUTE);
+        let done = (t.done as usize).min(total);
+        let rest = total - done;
+        let nv = (a.n_via as usize).min(MAX_VIA);
+        rest == a.n_collect as usize
+            && cur.collect[done..total] == a.collect[..rest]
+            && cur.ready_at[done..total] == a.ready_at[..rest]
+            && cur.via[..nv] == a.via[..nv]
     }
 
     /// Assignments to send again: the UAV's telemetry shows an older epoch.
@@ -610,5 +632,34 @@ mod tests {
         pic.on_tick(0.1, 2_000_000_000);
         let (again, _) = pic.plan(0.1, 2_000_000_000).expect("silence re-plans");
         assert!(again.is_empty(), "no UAV alive, nothing to send");
+    }
+
+    #[test]
+    fn a_replan_sends_only_routes_that_changed() {
+        let s = Scenario::default_scenario();
+        let p = &s.problem;
+        let mut pic = Picture::new(p, 10.0, 10_000);
+        for u in 0..p.uavs.len() {
+            pic.on_telemetry(&telemetry(u as u32, 1, p.uavs[u].base as i32), 0);
+        }
+        pic.on_tick(0.0, 0);
+        let (first, _) = pic.plan(0.0, 1_000_000).expect("a round start plans");
+        assert_eq!(first.len(), p.uavs.len());
+        // Every UAV acknowledges its epoch, nothing done yet.
+        for a in &first {
+            let mut t = telemetry(a.uav, 2, p.uavs[a.uav as usize].base as i32);
+            t.epoch = a.epoch;
+            pic.on_telemetry(&t, 1_000);
+        }
+        // UAV 0 restarts: it has no assignment any more.
+        let mut t = telemetry(0, 1, p.uavs[0].base as i32);
+        t.header.incarnation = 1;
+        pic.on_telemetry(&t, 2_000);
+        let (again, _) = pic.plan(0.0, 3_000_000).expect("a restart re-plans");
+        let to: Vec<u32> = again.iter().map(|a| a.uav).collect();
+        assert_eq!(to, vec![0], "only the restarted UAV needs its route again");
+        let before = first.iter().find(|a| a.uav == 0).unwrap();
+        assert_eq!(again[0].collect, before.collect);
+        assert!(again[0].epoch > before.epoch);
     }
 }
