@@ -154,9 +154,13 @@ enum ProbeCommand {
     /// Replay a recording into a fresh allocator and check it decides what it decided live.
     Replay {
         file: PathBuf,
-        /// Keep the replay's run directory here (default: a temporary one, removed).
+        /// Keep the replay's run directory here (default: a temporary one, removed);
+        /// probes can attach to it while the replay runs.
         #[arg(long)]
         keep_dir: Option<PathBuf>,
+        /// Pace the steps as recorded instead of as fast as the allocator answers.
+        #[arg(long)]
+        realtime: bool,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -289,10 +293,26 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("datamule: {e:#}");
+            eprintln!("datamule: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes, each cause once: library errors often put
+/// their source in their own message already.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            if !out.is_empty() {
+                out.push_str(": ");
+            }
+            out.push_str(&text);
+        }
+    }
+    out
 }
 
 fn load(path: &Option<PathBuf>) -> Result<Scenario> {
@@ -433,8 +453,11 @@ fn soak(args: SoakArgs) -> Result<()> {
 
 fn probe(args: ProbeArgs) -> Result<()> {
     use datamule_runtime::{probe, recording};
-    if let ProbeCommand::Replay { file, keep_dir, json } = &args.what {
-        let r = recording::replay(file, keep_dir.as_deref())?;
+    if let ProbeCommand::Replay { file, keep_dir, realtime, json } = &args.what {
+        if let (Some(d), false) = (keep_dir, *json) {
+            println!("replaying into {} (attach probes with --run-dir {})", d.display(), d.display());
+        }
+        let r = recording::replay(file, keep_dir.as_deref(), *realtime)?;
         if *json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {

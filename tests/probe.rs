@@ -97,5 +97,20 @@ fn probes_attach_to_a_live_run() {
     assert!(v["decisions_recorded"].as_u64().unwrap() > 10, "{v}");
     assert_eq!(v["decisions_recorded"], v["decisions_replayed"]);
     assert!(v["stopped_at_gap"].is_null(), "{v}");
+
+    // Into a kept directory: a fresh prefix, the allocator's log kept.
+    let keep = dir.with_extension("replay");
+    let _ = std::fs::remove_dir_all(&keep);
+    let again = datamule(&["probe", "replay", recording.to_str().unwrap(), "--keep-dir", keep.to_str().unwrap()]);
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(text(&again).contains("identical"), "{}", text(&again));
+    let prefix = |d: &std::path::Path| -> String {
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("run.json")).unwrap()).unwrap();
+        info["prefix"].as_str().unwrap().to_owned()
+    };
+    assert_ne!(prefix(&keep), prefix(&dir), "a replay gets its own iceoryx2 prefix");
+    assert!(keep.join("logs/allocator.log").exists());
+    let _ = std::fs::remove_dir_all(&keep);
     let _ = std::fs::remove_file(&recording);
 }

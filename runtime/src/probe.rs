@@ -130,6 +130,7 @@ fn ports_of(node: &Node<Ipc>, name: &str, pattern: &str) -> String {
             ipc::ASSIGNMENT => pubsub!(Assignment),
             ipc::WATERMARK => pubsub!(Watermarks),
             ipc::CONTROL => pubsub!(Control),
+            ipc::JOURNAL => pubsub!(crate::abi::allocator_journal::JournalChunk),
             _ => return String::new(),
         }
     } else if pattern.starts_with("Event") {

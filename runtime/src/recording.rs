@@ -23,6 +23,9 @@ use thiserror::Error;
 
 use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
+use crate::abi::sink_to_allocator::Readiness;
+use crate::abi::supervisor_to_all::Control;
+use crate::abi::uav_to_allocator::Telemetry;
 use crate::abi::ABI_VERSION;
 use crate::clock::wall_ns;
 use crate::codec::{self, CodecError};
@@ -30,6 +33,7 @@ use crate::ipc::{self, Ipc, IpcError, Limits};
 use crate::journal::{Assembled, JournalWriter, Reassembler, Record, RecordingHeader};
 use crate::probe::{self, ProbeError};
 use crate::rundir::{write_json, RunDir, RunDirError, RunInfo};
+use iceoryx2::port::publisher::Publisher;
 
 /// How long the replayer waits for the allocator to answer one step.
 const STEP_TIMEOUT: Duration = Duration::from_secs(20);
@@ -259,8 +263,13 @@ pub struct ReplayReport {
 
 /// `probe replay FILE`: feed a recording to a fresh allocator process and
 /// compare its decisions with the recorded ones. The run directory is
-/// `run_dir`, or a temporary one removed afterwards.
-pub fn replay(path: &Path, run_dir: Option<&Path>) -> Result<ReplayReport, RecordingError> {
+/// `run_dir`, or a temporary one removed afterwards. The recorded inputs
+/// are also published on the fresh prefix's control, readiness and
+/// telemetry services, so probes attached to the replay see them beside the
+/// allocator's assignments; `realtime` paces the steps as recorded (so
+/// there is time to watch), otherwise they go as fast as the allocator
+/// answers.
+pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<ReplayReport, RecordingError> {
     let started = Instant::now();
     let rec = read(path)?;
     let (inputs, expected, gap) = split(&rec.records);
@@ -298,7 +307,12 @@ pub fn replay(path: &Path, run_dir: Option<&Path>) -> Result<ReplayReport, Recor
         let wake = ipc::notifier(&node, ipc::WAKE_ALLOCATOR)?;
         let mut feed = JournalWriter::open(&node, ipc::REPLAY, 0, true)?;
         let mut allocator = spawn_allocator(&dir)?;
-        let fed = feed_all(&mut feed, &wake, &answers, &answered, &inputs, &mut allocator);
+        let topics = Topics {
+            control: ipc::publisher(&services.control, ipc::CONTROL)?,
+            readiness: ipc::publisher(&services.readiness, ipc::READINESS)?,
+            telemetry: ipc::publisher(&services.telemetry, ipc::TELEMETRY)?,
+        };
+        let fed = feed_all(&mut feed, &wake, &answers, &answered, &inputs, &mut allocator, &topics, realtime);
         let _ = nix::sys::signal::kill(
             nix::unistd::Pid::from_raw(allocator.child.id() as i32),
             nix::sys::signal::Signal::SIGTERM,
@@ -364,8 +378,27 @@ fn spawn_allocator(dir: &RunDir) -> Result<Spawned, RecordingError> {
     }
 }
 
+/// The replay's publishers of the recorded inputs, for probes.
+struct Topics {
+    control: Publisher<Ipc, Control, ()>,
+    readiness: Publisher<Ipc, Readiness, ()>,
+    telemetry: Publisher<Ipc, Telemetry, ()>,
+}
+
+impl Topics {
+    fn publish(&self, r: &Record) {
+        let _ = match r {
+            Record::Control(m) => self.control.send_copy(*m).map(drop),
+            Record::Readiness { msg, .. } => self.readiness.send_copy(*msg).map(drop),
+            Record::Telemetry { msg, .. } => self.telemetry.send_copy(*msg).map(drop),
+            _ => Ok(()),
+        };
+    }
+}
+
 /// Feed every input; after each step (and the end) wait for the
 /// allocator's answer. Returns the decisions it journaled.
+#[allow(clippy::too_many_arguments)]
 fn feed_all(
     feed: &mut JournalWriter,
     wake: &iceoryx2::port::notifier::Notifier<Ipc>,
@@ -373,16 +406,30 @@ fn feed_all(
     answered: &iceoryx2::port::listener::Listener<Ipc>,
     inputs: &[&Record],
     allocator: &mut Spawned,
+    topics: &Topics,
+    realtime: bool,
 ) -> Result<Vec<Assignment>, RecordingError> {
     while feed.poll().0 == 0 {
         std::thread::sleep(Duration::from_millis(1));
     }
+    let started = Instant::now();
+    let first_wall = inputs.iter().find_map(|r| match r {
+        Record::Step { wall, .. } => Some(*wall),
+        _ => None,
+    });
     let mut decisions = Vec::new();
     let mut reassembler = Reassembler::default();
     let mut pieces = Vec::new();
     let (mut asked, mut answered_steps, mut ended) = (0usize, 0usize, false);
     let end = Record::End;
     for r in inputs.iter().copied().chain(std::iter::once(&end)) {
+        if let (true, Some(first), Record::Step { wall, .. }) = (realtime, first_wall, r) {
+            let due = Duration::from_nanos(wall.saturating_sub(first));
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        topics.publish(r);
         feed.send(r, 0.0);
         let _ = wake.notify();
         let is_end = matches!(r, Record::End);
@@ -426,7 +473,6 @@ fn feed_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::abi::uav_to_allocator::Telemetry;
     use crate::abi::{Header, NO_NODE};
     use crate::allocator::Picture;
     use datamule_planner::{Problem, Scenario};
