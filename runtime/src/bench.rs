@@ -9,7 +9,11 @@
 //! 2. Bulk hand-over, 64 KiB to 16 MiB: the batch is written once into the
 //!    loaned sample and read in place by the receiver (a checksum over it),
 //!    against a Unix socket that copies it through the kernel; the receiver
-//!    answers with an 8-byte ack. Reported: the round trip.
+//!    answers with an 8-byte ack. Reported: the round trip, twice: the
+//!    hand-over (the batch is written before the clock starts, as a sink's
+//!    readings are when a UAV arrives, and read after the ack) and with the
+//!    data work inside (writing and reading it, which every transport
+//!    pays; also measured alone, in one thread).
 //!
 //! 3. The busy-poll floor: the raw iceoryx2 hop with both sides spinning
 //!    (no events), beside the event-driven one. And the answer wait on the
@@ -112,6 +116,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     ping: bool,
     stamp: Option<fn(&mut H, &mut Stamper)>,
     spin: bool,
+    handover: bool,
 ) -> Result<Vec<f64>, IpcError> {
     let node = ipc::node(config, name)?;
     fn e<'a>(action: &'static str, s: &'a str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError + 'a {
@@ -150,9 +155,15 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     let mut sink = 0u64;
     let warm = iters / 10 + 5;
     for i in 0..iters + warm {
+        // Hand-over only: the batch is written before the clock starts.
+        let ready =
+            if ping && handover { Some(prepare(&publisher, send_bytes, &mut stamper, stamp, i)?) } else { None };
         let start = Instant::now();
         if ping {
-            send(&publisher, send_bytes, &mut stamper, stamp, i)?;
+            match ready {
+                Some(s) => send_prepared(s)?,
+                None => send(&publisher, send_bytes, &mut stamper, stamp, i)?,
+            }
             if !spin {
                 let _ = notifier.notify();
             }
@@ -167,19 +178,56 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
                 let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
             }
         };
-        sink = sink.wrapping_add(checksum(sample.payload()));
-        drop(sample);
         if !ping {
-            send(&publisher, send_bytes, &mut stamper, stamp, i)?;
-            if !spin {
-                let _ = notifier.notify();
+            if handover {
+                // Ack first; the pass over the batch, in place, follows.
+                send(&publisher, send_bytes, &mut stamper, stamp, i)?;
+                if !spin {
+                    let _ = notifier.notify();
+                }
+                sink = sink.wrapping_add(checksum(sample.payload()));
+                drop(sample);
+            } else {
+                sink = sink.wrapping_add(checksum(sample.payload()));
+                drop(sample);
+                send(&publisher, send_bytes, &mut stamper, stamp, i)?;
+                if !spin {
+                    let _ = notifier.notify();
+                }
             }
-        } else if i >= warm {
-            rtts.push(start.elapsed().as_nanos() as f64);
+        } else {
+            sink = sink.wrapping_add(checksum(sample.payload()));
+            drop(sample);
+            if i >= warm {
+                rtts.push(start.elapsed().as_nanos() as f64);
+            }
         }
     }
     std::hint::black_box(sink);
     Ok(rtts)
+}
+
+/// A sample of `bytes`, stamped and written once, in place, in the shared
+/// segment; ready to send.
+fn prepare<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
+    publisher: &iceoryx2::port::publisher::Publisher<Ipc, [u8], H>,
+    bytes: usize,
+    stamper: &mut Stamper,
+    stamp: Option<fn(&mut H, &mut Stamper)>,
+    i: usize,
+) -> Result<iceoryx2::sample_mut::SampleMut<Ipc, [u8], H>, IpcError> {
+    let mut s = publisher.loan_slice_uninit(bytes.max(1)).map_err(|x| IpcError {
+        action: "loan",
+        service: "bench".into(),
+        detail: format!("{x:?}"),
+    })?;
+    if let Some(f) = stamp {
+        f(s.user_header_mut(), stamper);
+    }
+    s.payload_mut().fill(std::mem::MaybeUninit::new(i as u8));
+    // SAFETY: every element of the payload was written just above.
+    #[allow(unsafe_code)]
+    Ok(unsafe { s.assume_init() })
 }
 
 fn send<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
@@ -189,19 +237,12 @@ fn send<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     stamp: Option<fn(&mut H, &mut Stamper)>,
     i: usize,
 ) -> Result<(), IpcError> {
-    let mut s = publisher.loan_slice_uninit(bytes.max(1)).map_err(|x| IpcError {
-        action: "loan",
-        service: "bench".into(),
-        detail: format!("{x:?}"),
-    })?;
-    if let Some(f) = stamp {
-        f(s.user_header_mut(), stamper);
-    }
-    // Written once, in place, in the shared segment.
-    s.payload_mut().fill(std::mem::MaybeUninit::new(i as u8));
-    // SAFETY: every element of the payload was written just above.
-    #[allow(unsafe_code)]
-    let s = unsafe { s.assume_init() };
+    send_prepared(prepare(publisher, bytes, stamper, stamp, i)?)
+}
+
+fn send_prepared<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
+    s: iceoryx2::sample_mut::SampleMut<Ipc, [u8], H>,
+) -> Result<(), IpcError> {
     s.send().map_err(|x| IpcError { action: "send", service: "bench".into(), detail: format!("{x:?}") })?;
     Ok(())
 }
@@ -212,7 +253,7 @@ fn stamp_header(h: &mut Header, s: &mut Stamper) {
 
 /// An iceoryx2 ping-pong: `fwd` bytes out, `back` bytes back; `spin`:
 /// busy-poll instead of waiting on events (the floor).
-fn iox_pingpong(runtime_path: bool, fwd: usize, back: usize, spin: bool) -> Result<Vec<f64>, IpcError> {
+fn iox_pingpong(runtime_path: bool, fwd: usize, back: usize, spin: bool, handover: bool) -> Result<Vec<f64>, IpcError> {
     let prefix = format!("dmbench{:x}_", crate::clock::wall_ns() & 0xffff_ffff);
     let config = ipc::run_config(&prefix)?;
     let iters = iterations(fwd.max(back));
@@ -223,9 +264,21 @@ fn iox_pingpong(runtime_path: bool, fwd: usize, back: usize, spin: bool) -> Resu
         scope.spawn(|| {
             pin(pong_core);
             if runtime_path {
-                iox_side::<Header>(&c2, "pong", "bench/b", "bench/a", back, iters, &b2, false, Some(stamp_header), spin)
+                iox_side::<Header>(
+                    &c2,
+                    "pong",
+                    "bench/b",
+                    "bench/a",
+                    back,
+                    iters,
+                    &b2,
+                    false,
+                    Some(stamp_header),
+                    spin,
+                    handover,
+                )
             } else {
-                iox_side::<()>(&c2, "pong", "bench/b", "bench/a", back, iters, &b2, false, None, spin)
+                iox_side::<()>(&c2, "pong", "bench/b", "bench/a", back, iters, &b2, false, None, spin, handover)
             }
         });
         scope
@@ -243,9 +296,12 @@ fn iox_pingpong(runtime_path: bool, fwd: usize, back: usize, spin: bool) -> Resu
                         true,
                         Some(stamp_header),
                         spin,
+                        handover,
                     )
                 } else {
-                    iox_side::<()>(&config, "ping", "bench/a", "bench/b", fwd, iters, &barrier, true, None, spin)
+                    iox_side::<()>(
+                        &config, "ping", "bench/a", "bench/b", fwd, iters, &barrier, true, None, spin, handover,
+                    )
                 }
             })
             .join()
@@ -285,7 +341,7 @@ fn data_work_pinned(bytes: usize) -> Vec<f64> {
 }
 
 /// A Unix socket ping-pong between two threads, blocking reads.
-fn unix_pingpong(fwd: usize, back: usize) -> std::io::Result<Vec<f64>> {
+fn unix_pingpong(fwd: usize, back: usize, handover: bool) -> std::io::Result<Vec<f64>> {
     let (mut a, mut b) = UnixStream::pair()?;
     let iters = iterations(fwd.max(back));
     let warm = iters / 10 + 5;
@@ -295,8 +351,13 @@ fn unix_pingpong(fwd: usize, back: usize) -> std::io::Result<Vec<f64>> {
         let reply = vec![7u8; back];
         for _ in 0..iters + warm {
             b.read_exact(&mut buf)?;
-            std::hint::black_box(checksum(&buf));
-            b.write_all(&reply)?;
+            if handover {
+                b.write_all(&reply)?;
+                std::hint::black_box(checksum(&buf));
+            } else {
+                std::hint::black_box(checksum(&buf));
+                b.write_all(&reply)?;
+            }
         }
         Ok(())
     });
@@ -306,9 +367,15 @@ fn unix_pingpong(fwd: usize, back: usize) -> std::io::Result<Vec<f64>> {
         let mut buf = vec![0u8; back];
         let mut rtts = Vec::new();
         for i in 0..iters + warm {
+            // Written once into the sender's buffer (before the clock starts
+            // for a hand-over), then copied by the kernel.
+            if handover {
+                out.fill(i as u8);
+            }
             let start = Instant::now();
-            // Written once into the sender's buffer, then copied by the kernel.
-            out.fill(i as u8);
+            if !handover {
+                out.fill(i as u8);
+            }
             a.write_all(&out)?;
             a.read_exact(&mut buf)?;
             std::hint::black_box(checksum(&buf));
@@ -706,9 +773,9 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         progress(&format!("hop {bytes} B"));
         let (mut rt, mut raw, mut ux) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            rt.push(spread_us(iox_pingpong(true, bytes, bytes, false)?, true));
-            raw.push(spread_us(iox_pingpong(false, bytes, bytes, false)?, true));
-            ux.push(spread_us(unix_pingpong(bytes, bytes).map_err(io)?, true));
+            rt.push(spread_us(iox_pingpong(true, bytes, bytes, false, false)?, true));
+            raw.push(spread_us(iox_pingpong(false, bytes, bytes, false, false)?, true));
+            ux.push(spread_us(unix_pingpong(bytes, bytes, false).map_err(io)?, true));
         }
         hop.push(Case { transport: "runtime", bytes, us: combine(rt) });
         hop.push(Case { transport: "raw iceoryx2", bytes, us: combine(raw) });
@@ -717,14 +784,19 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     let mut bulk = Vec::new();
     for bytes in [65_536, 1 << 20, 4 << 20, 16 << 20].into_iter().filter(|_| has(Part::Bulk)) {
         progress(&format!("bulk {} KiB", bytes >> 10));
-        let (mut rt, mut ux, mut work) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut rt, mut ux, mut rt_all, mut ux_all, mut work) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            rt.push(spread_us(iox_pingpong(true, bytes, 8, false)?, false));
-            ux.push(spread_us(unix_pingpong(bytes, 8).map_err(io)?, false));
+            rt.push(spread_us(iox_pingpong(true, bytes, 8, false, true)?, false));
+            ux.push(spread_us(unix_pingpong(bytes, 8, true).map_err(io)?, false));
+            rt_all.push(spread_us(iox_pingpong(true, bytes, 8, false, false)?, false));
+            ux_all.push(spread_us(unix_pingpong(bytes, 8, false).map_err(io)?, false));
             work.push(spread_us(data_work(bytes), false));
         }
         bulk.push(Case { transport: "runtime", bytes, us: combine(rt) });
         bulk.push(Case { transport: "unix socket", bytes, us: combine(ux) });
+        bulk.push(Case { transport: "runtime, +data work", bytes, us: combine(rt_all) });
+        bulk.push(Case { transport: "unix socket, +data work", bytes, us: combine(ux_all) });
         bulk.push(Case { transport: "data work alone", bytes, us: combine(work) });
     }
     let p50 = |cases: &[Case], t: &str, b: usize| {
@@ -738,18 +810,17 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     );
     ratios
         .insert("unix_socket_over_runtime".into(), p50(&bulk, "unix socket", 4 << 20) / p50(&bulk, "runtime", 4 << 20));
-    let work = p50(&bulk, "data work alone", 4 << 20);
     ratios.insert(
-        "unix_socket_over_runtime_beyond_data_work".into(),
-        (p50(&bulk, "unix socket", 4 << 20) - work) / (p50(&bulk, "runtime", 4 << 20) - work),
+        "unix_socket_over_runtime_with_data_work".into(),
+        p50(&bulk, "unix socket, +data work", 4 << 20) / p50(&bulk, "runtime, +data work", 4 << 20),
     );
     let mut floor = Vec::new();
     for bytes in [64, 256].into_iter().filter(|_| has(Part::Floor)) {
         progress(&format!("busy-poll floor {bytes} B"));
         let (mut raw, mut ev) = (Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            raw.push(spread_us(iox_pingpong(false, bytes, bytes, true)?, true));
-            ev.push(spread_us(iox_pingpong(false, bytes, bytes, false)?, true));
+            raw.push(spread_us(iox_pingpong(false, bytes, bytes, true, false)?, true));
+            ev.push(spread_us(iox_pingpong(false, bytes, bytes, false, false)?, true));
         }
         floor.push(Case { transport: "raw iceoryx2, busy-poll", bytes, us: combine(raw) });
         floor.push(Case { transport: "raw iceoryx2, event", bytes, us: combine(ev) });
