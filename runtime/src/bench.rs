@@ -669,6 +669,8 @@ pub struct ReplanCase {
     /// End to end: readiness published -> assignment received by the UAV
     /// (`probe latency`), microseconds.
     pub end_to_end_us: Spread,
+    /// The last leg: assignment published -> received by the UAV.
+    pub assignment_to_uav_us: Spread,
 }
 
 /// The 1,000-sink, 50-UAV network of the live re-plan case.
@@ -733,6 +735,7 @@ fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> std::io::Re
         seconds: seconds as f64,
         allocator_us,
         end_to_end_us: paths.remove(crate::probe::REPLAN_PATH).unwrap_or_default(),
+        assignment_to_uav_us: paths.remove(crate::probe::ASSIGNMENT_PATH).unwrap_or_default(),
     })
 }
 
@@ -971,6 +974,7 @@ pub fn render(r: &BenchReport) -> String {
             for (path, x) in [
                 ("allocator: readiness in -> sent", &c.allocator_us),
                 ("readiness published -> at the UAV", &c.end_to_end_us),
+                ("  of which assignment -> at the UAV", &c.assignment_to_uav_us),
             ] {
                 s.push_str(&format!(
                     "{:<16} {:>6} {:>5} {:>6}  {:<36} {:>6} {:>8.0} {:>8.0} {:>8.0}\n",

@@ -346,12 +346,15 @@ pub fn hz(dir: &RunDir, topic: &str, seconds: f64) -> Result<Rate, ProbeError> {
 
 /// The re-plan path's name in [`latency`]'s table.
 pub const REPLAN_PATH: &str = "readiness->uav";
+/// Its last part: an assignment published until its UAV received it.
+pub const ASSIGNMENT_PATH: &str = "assignment->uav";
 
 /// `probe latency --seconds S`: publish-to-receive delay per topic, from
 /// the header's wall time, in microseconds; and the re-plan path
 /// ([`REPLAN_PATH`]): a readiness published until the UAV received the
 /// assignment it triggered (the assignment names its trigger's publish
-/// time, the UAV's telemetry the receipt time of its epoch).
+/// time, the UAV's telemetry the receipt time of its epoch); and its last
+/// leg ([`ASSIGNMENT_PATH`]): the assignment published until received.
 pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, ProbeError> {
     let (_, node) = attach(dir)?;
     let taps: Vec<(String, Tap)> =
@@ -360,6 +363,7 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
     // (uav, epoch) -> trigger publish time; -> receipt at the UAV.
     let mut triggered: BTreeMap<(u64, u64), u64> = BTreeMap::new();
     let mut received: BTreeMap<(u64, u64), u64> = BTreeMap::new();
+    let mut sent: BTreeMap<(u64, u64), u64> = BTreeMap::new();
     let start = Instant::now();
     // History arrives on connect, published long before: not a delay. The
     // first samples after connecting are skipped for the same reason.
@@ -373,8 +377,12 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
                 let u64_of = |k: &str| d.json.get(k).and_then(Value::as_u64).unwrap_or(0);
                 let key = (u64_of("uav"), u64_of("epoch"));
                 match name.as_str() {
-                    "assignment" if u64_of("trigger_published_ns") >= since => {
-                        triggered.entry(key).or_insert(u64_of("trigger_published_ns"));
+                    "assignment" => {
+                        // The first send of an epoch, not its re-sends.
+                        sent.entry(key).or_insert(d.header.wall_ns);
+                        if u64_of("trigger_published_ns") >= since {
+                            triggered.entry(key).or_insert(u64_of("trigger_published_ns"));
+                        }
                     }
                     "telemetry" if u64_of("epoch_recv_ns") > 0 => {
                         received.entry(key).or_insert(u64_of("epoch_recv_ns"));
@@ -394,6 +402,9 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
     let path: Vec<f64> =
         triggered.iter().filter_map(|(k, &t)| received.get(k).map(|&r| r.saturating_sub(t) as f64 / 1e3)).collect();
     delays.insert(REPLAN_PATH.to_owned(), path);
+    let last_leg: Vec<f64> =
+        sent.iter().filter_map(|(k, &t)| received.get(k).map(|&r| r.saturating_sub(t) as f64 / 1e3)).collect();
+    delays.insert(ASSIGNMENT_PATH.to_owned(), last_leg);
     Ok(delays.into_iter().map(|(k, v)| (k, Spread::of(v))).collect())
 }
 
