@@ -150,6 +150,9 @@ enum ProbeCommand {
         /// Stop after this many seconds.
         #[arg(long)]
         seconds: Option<f64>,
+        /// Overwrite FILE if it exists.
+        #[arg(long)]
+        force: bool,
     },
     /// Replay a recording into a fresh allocator and check it decides what it decided live.
     Replay {
@@ -510,7 +513,10 @@ fn probe(args: ProbeArgs) -> Result<()> {
                 break;
             }
         },
-        ProbeCommand::Record { file, seconds } => {
+        ProbeCommand::Record { file, seconds, force } => {
+            if file.exists() && !force {
+                anyhow::bail!("{} exists; give --force to overwrite it", file.display());
+            }
             let bar = indicatif::ProgressBar::new_spinner();
             let stats = recording::record(&dir, &file, seconds, |s| {
                 bar.set_message(format!(

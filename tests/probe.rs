@@ -33,6 +33,7 @@ fn probes_attach_to_a_live_run() {
     std::thread::sleep(Duration::from_millis(500));
     let d = dir.to_str().unwrap();
     let recording = dir.with_extension("rec");
+    let _ = std::fs::remove_file(&recording);
     let recorder = Command::new(env!("CARGO_BIN_EXE_datamule"))
         .args(["probe", "record", recording.to_str().unwrap(), "--run-dir", d])
         .stdout(Stdio::piped())
