@@ -10,8 +10,11 @@
 //! - [`supervisor`]: `datamule run`: creates the services, starts and
 //!   restarts the children, drains, stops and reaps them, writes the summary.
 //! - [`summary`]: the end-of-run accounting, from the durable state on disk.
-//!
-//! Not here (yet): probes, soak and benchmarks (later issues).
+//! - [`probe`]: read-only observers of a live run; [`journal`], [`codec`]
+//!   and [`recording`]: the allocator's journal, its binary encoding (the
+//!   only use of bincode) and `probe record` / `probe replay`.
+//! - [`soak`], [`rogue`]: faults and malformed messages against a live run.
+//! - [`bench`]: `datamule bench`.
 
 pub mod abi;
 pub mod allocator;
