@@ -247,7 +247,6 @@ impl Proc {
             _reserved: 0,
         };
         let _ = self.readiness.send_copy(r);
-        let _ = self.wake_allocator.notify();
         Ok(())
     }
 
@@ -257,12 +256,21 @@ impl Proc {
             self.store.release(sink, upto)?;
         }
         for k in 0..self.sinks.len() {
-            let sink = self.sinks[k];
-            let produced =
-                if self.phase == Phase::Run { self.store.produce(sink, now, self.rate, self.bytes)? } else { 0 };
-            if produced > 0 || republish {
-                self.publish(sink)?;
+            if self.phase == Phase::Run {
+                self.store.produce(self.sinks[k], now, self.rate, self.bytes)?;
             }
+        }
+        // Production alone changes only the pending counts, which the
+        // allocator uses for memory planning: they go out with the periodic
+        // readiness, all sinks at once, with one wake-up. A hand-over goes
+        // out at once (`serve`). Publishing on every production tick cost
+        // 1,000 sinks ~10,000 messages a second and doubled the re-plan
+        // latency (`datamule bench --only replan`).
+        if republish {
+            for k in 0..self.sinks.len() {
+                self.publish(self.sinks[k])?;
+            }
+            let _ = self.wake_allocator.notify();
         }
         Ok(())
     }
@@ -308,6 +316,8 @@ impl Proc {
                 let _ = n.notify();
             }
             self.publish(r.sink)?;
+            // A hand-over re-plans: wake the allocator at once.
+            let _ = self.wake_allocator.notify();
         }
         Ok(())
     }
