@@ -468,8 +468,8 @@ fn probe(args: ProbeArgs) -> Result<()> {
                 "replayed {}: {} inputs, {} steps in {:.2} s; decisions recorded {}, replayed {}",
                 r.recording, r.inputs, r.steps, r.seconds, r.decisions_recorded, r.decisions_replayed
             );
-            if let Some(g) = &r.stopped_at_gap {
-                println!("the recording has a gap at {g}; replayed up to it");
+            for g in &r.skipped {
+                println!("not replayed: {g}");
             }
         }
         return match &r.first_difference {

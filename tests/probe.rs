@@ -97,7 +97,7 @@ fn probes_attach_to_a_live_run() {
     assert_eq!(v["identical"], true, "{v}");
     assert!(v["decisions_recorded"].as_u64().unwrap() > 10, "{v}");
     assert_eq!(v["decisions_recorded"], v["decisions_replayed"]);
-    assert!(v["stopped_at_gap"].is_null(), "{v}");
+    assert_eq!(v["skipped"], serde_json::json!([]), "{v}");
 
     // Into a kept directory: a fresh prefix, the allocator's log kept.
     let keep = dir.with_extension("replay");

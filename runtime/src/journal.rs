@@ -9,8 +9,9 @@
 //!
 //! On the wire a record is encoded by [`crate::codec`] and cut into
 //! [`JournalChunk`]s. A live allocator journals only while someone
-//! subscribes, and starts with a [`Record::Snapshot`] of its state each time
-//! a new subscriber appears, so a recording may begin mid-run.
+//! subscribes, and sends a [`Record::Snapshot`] of its state each time a
+//! new subscriber appears and every [`SNAPSHOT_EVERY`], so a recording may
+//! begin mid-run and a replay can pick up again after a gap.
 //!
 //! [`Picture`]: crate::allocator::Picture
 //! [`Picture::apply`]: crate::allocator::Picture::apply
@@ -29,6 +30,9 @@ use crate::allocator::PictureState;
 use crate::clock::wall_ns;
 use crate::codec;
 use crate::ipc::{self, Ipc, IpcError, PubSub};
+
+/// A recorded allocator snapshots its state this often.
+pub const SNAPSHOT_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// One journal entry.
 #[derive(Debug, Clone, PartialEq)]
@@ -84,6 +88,7 @@ pub struct JournalWriter {
     incarnation: u32,
     seq: u64,
     subscribers: usize,
+    last_snapshot: Option<std::time::Instant>,
 }
 
 impl JournalWriter {
@@ -105,19 +110,23 @@ impl JournalWriter {
         } else {
             ipc::publisher(&factory, service)?
         };
-        Ok(JournalWriter { factory, publisher, incarnation, seq: 0, subscribers: 0 })
+        Ok(JournalWriter { factory, publisher, incarnation, seq: 0, subscribers: 0, last_snapshot: None })
     }
 
-    /// How many subscribe now, and whether one arrived since the last call
-    /// (time for a snapshot). Connects new subscribers.
+    /// How many subscribe now, and whether a snapshot is due: one arrived
+    /// since the last call, or [`SNAPSHOT_EVERY`] passed while someone
+    /// listens (so a recorder that joined unnoticed, or lost chunks, finds
+    /// a state to start again from). Connects new subscribers.
     pub fn poll(&mut self) -> (usize, bool) {
         let n = self.factory.dynamic_config().number_of_subscribers();
-        let fresh = n > self.subscribers;
-        if fresh {
+        let periodic = n > 0 && self.last_snapshot.is_none_or(|t| t.elapsed() >= SNAPSHOT_EVERY);
+        let due = n > self.subscribers || periodic;
+        if due {
             let _ = self.publisher.update_connections();
+            self.last_snapshot = Some(std::time::Instant::now());
         }
         self.subscribers = n;
-        (n, fresh)
+        (n, due)
     }
 
     /// Publish one record (encoded, in as many chunks as it needs).

@@ -205,20 +205,54 @@ pub fn read(path: &Path) -> Result<Recording, RecordingError> {
     Ok(Recording { header, info, records })
 }
 
-/// The inputs to feed and the decisions to expect: everything up to the
-/// first gap (after one, the allocator's state is no longer known).
-pub fn split(records: &[Record]) -> (Vec<&Record>, Vec<Assignment>, Option<usize>) {
-    let gap = records.iter().position(|r| matches!(r, Record::Gap { .. }));
-    let upto = &records[..gap.unwrap_or(records.len())];
-    let inputs = upto.iter().filter(|r| !matches!(r, Record::Decision(_) | Record::End)).collect();
-    let decisions = upto
-        .iter()
-        .filter_map(|r| match r {
-            Record::Decision(a) => Some(**a),
-            _ => None,
-        })
-        .collect();
-    (inputs, decisions, gap)
+/// What a replay feeds and expects.
+#[derive(Debug)]
+pub struct Plan<'a> {
+    /// Records to feed, in order.
+    pub inputs: Vec<&'a Record>,
+    /// Decisions to expect, in order.
+    pub decisions: Vec<Assignment>,
+    /// Record ranges left out: from a gap to the next snapshot (after a
+    /// gap the allocator's state is unknown until then), or to the end.
+    pub skipped: Vec<std::ops::Range<usize>>,
+}
+
+/// Split a recording into what to feed and what to expect. A gap is left
+/// out from the last step before it (whose decisions may be cut) up to the
+/// next snapshot, which restores the state the lost records would have
+/// built.
+pub fn split(records: &[Record]) -> Plan<'_> {
+    let mut skipped: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut last_step = None;
+    let mut i = 0;
+    while i < records.len() {
+        match &records[i] {
+            Record::Step { .. } => last_step = Some(i),
+            Record::Gap { .. } => {
+                let start = last_step.unwrap_or(i);
+                let end =
+                    records[i..].iter().position(|r| matches!(r, Record::Snapshot(_))).map_or(records.len(), |k| i + k);
+                skipped.push(start..end);
+                last_step = None;
+                i = end;
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    let mut plan = Plan { inputs: Vec::new(), decisions: Vec::new(), skipped };
+    for (i, r) in records.iter().enumerate() {
+        if plan.skipped.iter().any(|s| s.contains(&i)) {
+            continue;
+        }
+        match r {
+            Record::Decision(a) => plan.decisions.push(**a),
+            Record::End | Record::Gap { .. } => {}
+            _ => plan.inputs.push(r),
+        }
+    }
+    plan
 }
 
 /// The first difference between two decision sequences, in words.
@@ -256,8 +290,9 @@ pub struct ReplayReport {
     pub decisions_replayed: usize,
     pub identical: bool,
     pub first_difference: Option<String>,
-    /// Set when the recording has a gap: only what precedes it was replayed.
-    pub stopped_at_gap: Option<String>,
+    /// Parts of the recording not replayed: each from a gap (the recorder
+    /// lost chunks) to the allocator's next snapshot.
+    pub skipped: Vec<String>,
     pub seconds: f64,
 }
 
@@ -272,7 +307,7 @@ pub struct ReplayReport {
 pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<ReplayReport, RecordingError> {
     let started = Instant::now();
     let rec = read(path)?;
-    let (inputs, expected, gap) = split(&rec.records);
+    let Plan { inputs, decisions: expected, skipped } = split(&rec.records);
     let keep = run_dir.is_some();
     let root = run_dir.map_or_else(
         || std::env::temp_dir().join(format!("datamule-replay-{}-{}", std::process::id(), wall_ns())),
@@ -337,7 +372,22 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
         decisions_replayed: replayed.len(),
         identical: first_difference.is_none(),
         first_difference,
-        stopped_at_gap: gap.map(|k| format!("record {k} of {}: the recorder lost chunks there", rec.records.len())),
+        skipped: skipped
+            .iter()
+            .map(|r| {
+                let end = if r.end == rec.records.len() {
+                    "the end".to_owned()
+                } else {
+                    format!("the snapshot at {}", r.end)
+                };
+                format!(
+                    "records {}..{} of {}: chunks lost, replayed again from {end}",
+                    r.start,
+                    r.end,
+                    rec.records.len()
+                )
+            })
+            .collect(),
         seconds: started.elapsed().as_secs_f64(),
     })
 }
@@ -510,10 +560,10 @@ mod tests {
     }
 
     fn replay_in_process(p: &Problem, records: &[Record]) -> (Vec<Assignment>, Vec<Assignment>) {
-        let (inputs, expected, _) = split(records);
+        let plan = split(records);
         let mut pic = Picture::new(p, 10.0, 1_000);
-        let replayed = inputs.into_iter().flat_map(|r| pic.apply(r).sent).collect();
-        (expected, replayed)
+        let replayed = plan.inputs.into_iter().flat_map(|r| pic.apply(r).sent).collect();
+        (plan.decisions, replayed)
     }
 
     #[test]
@@ -542,14 +592,37 @@ mod tests {
     }
 
     #[test]
-    fn a_gap_ends_what_can_be_replayed() {
+    fn a_gap_is_skipped_up_to_the_next_snapshot() {
         let s = Scenario::default_scenario();
-        let mut journal = live(&s.problem);
+        let p = &s.problem;
+        let mut journal = live(p);
         let first_step = journal.iter().position(|r| matches!(r, Record::Step { .. })).unwrap();
-        journal.insert(first_step + 1, Record::Gap { lost_chunks: 3 });
-        let (inputs, decisions, gap) = split(&journal);
-        assert_eq!(gap, Some(first_step + 1));
-        assert_eq!(inputs.len(), first_step + 1);
-        assert!(decisions.is_empty(), "the first step's decisions come after the gap");
+        let second_step = journal.iter().skip(first_step + 1).position(|r| matches!(r, Record::Step { .. })).unwrap()
+            + first_step
+            + 1;
+        // Lost: everything between the first step's decisions and the
+        // second step, where the allocator then snapshots its state.
+        let mut pic = Picture::new(p, 10.0, 1_000);
+        for r in split(&journal[..second_step]).inputs {
+            pic.apply(r);
+        }
+        let mut damaged: Vec<Record> = journal[..first_step + 1].to_vec();
+        damaged.push(Record::Gap { lost_chunks: 3 });
+        damaged.push(Record::Snapshot(Box::new(pic.snapshot())));
+        damaged.extend(journal.drain(second_step..));
+        let plan = split(&damaged);
+        assert_eq!(plan.skipped, vec![first_step..first_step + 2], "from the step before the gap to the snapshot");
+        let (expected, replayed) = replay_in_process(p, &damaged);
+        assert!(!expected.is_empty());
+        assert_eq!(first_difference(&expected, &replayed), None, "replay resumes at the snapshot");
+
+        // A gap with no snapshot after it: the rest is left out.
+        let mut tail = live(p);
+        let k = tail.iter().rposition(|r| matches!(r, Record::Step { .. })).unwrap();
+        tail.insert(k + 1, Record::Gap { lost_chunks: 1 });
+        let plan = split(&tail);
+        assert_eq!(plan.skipped, vec![k..tail.len()]);
+        let (expected, replayed) = replay_in_process(p, &tail);
+        assert_eq!(first_difference(&expected, &replayed), None);
     }
 }
