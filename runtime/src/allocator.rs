@@ -550,9 +550,7 @@ fn run_replay(
     ipc::dispatch_until_stopped(node, waitset, |_| {
         let _ = wake.try_wait(|_| {});
         journal.poll();
-        while let Ok(Some(c)) = input.receive() {
-            reassembler.push(c.payload(), &mut pieces);
-        }
+        reassembler.receive_all(&input, &mut pieces);
         for piece in pieces.drain(..) {
             let Assembled::Record(bytes) = piece else { continue };
             let Ok(r) = codec::decode_record(&bytes) else {

@@ -180,6 +180,17 @@ pub struct Reassembler {
 }
 
 impl Reassembler {
+    /// Reassemble everything `sub` holds now.
+    pub fn receive_all(
+        &mut self,
+        sub: &iceoryx2::port::subscriber::Subscriber<Ipc, JournalChunk, ()>,
+        out: &mut Vec<Assembled>,
+    ) {
+        while let Ok(Some(c)) = sub.receive() {
+            self.push(c.payload(), out);
+        }
+    }
+
     pub fn push(&mut self, c: &JournalChunk, out: &mut Vec<Assembled>) {
         let (inc, seq) = (c.header.incarnation, c.header.seq);
         match self.expect {

@@ -126,9 +126,7 @@ pub fn record(
     let mut last_report = Instant::now();
     let mut ended = false;
     loop {
-        while let Ok(Some(c)) = sub.receive() {
-            reassembler.push(c.payload(), &mut pieces);
-        }
+        reassembler.receive_all(&sub, &mut pieces);
         for piece in pieces.drain(..) {
             let (r, bytes) = match piece {
                 Assembled::Record(bytes) => match codec::decode_record(&bytes) {
@@ -490,9 +488,7 @@ fn feed_all(
         let since = Instant::now();
         while answered_steps < asked || (is_end && !ended) {
             let _ = answered.timed_wait(|_| {}, Duration::from_millis(50));
-            while let Ok(Some(c)) = answers.receive() {
-                reassembler.push(c.payload(), &mut pieces);
-            }
+            reassembler.receive_all(answers, &mut pieces);
             for piece in pieces.drain(..) {
                 match piece {
                     Assembled::Record(bytes) => match codec::decode_record(&bytes) {

@@ -264,7 +264,8 @@ impl Proc {
         // allocator uses for memory planning: they go out with the periodic
         // readiness, all sinks at once, with one wake-up. A hand-over goes
         // out at once (`serve`). Publishing on every production tick cost
-        // 1,000 sinks ~10,000 messages a second and doubled the re-plan
+        // 1,000 sinks ~10,000 messages a second (2 readings a scenario
+        // minute at 10 minutes a second) and doubled the re-plan
         // latency (`datamule bench --only replan`).
         if republish {
             for k in 0..self.sinks.len() {
