@@ -13,9 +13,8 @@
 //! fresh prefix as it would live, and journals its decisions back; the
 //! replayer compares them, in order, with the decisions recorded live.
 
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -33,6 +32,7 @@ use crate::ipc::{self, Ipc, IpcError, Limits};
 use crate::journal::{Assembled, JournalWriter, Reassembler, Record, RecordingHeader};
 use crate::probe::{self, ProbeError};
 use crate::rundir::{write_json, RunDir, RunDirError, RunInfo};
+use crate::supervisor::{ReadyMsg, Role, Supervised};
 use iceoryx2::port::publisher::Publisher;
 
 /// How long the replayer waits for the allocator to answer one step.
@@ -346,11 +346,7 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
             telemetry: ipc::publisher(&services.telemetry, ipc::TELEMETRY)?,
         };
         let fed = feed_all(&mut feed, &wake, &answers, &answered, &inputs, &mut allocator, &topics, realtime);
-        let _ = nix::sys::signal::kill(
-            nix::unistd::Pid::from_raw(allocator.child.id() as i32),
-            nix::sys::signal::Signal::SIGTERM,
-        );
-        let _ = allocator.child.wait();
+        allocator.stop();
         drop(services);
         fed
     })();
@@ -390,38 +386,43 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
     })
 }
 
+/// The replay's allocator: a supervised child like a run's (own process
+/// group, killed with the replayer, output to `logs/allocator.log`), with
+/// `--replay`.
 struct Spawned {
-    child: std::process::Child,
+    child: Supervised,
     log: PathBuf,
+}
+
+impl Spawned {
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// SIGTERM, then reap.
+    fn stop(&mut self) {
+        if let Some(mut p) = self.child.process.take() {
+            let _ =
+                nix::sys::signal::kill(nix::unistd::Pid::from_raw(p.id() as i32), nix::sys::signal::Signal::SIGTERM);
+            let _ = p.wait();
+        }
+    }
 }
 
 fn spawn_allocator(dir: &RunDir) -> Result<Spawned, RecordingError> {
     let exe = std::env::current_exe().map_err(|e| RecordingError::Allocator(e.to_string()))?;
-    let log = dir.logs().join("allocator.log");
-    let stderr = std::fs::File::create(&log).map_err(io(&log))?;
-    let mut child = Command::new(exe)
-        .arg("allocator")
-        .arg("--run-dir")
-        .arg(&dir.root)
-        .arg("--replay")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(stderr)
-        .spawn()
-        .map_err(|e| RecordingError::Allocator(format!("cannot start: {e}")))?;
-    let stdout = child.stdout.take().expect("stdout is piped");
-    let (tx, rx) = crossbeam_channel::bounded(1);
-    std::thread::spawn(move || {
-        let ready = BufReader::new(stdout).lines().map_while(Result::ok).any(|l| l.trim() == crate::READY_LINE);
-        let _ = tx.send(ready);
-    });
-    match rx.recv_timeout(Duration::from_secs(30)) {
-        Ok(true) => Ok(Spawned { child, log }),
-        _ => {
-            let _ = child.kill();
-            let _ = child.wait();
-            let text = std::fs::read_to_string(&log).unwrap_or_default();
-            Err(RecordingError::Allocator(format!("never became ready; its log ({}):\n{text}", log.display())))
+    let mut child = Supervised::new(Role::Allocator, 0);
+    child.extra_args.push("--replay".into());
+    let (tx, rx) = crossbeam_channel::unbounded::<ReadyMsg>();
+    child.spawn(0, &exe, &dir.root, false, &tx).map_err(|e| RecordingError::Allocator(format!("cannot start: {e}")))?;
+    let mut spawned = Spawned { log: dir.logs().join(format!("{}.log", child.name)), child };
+    let timeout = Duration::from_secs(30);
+    loop {
+        if rx.recv_timeout(Duration::from_millis(20)).is_ok() {
+            return Ok(spawned);
+        }
+        if let Some(why) = spawned.child.start_failure(timeout) {
+            return Err(RecordingError::Allocator(format!("{why}; its log:\n{}", spawned.log_text())));
         }
     }
 }
@@ -457,7 +458,14 @@ fn feed_all(
     topics: &Topics,
     realtime: bool,
 ) -> Result<Vec<Assignment>, RecordingError> {
+    let connecting = Instant::now();
     while feed.poll().0 == 0 {
+        if connecting.elapsed() > STEP_TIMEOUT {
+            return Err(RecordingError::Allocator(format!(
+                "never subscribed to its input; its log:\n{}",
+                allocator.log_text()
+            )));
+        }
         std::thread::sleep(Duration::from_millis(1));
     }
     let started = Instant::now();
@@ -504,11 +512,12 @@ fn feed_all(
                     Assembled::Restart => return Err(RecordingError::Allocator("restarted".into())),
                 }
             }
-            if since.elapsed() > STEP_TIMEOUT || allocator.child.try_wait().ok().flatten().is_some() {
-                let text = std::fs::read_to_string(&allocator.log).unwrap_or_default();
+            let exited = allocator.child.process.as_mut().and_then(|p| p.try_wait().ok().flatten()).is_some();
+            if since.elapsed() > STEP_TIMEOUT || exited {
                 return Err(RecordingError::Allocator(format!(
-                    "no answer to step {asked} within {STEP_TIMEOUT:?}; its log ({}):\n{text}",
-                    allocator.log.display()
+                    "no answer to step {asked} within {STEP_TIMEOUT:?}; its log ({}):\n{}",
+                    allocator.log.display(),
+                    allocator.log_text()
                 )));
             }
         }

@@ -61,6 +61,8 @@ pub struct Supervised {
     pub streak: u32,
     /// Run this misbehaving fixture instead of the role (tests only).
     pub fixture: Option<String>,
+    /// Arguments after the usual ones (`--replay` for a replay's allocator).
+    pub extra_args: Vec<String>,
 }
 
 impl Supervised {
@@ -81,7 +83,27 @@ impl Supervised {
             restarts: 0,
             streak: 0,
             fixture: None,
+            extra_args: Vec::new(),
         }
+    }
+
+    /// Why a child that has not reported ready failed to start, if it did:
+    /// it exited, or it is still silent `timeout` after its spawn (then it
+    /// is killed and reaped).
+    pub fn start_failure(&mut self, timeout: Duration) -> Option<String> {
+        if self.ready {
+            return None;
+        }
+        let p = self.process.as_mut()?;
+        if let Ok(Some(status)) = p.try_wait() {
+            return Some(format!("exited with {status} before it was ready (see logs/{}.log)", self.name));
+        }
+        if self.spawned_at.elapsed() > timeout {
+            let _ = p.kill();
+            let _ = p.wait();
+            return Some(format!("did not report ready within {} ms", timeout.as_millis()));
+        }
+        None
     }
 
     pub fn pid(&self) -> Option<u32> {
@@ -108,6 +130,7 @@ impl Supervised {
             .arg(self.index.to_string())
             .arg("--incarnation")
             .arg(self.incarnation.to_string())
+            .args(&self.extra_args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());

@@ -30,8 +30,7 @@ use nix::unistd::Pid;
 use serde::Serialize;
 use thiserror::Error;
 
-use child::ReadyMsg;
-pub use child::{backoff, Role, Supervised};
+pub use child::{backoff, ReadyMsg, Role, Supervised};
 
 use crate::abi::supervisor_to_all::{Control, Phase};
 use crate::abi::uav_to_allocator::{Telemetry, UavPhase};
@@ -192,7 +191,7 @@ impl Run {
     fn start_and_wait(&mut self, slot: usize) -> Result<(), SupervisorError> {
         loop {
             self.spawn(slot)?;
-            let deadline = Instant::now() + Duration::from_millis(self.cfg.start_timeout_ms);
+            let timeout = Duration::from_millis(self.cfg.start_timeout_ms);
             let why = loop {
                 if let Ok(m) = self.ready_rx.recv_timeout(Duration::from_millis(20)) {
                     let c = &mut self.children[m.slot];
@@ -205,15 +204,8 @@ impl Run {
                     self.write_children();
                     return Ok(());
                 }
-                if let Some(Ok(Some(status))) = c.process.as_mut().map(Child::try_wait) {
-                    break format!("exited with {status} before it was ready (see logs/{}.log)", c.name);
-                }
-                if Instant::now() > deadline {
-                    if let Some(p) = c.process.as_mut() {
-                        let _ = p.kill();
-                        let _ = p.wait();
-                    }
-                    break format!("did not report ready within {} ms", self.cfg.start_timeout_ms);
+                if let Some(why) = c.start_failure(timeout) {
+                    break why;
                 }
             };
             let delay = self.note_failure(slot, &why)?;
@@ -228,25 +220,16 @@ impl Run {
         let now = Instant::now();
         for slot in 0..self.children.len() {
             let c = &mut self.children[slot];
-            let exited = match c.process.as_mut().map(Child::try_wait) {
-                Some(Ok(Some(status))) => {
-                    eprintln!("supervisor: {} exited: {status}", c.name);
-                    true
+            let failed = if c.ready {
+                match c.process.as_mut().map(Child::try_wait) {
+                    Some(Ok(Some(status))) => Some(format!("died ({status})")),
+                    _ => None,
                 }
-                _ => false,
+            } else {
+                c.start_failure(Duration::from_millis(self.cfg.start_timeout_ms))
             };
-            let hung = c.process.is_some()
-                && !c.ready
-                && now.duration_since(c.spawned_at) > Duration::from_millis(self.cfg.start_timeout_ms);
-            if hung {
-                if let Some(p) = c.process.as_mut() {
-                    let _ = p.kill();
-                    let _ = p.wait();
-                }
-            }
-            if exited || hung {
-                let why = if hung { "did not report ready in time" } else { "died" };
-                let delay = self.note_failure(slot, why)?;
+            if let Some(why) = failed {
+                let delay = self.note_failure(slot, &why)?;
                 self.children[slot].restart_at = Some(now + delay);
             }
             let c = &mut self.children[slot];
