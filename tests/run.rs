@@ -1,6 +1,8 @@
 //! The runtime end to end: the real supervisor, real child processes over
 //! iceoryx2, real SIGKILLs, the ledger on disk.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -186,8 +188,8 @@ fn malformed_messages_are_counted_and_dropped_and_other_abis_refused() {
     }
     std::thread::sleep(Duration::from_millis(800));
     let rogue = |attack: &str| {
-        Command::new(env!("CARGO_BIN_EXE_datamule"))
-            .args(["rogue", "--run-dir", dir.to_str().unwrap(), "--attack", attack])
+        Command::new(common::testkit_bin("datamule-rogue"))
+            .args(["--run-dir", dir.to_str().unwrap(), "--attack", attack])
             .output()
             .unwrap()
     };

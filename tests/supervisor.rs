@@ -1,6 +1,9 @@
 //! The supervisor's policy with purpose-built misbehaving children (the
-//! hidden `datamule fixture` role): one that crashes at once, one that
-//! ignores SIGTERM, one that never reports ready.
+//! testkit's `datamule-fixture`, started in a child's place with
+//! `--launch-prefix`): one that crashes at once, one that ignores SIGTERM,
+//! one that never reports ready.
+
+mod common;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -18,7 +21,8 @@ fn run_dir(tag: &str) -> PathBuf {
 fn run_with(kind: &str, tag: &str) -> (Output, String, PathBuf) {
     let dir = run_dir(tag);
     let out = Command::new(env!("CARGO_BIN_EXE_datamule"))
-        .args(["run", &fixture("policy.toml"), "--duration", "2s", "--quiet", "--fixture", &format!("sink-1={kind}")])
+        .args(["run", &fixture("policy.toml"), "--duration", "2s", "--quiet", "--launch-prefix"])
+        .arg(format!("sink-1={} {kind}", common::testkit_bin("datamule-fixture").display()))
         .arg("--run-dir")
         .arg(&dir)
         .output()

@@ -15,7 +15,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::model::{Node, Pos};
+use crate::node::{Node, Pos};
 
 /// Largest sink count for which a sparse (not complete) sink-sink graph is
 /// accepted: its closure matrix then takes 5000^2 * 8 B = 200 MB.

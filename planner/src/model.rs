@@ -9,12 +9,8 @@
 
 use std::cmp::Ordering;
 
-use nalgebra::Point3;
-
 use crate::graph::Metric;
-
-/// A point in the scenario's local east-north-up frame, metres.
-pub type Pos = Point3<f64>;
+pub use crate::node::{Node, Pos};
 
 /// Eq. 1 weights (MODEL.md §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,13 +67,6 @@ pub struct Uav {
     pub battery: Option<f64>,
     /// Bytes it can carry.
     pub memory: Option<u64>,
-}
-
-/// A node of the move graph: bases first, then sinks, by index.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Node {
-    Base(usize),
-    Sink(usize),
 }
 
 /// The validated problem every solver works on.

@@ -7,7 +7,7 @@ use std::collections::HashSet;
 use common::{build, generated};
 use datamule_planner::cost::EPS;
 use datamule_planner::model::Node;
-use datamule_planner::output::PlanJson;
+use datamule_planner::plan_json::PlanJson;
 use datamule_planner::scenario::raw::{RawBounds, RawScenario};
 use datamule_planner::{Cooperative, Exact, Local, PlanState, Problem, RoundPlan, Solver};
 use proptest::prelude::*;

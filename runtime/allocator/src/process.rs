@@ -1,0 +1,174 @@
+//! The allocator process (`datamule allocator`): the picture fed from the
+//! run's services, its decisions published, its journal while recorded.
+//! Or, in replay mode (`probe replay`), fed from a replayer's journal.
+
+use std::io::Write;
+use std::time::Duration;
+
+use datamule_wire::abi::allocator_journal::JournalChunk;
+use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::abi::Header;
+use datamule_wire::child::{Child, ChildSetupError};
+use datamule_wire::clock::wall_ns;
+use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
+use datamule_wire::rundir::{RunDir, RunDirError};
+use thiserror::Error;
+
+use crate::codec;
+use crate::journal::{Assembled, JournalWriter, Reassembler};
+use crate::picture::Picture;
+use crate::record::Record;
+
+/// How often the allocator checks deadlines, rounds and retransmissions.
+const TICK: Duration = Duration::from_millis(50);
+
+/// Why the allocator stopped.
+#[derive(Debug, Error)]
+pub enum AllocatorRunError {
+    #[error(transparent)]
+    Setup(#[from] ChildSetupError),
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+/// Ports the allocator sends assignments through.
+struct Outbox {
+    publisher: Publisher<Assignment>,
+    wakes: Vec<Notifier>,
+    incarnation: u32,
+    seq: u64,
+}
+
+impl Outbox {
+    fn send(&mut self, a: &Assignment, sim_time: f64) {
+        self.seq += 1;
+        let mut a = *a;
+        a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, wall_ns: wall_ns() };
+        let _ = self.publisher.send_copy(a);
+        if let Some(w) = self.wakes.get(a.uav as usize) {
+            let _ = w.notify();
+        }
+    }
+}
+
+/// Run the allocator until SIGTERM. With `replay`, its inputs come from a
+/// replayer's journal (`probe replay`) instead of the run's services and
+/// its clock: it applies each record, sends what it decides and journals
+/// its decisions back, and answers each step with the step itself.
+pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), AllocatorRunError> {
+    let child = Child::open(dir, &format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR, incarnation)?;
+    let p = &child.scenario.problem;
+    let node = child.node();
+    let mut outbox = Outbox {
+        publisher: ipc::publisher(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+        wakes: (0..p.uavs.len()).map(|u| ipc::notifier(node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?,
+        incarnation,
+        seq: 0,
+    };
+    let mut journal = JournalWriter::open(node, ipc::JOURNAL, incarnation, false)?;
+    let mut picture = Picture::new(p, child.info.round_minutes, child.cfg.uav_silence_ms);
+    if replay {
+        return run_replay(&child, &mut picture, &mut outbox, &mut journal);
+    }
+    let readiness = ipc::subscriber(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?;
+    let telemetry = ipc::subscriber(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?;
+    let stats = dir.allocator_stats();
+    let mut latencies = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&stats)
+        .map_err(|source| RunDirError::Io { path: stats.clone(), source })?;
+    let Some(start) = child.start() else { return Ok(()) };
+    let clock = start.clock;
+    picture.on_phase(start.phase);
+    child.serve(TICK, |_| -> Result<(), AllocatorRunError> {
+        // Journal only while someone records; a new recorder first gets
+        // the whole state.
+        let (recorders, fresh) = journal.poll();
+        if fresh {
+            journal.send(&Record::Snapshot(Box::new(picture.snapshot())), clock.now());
+        }
+        let mut feed = |r: Record| {
+            if recorders > 0 {
+                journal.send(&r, clock.now());
+            }
+            picture.apply(&r)
+        };
+        while let Ok(Some(s)) = child.control().receive() {
+            feed(Record::Control(*s.payload()));
+        }
+        while let Ok(Some(s)) = readiness.receive() {
+            feed(Record::Readiness { msg: *s.payload(), recv_wall: wall_ns() });
+        }
+        while let Ok(Some(s)) = telemetry.receive() {
+            feed(Record::Telemetry { msg: *s.payload(), recv_wall: wall_ns() });
+        }
+        let now = clock.now();
+        let out = feed(Record::Step { now, wall: wall_ns() });
+        for a in &out.sent {
+            outbox.send(a, clock.now());
+            if recorders > 0 {
+                journal.send(&Record::Decision(Box::new(*a)), now);
+            }
+        }
+        if let Some(t) = out.trigger {
+            let us = wall_ns().saturating_sub(t) / 1_000;
+            let _ = writeln!(latencies, "{us}");
+        }
+        Ok(())
+    })?;
+    let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped().to_string());
+    Ok(())
+}
+
+fn run_replay(
+    child: &Child,
+    picture: &mut Picture<'_>,
+    outbox: &mut Outbox,
+    journal: &mut JournalWriter,
+) -> Result<(), AllocatorRunError> {
+    let node = child.node();
+    let input = ipc::subscriber(&ipc::open_pubsub::<JournalChunk>(node, ipc::REPLAY)?, ipc::REPLAY)?;
+    let answered = ipc::notifier(node, ipc::WAKE_REPLAYER)?;
+    let mut reassembler = Reassembler::default();
+    let mut pieces = Vec::new();
+    let mut undecodable = 0u64;
+    child.report_ready();
+    child.serve(TICK, |_| -> Result<(), AllocatorRunError> {
+        journal.poll();
+        reassembler.receive_all(&input, &mut pieces);
+        for piece in pieces.drain(..) {
+            let Assembled::Record(bytes) = piece else { continue };
+            let Ok(r) = codec::decode_record(&bytes) else {
+                undecodable += 1;
+                continue;
+            };
+            let out = picture.apply(&r);
+            match &r {
+                Record::Step { now, .. } => {
+                    for a in &out.sent {
+                        outbox.send(a, *now);
+                        journal.send(&Record::Decision(Box::new(*a)), *now);
+                    }
+                    journal.send(&r, *now);
+                    let _ = answered.notify();
+                }
+                Record::End => {
+                    journal.send(&r, 0.0);
+                    let _ = answered.notify();
+                }
+                Record::Snapshot(_) if out.refused => tracing::warn!("a snapshot does not fit the scenario"),
+                _ => {}
+            }
+        }
+        Ok(())
+    })?;
+    if undecodable > 0 {
+        tracing::warn!("{undecodable} undecodable records dropped");
+    }
+    Ok(())
+}

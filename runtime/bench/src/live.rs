@@ -1,0 +1,145 @@
+//! Whole runs measured: the live re-plan latency with `probe latency`
+//! attached, and each process kind's CPU when there is nothing to do.
+
+use std::time::{Duration, Instant};
+
+use datamule_supervisor::{ChildrenFile, Spread, Summary};
+use datamule_wire::rundir::{read_json, RunDir};
+use serde::Serialize;
+
+/// Live re-plan latency of one network.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplanCase {
+    pub network: String,
+    pub sinks: usize,
+    pub uavs: usize,
+    pub processes: usize,
+    pub seconds: f64,
+    /// In the allocator: readiness received -> assignments sent (the run's
+    /// summary), microseconds.
+    pub allocator_us: Spread,
+    /// End to end: readiness published -> assignment received by the UAV
+    /// (`probe latency`), microseconds.
+    pub end_to_end_us: Spread,
+    /// The last leg: assignment published -> received by the UAV.
+    pub assignment_to_uav_us: Spread,
+}
+
+/// The 1,000-sink, 50-UAV network of the live re-plan case.
+pub(crate) fn big_network() -> String {
+    let mut t = String::from(
+        "name = \"bench-1000x50\"\n[cost]\nalpha = 0.5\nbeta = 0.5\ngamma = 1.0\n\
+         [links]\nsink_sink = \"complete\"\nbase_sink = { nearest = 3 }\n\
+         [generate]\nseed = 7\nsinks = 1000\nbases = 20\narea = [10000.0, 10000.0]\n\
+         energy = [1.0, 20.0]\nrevisit = [0.0, 5.0]\n[runtime]\nsinks_per_process = 50\n",
+    );
+    for u in 0..50 {
+        t.push_str(&format!("[[uav]]\nid = \"U{}\"\nbase = \"B{}\"\nspeed = 500.0\n", u + 1, u % 20 + 1));
+    }
+    t
+}
+
+/// Fly `scenario` (None: the built-in network) for `seconds` and measure
+/// its re-plans with a latency probe attached.
+pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> std::io::Result<ReplanCase> {
+    let root = std::env::temp_dir().join(format!("datamule-bench-replan-{}-{label}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root)?;
+    let dir = RunDir::new(root.join("run"));
+    let mut cmd = std::process::Command::new(std::env::current_exe()?);
+    cmd.arg("run");
+    if let Some(text) = scenario {
+        let path = root.join("scenario.toml");
+        std::fs::write(&path, text)?;
+        cmd.arg(path);
+    }
+    let mut run = cmd
+        .args(["--duration", &format!("{seconds}s"), "--quiet", "--run-dir"])
+        .arg(&dir.root)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    let started = Instant::now();
+    let info = loop {
+        match dir.read_info() {
+            Ok(i) if i.epoch_ns > 0 => break i,
+            _ if started.elapsed() > Duration::from_secs(120) => {
+                let _ = run.kill();
+                return Err(std::io::Error::other(format!("{label}: the run did not start")));
+            }
+            _ => std::thread::sleep(Duration::from_millis(100)),
+        }
+    };
+    let left = (seconds as f64 - started.elapsed().as_secs_f64() - 1.0).max(1.0);
+    let mut paths = datamule_probe::latency(&dir, left).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let status = run.wait()?;
+    let summary: Summary = read_json(&dir.summary())
+        .map_err(|e| std::io::Error::other(format!("{label}: summary: {e} (run exited {status})")))?;
+    let allocator_us = summary.replan_latency_us;
+    let (scenario, _) = dir.scenario(&info).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let p = &scenario.problem;
+    let _ = std::fs::remove_dir_all(&root);
+    Ok(ReplanCase {
+        network: p.name.clone(),
+        sinks: p.sinks.len(),
+        uavs: p.uavs.len(),
+        processes: 2 + info.sink_procs + p.uavs.len(),
+        seconds: seconds as f64,
+        allocator_us,
+        end_to_end_us: paths.remove(datamule_probe::REPLAN_PATH).unwrap_or_default(),
+        assignment_to_uav_us: paths.remove(datamule_probe::ASSIGNMENT_PATH).unwrap_or_default(),
+    })
+}
+
+/// CPU time (utime + stime, clock ticks) of a process.
+fn cpu_ticks(pid: u64) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// Run the process set with nothing to do and measure each kind's CPU.
+pub(crate) fn idle_cpu() -> std::io::Result<std::collections::BTreeMap<String, f64>> {
+    let dir = std::env::temp_dir().join(format!("datamule-bench-idle-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut run = std::process::Command::new(std::env::current_exe()?)
+        .args(["run", "--duration", "1h", "--time-scale", "0.001", "--quiet", "--run-dir"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    let run_dir = RunDir::new(&dir);
+    let children = || -> Vec<(String, u64)> {
+        let file = ChildrenFile::read(&run_dir).map_or_else(Vec::new, |f| f.children);
+        file.into_iter().filter_map(|c| Some((c.role, u64::from(c.pid?)))).collect()
+    };
+    let start = Instant::now();
+    while run_dir.read_info().map_or(true, |i| i.epoch_ns == 0) {
+        if start.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let before: Vec<(String, u64, u64)> =
+        children().into_iter().filter_map(|(r, p)| Some((r, p, cpu_ticks(p)?))).collect();
+    let t0 = Instant::now();
+    std::thread::sleep(Duration::from_secs(10));
+    let secs = t0.elapsed().as_secs_f64();
+    let hz = 100.0; // USER_HZ on Linux
+    let mut by_kind: std::collections::BTreeMap<String, (f64, f64)> = std::collections::BTreeMap::new();
+    for (role, pid, t) in before {
+        if let Some(t1) = cpu_ticks(pid) {
+            let e = by_kind.entry(role).or_default();
+            e.0 += (t1.saturating_sub(t)) as f64 / hz / secs * 100.0;
+            e.1 += 1.0;
+        }
+    }
+    // Nothing would ever drain at this time scale: stop the run (SIGTERM to
+    // the supervisor stops its children in order and cleans up).
+    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGTERM);
+    let _ = run.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(by_kind.into_iter().map(|(k, (sum, n))| (k, sum / n)).collect())
+}

@@ -1,0 +1,176 @@
+//! The ledger's database: the `readings` table (one row per delivered
+//! reading, keyed by (sink, seq)) and its counters, and the contiguous
+//! delivered prefix per sink that the watermarks publish. Readers for the
+//! summary and the soak are here too, so the schema is written down once.
+//!
+//! SQLite runs in WAL mode with `synchronous = NORMAL`: a commit survives
+//! the death of any process; a power failure may lose the last commits.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use datamule_planner::Problem;
+use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use rusqlite::{params, Connection, OpenFlags};
+
+/// Open (or create) the ledger database with its schema.
+pub fn open_db(path: &std::path::Path) -> Result<Connection, rusqlite::Error> {
+    let db = Connection::open(path)?;
+    db.pragma_update(None, "journal_mode", "WAL")?;
+    db.pragma_update(None, "synchronous", "NORMAL")?;
+    db.execute_batch(
+        "CREATE TABLE IF NOT EXISTS readings (
+             sink TEXT NOT NULL, seq INTEGER NOT NULL, produced_at REAL NOT NULL,
+             delivered_at REAL NOT NULL, uav TEXT NOT NULL, base TEXT NOT NULL,
+             PRIMARY KEY (sink, seq));
+         CREATE TABLE IF NOT EXISTS counters (name TEXT PRIMARY KEY, value INTEGER NOT NULL);",
+    )?;
+    Ok(db)
+}
+
+/// Per-sink contiguous delivered prefix.
+#[derive(Debug, Default)]
+pub struct Mark {
+    pub upto: u64,
+    above: BTreeSet<u64>,
+}
+
+impl Mark {
+    pub fn add(&mut self, seq: u64) {
+        if seq <= self.upto {
+            return;
+        }
+        self.above.insert(seq);
+        while self.above.remove(&(self.upto + 1)) {
+            self.upto += 1;
+        }
+    }
+}
+
+/// Commit one delivery; returns the ack and the (sink, seq) newly stored.
+pub fn commit(
+    db: &Connection,
+    p: &Problem,
+    d: &Delivery,
+    now: f64,
+) -> Result<(DeliveryAck, Vec<(usize, u64)>), rusqlite::Error> {
+    let uav = p.uavs.get(d.uav as usize).map_or("?", |u| u.id.as_str());
+    let base = p.bases.get(d.base as usize).map_or("?", |b| b.id.as_str());
+    let mut ack = DeliveryAck::default();
+    let mut stored = Vec::new();
+    let tx = db.unchecked_transaction()?;
+    {
+        let mut ins = tx.prepare_cached(
+            "INSERT OR IGNORE INTO readings (sink, seq, produced_at, delivered_at, uav, base) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+        )?;
+        let n = (d.count as usize).min(d.readings.len());
+        for r in &d.readings[..n] {
+            let Some(sink) = p.sinks.get(r.sink as usize) else {
+                ack.rejected += 1;
+                continue;
+            };
+            // Nothing is produced in the future: sinks and ledger share the
+            // run's clock.
+            let from_the_future = r.produced_at > now + 1e-6;
+            if r.seq == 0 || !r.produced_at.is_finite() || from_the_future || d.uav as usize >= p.uavs.len() {
+                ack.rejected += 1;
+                continue;
+            }
+            if ins.execute(params![sink.id, r.seq as i64, r.produced_at, now, uav, base])? == 1 {
+                ack.accepted += 1;
+                stored.push((r.sink as usize, r.seq));
+            } else {
+                ack.duplicates += 1;
+            }
+        }
+        for (name, v) in [("duplicates", ack.duplicates), ("rejected", ack.rejected)] {
+            if v > 0 {
+                tx.execute(
+                    "INSERT INTO counters (name, value) VALUES (?1, ?2) ON CONFLICT(name) DO UPDATE SET value = value + ?2",
+                    params![name, v],
+                )?;
+            }
+        }
+    }
+    tx.commit()?;
+    Ok((ack, stored))
+}
+
+/// The delivered prefix of every sink, from the table (a restarted ledger
+/// starts from it).
+pub fn marks(db: &Connection, p: &Problem) -> Result<Vec<Mark>, rusqlite::Error> {
+    let sink_index: std::collections::HashMap<&str, usize> =
+        p.sinks.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
+    let mut marks: Vec<Mark> = (0..p.sinks.len()).map(|_| Mark::default()).collect();
+    let mut stmt = db.prepare("SELECT sink, seq FROM readings ORDER BY sink, seq")?;
+    let rows = stmt.query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, u64>(1)?)))?;
+    for row in rows {
+        let (sink, seq) = row?;
+        if let Some(&i) = sink_index.get(sink.as_str()) {
+            marks[i].add(seq);
+        }
+    }
+    Ok(marks)
+}
+
+/// One row of the `readings` table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub sink: String,
+    pub seq: u64,
+    pub produced_at: f64,
+    pub delivered_at: f64,
+}
+
+/// Open a ledger for reading only (the summary, the soak's checks, the
+/// supervisor's progress line): it never takes a write lock.
+pub fn open_read_only(path: &Path) -> Result<Connection, rusqlite::Error> {
+    Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+}
+
+/// Every row of the ledger.
+pub fn rows(db: &Connection) -> Result<Vec<Row>, rusqlite::Error> {
+    let mut q = db.prepare("SELECT sink, seq, produced_at, delivered_at FROM readings")?;
+    let it = q.query_map([], |r| {
+        Ok(Row { sink: r.get(0)?, seq: r.get::<_, i64>(1)? as u64, produced_at: r.get(2)?, delivered_at: r.get(3)? })
+    })?;
+    it.collect()
+}
+
+/// How many rows the ledger has.
+pub fn row_count(db: &Connection) -> Result<u64, rusqlite::Error> {
+    db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)).map(|n| n as u64)
+}
+
+/// Rows of `sink` delivered after scenario time `after`.
+pub fn delivered_after(db: &Connection, sink: &str, after: f64) -> Result<u64, rusqlite::Error> {
+    db.query_row("SELECT COUNT(*) FROM readings WHERE sink = ?1 AND delivered_at > ?2", params![sink, after], |r| {
+        r.get::<_, i64>(0)
+    })
+    .map(|n| n as u64)
+}
+
+/// A counter of refused readings: `duplicates` or `rejected` (0 if none).
+pub fn counter(db: &Connection, name: &str) -> u64 {
+    db.query_row("SELECT value FROM counters WHERE name = ?1", [name], |r| r.get::<_, i64>(0)).unwrap_or(0) as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn watermark_is_the_contiguous_prefix() {
+        let mut m = Mark::default();
+        for s in [2, 3, 5] {
+            m.add(s);
+        }
+        assert_eq!(m.upto, 0);
+        m.add(1);
+        assert_eq!(m.upto, 3);
+        m.add(4);
+        assert_eq!(m.upto, 5);
+        m.add(2);
+        assert_eq!(m.upto, 5);
+    }
+}

@@ -1,0 +1,122 @@
+//! The ledger process: deliveries answered after their commit, watermarks
+//! published after each commit and every [`WATERMARK_PERIOD`].
+
+use std::time::Duration;
+
+use datamule_planner::Problem;
+use datamule_wire::abi::ledger_to_sink::Watermarks;
+use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_wire::abi::{Header, WATERMARK_CHUNK};
+use datamule_wire::child::{Child, ChildSetupError};
+use datamule_wire::clock::{SimClock, Stamper};
+use datamule_wire::ipc::{self, IpcError, Publisher, Server, UavWakes};
+use datamule_wire::rundir::RunDir;
+use rusqlite::Connection;
+use thiserror::Error;
+
+use crate::db::{self, Mark};
+
+/// Watermarks are republished this often even without deliveries.
+const WATERMARK_PERIOD: Duration = Duration::from_millis(500);
+
+/// Why the ledger stopped.
+#[derive(Debug, Error)]
+pub enum LedgerRunError {
+    #[error(transparent)]
+    Setup(#[from] ChildSetupError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("ledger database {path}: {source}")]
+    Db { path: String, source: rusqlite::Error },
+}
+
+/// Run the ledger until SIGTERM.
+pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
+    let child = Child::open(dir, &format!("ledger-{incarnation}"), ipc::WAKE_LEDGER, incarnation)?;
+    let p = &child.scenario.problem;
+    let path = dir.ledger_db();
+    let db_err = |source| LedgerRunError::Db { path: path.display().to_string(), source };
+    let db = db::open_db(&path).map_err(db_err)?;
+    let marks = db::marks(&db, p).map_err(db_err)?;
+    let node = child.node();
+    let server = ipc::server::<Delivery, DeliveryAck>(node, ipc::DELIVER)?;
+    let wm_pub = ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
+    let Some(start) = child.start() else { return Ok(()) };
+    let mut ledger = Ledger {
+        db,
+        problem: p,
+        marks,
+        stamp: Stamper::new(0, incarnation, start.clock),
+        clock: start.clock,
+        wm_pub,
+        uav_wakes: UavWakes::default(),
+    };
+    ledger.publish_marks();
+    child.serve(WATERMARK_PERIOD, |wake| -> Result<(), LedgerRunError> {
+        if wake.ticked {
+            ledger.publish_marks();
+        }
+        ledger.serve(&child, &server);
+        Ok(())
+    })
+}
+
+struct Ledger<'a> {
+    db: Connection,
+    problem: &'a Problem,
+    marks: Vec<Mark>,
+    stamp: Stamper,
+    clock: SimClock,
+    wm_pub: Publisher<Watermarks>,
+    uav_wakes: UavWakes,
+}
+
+impl Ledger<'_> {
+    fn header(&mut self) -> Header {
+        self.stamp.stamp()
+    }
+
+    fn publish_marks(&mut self) {
+        let n = self.marks.len();
+        for start in (0..n.max(1)).step_by(WATERMARK_CHUNK) {
+            let end = (start + WATERMARK_CHUNK).min(n);
+            let mut w = Watermarks { header: self.header(), count: (end - start) as u32, ..Watermarks::default() };
+            for (k, i) in (start..end).enumerate() {
+                w.sink[k] = i as u32;
+                w.upto[k] = self.marks[i].upto;
+            }
+            let _ = self.wm_pub.send_copy(w);
+        }
+    }
+
+    fn serve(&mut self, child: &Child, server: &Server<Delivery, DeliveryAck>) {
+        let mut committed_any = false;
+        while let Ok(Some(req)) = server.receive() {
+            let d: &Delivery = req.payload();
+            let ack = match db::commit(&self.db, self.problem, d, self.clock.now()) {
+                Ok((ack, stored)) => {
+                    for (sink, s) in stored {
+                        self.marks[sink].add(s);
+                    }
+                    committed_any = true;
+                    ack
+                }
+                Err(e) => {
+                    tracing::error!("commit failed, delivery not acked: {e}");
+                    DeliveryAck { status: 1, ..DeliveryAck::default() }
+                }
+            };
+            let ack = DeliveryAck { header: self.header(), ..ack };
+            let _ = req.send_copy(ack);
+            let uav = d.uav as usize;
+            if uav < self.problem.uavs.len() {
+                if let Err(e) = self.uav_wakes.notify(child.node(), uav) {
+                    tracing::warn!("{e}");
+                }
+            }
+        }
+        if committed_any {
+            self.publish_marks();
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! `datamule probe`: attach read-only to a live run, the way `ros2 topic`
+//! or `iox2` do. Probes only subscribe (the supervisor leaves room for
+//! [`ipc::PROBE_SLOTS`] of them on every service) and never publish; on
+//! telemetry-like topics a slow probe loses samples rather than slowing a
+//! publisher, and assignment publishers drop for a full probe rather than
+//! block.
+//!
+//! Topics: `telemetry`, `readiness`, `assignment`, `watermark`, `control`.
+//!
+//! - [`message`]: a subscription to any topic and what it receives, typed;
+//! - [`list`], [`echo`], [`rate`], [`latency`], [`status`]: the probes;
+//! - [`record`], [`replay`]: `probe record` and `probe replay` of the
+//!   allocator's journal.
+
+pub mod echo;
+pub mod latency;
+pub mod list;
+pub mod message;
+pub mod rate;
+pub mod record;
+pub mod replay;
+pub mod status;
+
+use std::path::{Path, PathBuf};
+
+use datamule_wire::ipc::{self, Ipc, IpcError};
+use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
+use iceoryx2::prelude::Node;
+use thiserror::Error;
+
+pub use echo::echo;
+pub use latency::{latency, ASSIGNMENT_PATH, REPLAN_PATH};
+pub use list::list;
+pub use rate::{hz, Rate};
+pub use status::status;
+
+/// The topics a probe can subscribe to.
+pub const TOPICS: [&str; 5] = ["telemetry", "readiness", "assignment", "watermark", "control"];
+
+/// Why a probe could not attach or read.
+#[derive(Debug, Error)]
+pub enum ProbeError {
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("no running run found under {0} (start one with `datamule run`, or give --run-dir)")]
+    NoRun(PathBuf),
+    #[error("several runs are running; give --run-dir: {0}")]
+    Ambiguous(String),
+    #[error("unknown topic `{0}` (one of telemetry, readiness, assignment, watermark, control)")]
+    Topic(String),
+}
+
+/// Whether a run is still going: its supervisor lives and no summary yet.
+pub fn is_live(dir: &RunDir, info: &RunInfo) -> bool {
+    Path::new(&format!("/proc/{}", info.supervisor_pid)).exists() && !dir.summary().exists()
+}
+
+/// The run to attach to: the given directory, or the only live run under
+/// `./runs`.
+pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
+    if let Some(d) = run_dir {
+        return Ok(RunDir::new(d));
+    }
+    let root = PathBuf::from("runs");
+    let mut live = Vec::new();
+    for e in std::fs::read_dir(&root).into_iter().flatten().flatten() {
+        let dir = RunDir::new(e.path());
+        if dir.read_info().is_ok_and(|info| is_live(&dir, &info)) {
+            live.push(dir);
+        }
+    }
+    match live.len() {
+        0 => Err(ProbeError::NoRun(root)),
+        1 => Ok(live.remove(0)),
+        _ => {
+            Err(ProbeError::Ambiguous(live.iter().map(|d| d.root.display().to_string()).collect::<Vec<_>>().join(", ")))
+        }
+    }
+}
+
+/// A node of the run's domain for a probe.
+pub(crate) fn attach(dir: &RunDir) -> Result<(RunInfo, Node<Ipc>), ProbeError> {
+    let info = dir.read_info()?;
+    let config = ipc::run_config(&info.prefix)?;
+    let node = ipc::node(&config, &format!("probe-{}", std::process::id()))?;
+    Ok((info, node))
+}

@@ -1,0 +1,173 @@
+//! A probe's subscription to any topic, and what it receives: the message
+//! itself, typed (copied out of shared memory), with the time it arrived.
+//! JSON only for display ([`Message::to_json`]).
+
+use std::time::{Duration, Instant};
+
+use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::ledger_to_sink::Watermarks;
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::supervisor_to_all::Control;
+use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_wire::abi::Header;
+use datamule_wire::clock::wall_ns;
+use datamule_wire::ipc::{self, Ipc, Subscriber};
+use iceoryx2::prelude::Node;
+use serde_json::{json, Value};
+
+use crate::ProbeError;
+
+/// One message of a topic, as its sender sent it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Message {
+    Telemetry(Telemetry),
+    Readiness(Readiness),
+    Assignment(Box<Assignment>),
+    Watermark(Box<Watermarks>),
+    Control(Control),
+}
+
+/// A message and when the probe received it (wall ns).
+pub type Received = (u64, Message);
+
+impl Message {
+    pub fn header(&self) -> &Header {
+        match self {
+            Message::Telemetry(m) => &m.header,
+            Message::Readiness(m) => &m.header,
+            Message::Assignment(m) => &m.header,
+            Message::Watermark(m) => &m.header,
+            Message::Control(m) => &m.header,
+        }
+    }
+
+    /// The UAV the message is of or for, where it names one.
+    pub fn uav(&self) -> Option<u32> {
+        match self {
+            Message::Telemetry(t) => Some(t.uav),
+            Message::Assignment(a) => Some(a.uav),
+            _ => None,
+        }
+    }
+
+    /// The message as JSON, for `probe echo`.
+    pub fn to_json(&self) -> Value {
+        match self {
+            Message::Telemetry(m) => decode_telemetry(m),
+            Message::Readiness(m) => decode_readiness(m),
+            Message::Assignment(m) => decode_assignment(m),
+            Message::Watermark(m) => decode_watermarks(m),
+            Message::Control(m) => decode_control(m),
+        }
+    }
+}
+
+/// The name `probe echo` and `probe status` show for a UAV phase.
+pub fn phase_name(phase: u32) -> &'static str {
+    match UavPhase::from_wire(phase) {
+        Some(UavPhase::Idle) => "idle",
+        Some(UavPhase::Flying) => "flying",
+        Some(UavPhase::Waiting) => "waiting",
+        Some(UavPhase::Delivering) => "delivering",
+        None => "?",
+    }
+}
+
+fn header_json(h: &Header) -> Value {
+    json!({"sender": h.sender, "incarnation": h.incarnation, "seq": h.seq, "sim_time": h.sim_time, "wall_ns": h.wall_ns})
+}
+
+fn decode_telemetry(t: &Telemetry) -> Value {
+    let phase = phase_name(t.phase);
+    json!({"header": header_json(&t.header), "uav": t.uav, "phase": phase, "pos": t.pos, "at": t.at,
+           "leg": [t.leg_from, t.leg_to, t.leg_remaining_m], "energy_used": t.energy_used,
+           "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "epoch": t.epoch,
+           "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns})
+}
+
+fn decode_readiness(r: &Readiness) -> Value {
+    json!({"header": header_json(&r.header), "sink": r.sink, "pending": r.pending, "pending_bytes": r.pending_bytes,
+           "buffered": r.buffered, "produced": r.produced, "dropped": r.dropped,
+           "oldest_pending_at": if r.oldest_pending_at.is_finite() { json!(r.oldest_pending_at) } else { Value::Null },
+           "last_collected_at": r.last_collected_at, "last_collected_by": r.last_collected_by})
+}
+
+fn decode_assignment(a: &Assignment) -> Value {
+    let n = (a.n_collect as usize).min(a.collect.len());
+    json!({"header": header_json(&a.header), "epoch": a.epoch, "uav": a.uav, "round": a.round,
+           "collect": &a.collect[..n], "ready_at": &a.ready_at[..n], "base": a.base,
+           "via": &a.via[..(a.n_via as usize).min(a.via.len())], "trigger_published_ns": a.trigger_published_ns})
+}
+
+fn decode_watermarks(w: &Watermarks) -> Value {
+    let n = (w.count as usize).min(w.sink.len());
+    let marks: std::collections::BTreeMap<String, u64> = (0..n).map(|k| (w.sink[k].to_string(), w.upto[k])).collect();
+    json!({"header": header_json(&w.header), "upto": marks})
+}
+
+fn decode_control(c: &Control) -> Value {
+    json!({"header": header_json(&c.header), "phase": if c.phase == 1 { "drain" } else { "run" },
+           "epoch_ns": c.epoch_ns, "scale": c.scale})
+}
+
+/// A subscriber to any topic.
+#[derive(Debug)]
+pub enum Tap {
+    Telemetry(Subscriber<Telemetry>),
+    Readiness(Subscriber<Readiness>),
+    Assignment(Subscriber<Assignment>),
+    Watermark(Subscriber<Watermarks>),
+    Control(Subscriber<Control>),
+}
+
+impl Tap {
+    pub fn open(node: &Node<Ipc>, topic: &str) -> Result<Tap, ProbeError> {
+        fn sub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+            node: &Node<Ipc>,
+            name: &str,
+        ) -> Result<Subscriber<T>, ProbeError> {
+            Ok(ipc::subscriber(&ipc::open_pubsub(node, name)?, name)?)
+        }
+        Ok(match topic {
+            "telemetry" => Tap::Telemetry(sub(node, ipc::TELEMETRY)?),
+            "readiness" => Tap::Readiness(sub(node, ipc::READINESS)?),
+            "assignment" => Tap::Assignment(sub(node, ipc::ASSIGNMENT)?),
+            "watermark" => Tap::Watermark(sub(node, ipc::WATERMARK)?),
+            "control" => Tap::Control(sub(node, ipc::CONTROL)?),
+            other => return Err(ProbeError::Topic(other.to_owned())),
+        })
+    }
+
+    /// Everything received since the last call, with its receipt time.
+    pub fn drain(&self, out: &mut Vec<Received>) {
+        macro_rules! take {
+            ($s:expr, $wrap:expr) => {
+                while let Ok(Some(m)) = $s.receive() {
+                    out.push((wall_ns(), $wrap(*m.payload())));
+                }
+            };
+        }
+        match self {
+            Tap::Telemetry(s) => take!(s, Message::Telemetry),
+            Tap::Readiness(s) => take!(s, Message::Readiness),
+            Tap::Assignment(s) => take!(s, |a| Message::Assignment(Box::new(a))),
+            Tap::Watermark(s) => take!(s, |w| Message::Watermark(Box::new(w))),
+            Tap::Control(s) => take!(s, Message::Control),
+        }
+    }
+}
+
+/// Poll `taps` for `seconds`, every 5 ms.
+pub fn collect(node: &Node<Ipc>, taps: &[Tap], seconds: f64) -> Vec<Received> {
+    let mut got = Vec::new();
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < seconds {
+        for t in taps {
+            t.drain(&mut got);
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            break;
+        }
+    }
+    got
+}

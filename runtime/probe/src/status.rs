@@ -1,0 +1,65 @@
+//! `probe status`: a table of UAVs and sinks from their latest messages.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::rundir::RunDir;
+
+use crate::message::{collect, phase_name, Message, Tap};
+use crate::{attach, ProbeError};
+
+/// `probe status`: a table of UAVs and sinks from their latest messages.
+pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
+    let (info, node) = attach(dir)?;
+    let (scenario, _) = dir.scenario(&info)?;
+    let p = &scenario.problem;
+    let taps = [Tap::open(&node, "telemetry")?, Tap::open(&node, "readiness")?];
+    let got = collect(&node, &taps, seconds);
+    let mut uavs: BTreeMap<u32, Telemetry> = BTreeMap::new();
+    let mut sinks: BTreeMap<u32, Readiness> = BTreeMap::new();
+    for (_, m) in got {
+        match m {
+            Message::Telemetry(t) => {
+                uavs.insert(t.uav, t);
+            }
+            Message::Readiness(r) => {
+                sinks.insert(r.sink, r);
+            }
+            _ => {}
+        }
+    }
+    let now = info.clock().now();
+    let mut out = format!("run {} at t = {now:.1} min\n", dir.root.display());
+    let _ = writeln!(
+        out,
+        "{:<10} {:<11} {:>17} {:>9} {:>8} {:>6}",
+        "UAV", "state", "position (m)", "battery", "carried", "epoch"
+    );
+    for (u, t) in &uavs {
+        let id = p.uavs.get(*u as usize).map_or("?", |x| x.id.as_str());
+        let battery = p
+            .uavs
+            .get(*u as usize)
+            .and_then(|x| x.battery)
+            .map_or("-".to_owned(), |b| format!("{:.0}", b - t.energy_used));
+        let _ = writeln!(
+            out,
+            "{id:<10} {:<11} {:>8.0},{:>8.0} {battery:>9} {:>8} {:>6}",
+            phase_name(t.phase),
+            t.pos[0],
+            t.pos[1],
+            t.carried_readings,
+            t.epoch % 1_000_000
+        );
+    }
+    let _ = writeln!(out, "{:<10} {:>8} {:>9} {:>12}", "sink", "pending", "buffered", "oldest (min)");
+    for (s, r) in &sinks {
+        let id = p.sinks.get(*s as usize).map_or("?", |x| x.id.as_str());
+        let age =
+            if r.oldest_pending_at.is_finite() { format!("{:.1}", now - r.oldest_pending_at) } else { "-".into() };
+        let _ = writeln!(out, "{id:<10} {:>8} {:>9} {age:>12}", r.pending, r.buffered);
+    }
+    Ok(out)
+}

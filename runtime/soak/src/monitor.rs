@@ -1,0 +1,280 @@
+//! The soak's fault injector and live observer, run inside the
+//! supervisor's loop: SIGKILLs on a seeded schedule, roles in turn; one
+//! freeze at a time; the assignments, telemetry, readiness and watermarks
+//! it sees (for the one-UAV-per-sink check and the recovery times); the
+//! accounting check and RSS every second.
+
+use std::collections::{HashMap, HashSet};
+use std::time::{Duration, Instant};
+
+use datamule_supervisor::{Role, Supervised, SupervisorError, Watch, Watcher};
+use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::ledger_to_sink::Watermarks;
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::ipc::{self, Subscriber};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+
+use crate::rss::rss_by_pid;
+use crate::{check, SoakOptions};
+use datamule_wire::rundir::RunDir;
+
+/// Live checks run this often.
+const CHECK_EVERY: Duration = Duration::from_secs(1);
+
+/// One SIGKILL and when its victim's replacement was first heard from.
+#[derive(Debug)]
+pub(crate) struct Kill {
+    pub(crate) role: Role,
+    index: usize,
+    incarnation: u32,
+    at: Instant,
+    pub(crate) recovered_ms: Option<f64>,
+}
+
+struct Ports {
+    assignment: Subscriber<Assignment>,
+    telemetry: Subscriber<Telemetry>,
+    readiness: Subscriber<Readiness>,
+    watermark: Subscriber<Watermarks>,
+}
+
+/// The soak's fault injector and live checks.
+pub(crate) struct Monitor {
+    rng: u64,
+    kill_every: Duration,
+    freeze_every: Option<Duration>,
+    freeze_for: Duration,
+    /// Faults stop after this share of the run, so recovery can be checked.
+    faults_until: Duration,
+    next_kill: Duration,
+    next_freeze: Duration,
+    frozen: Option<(i32, Instant)>,
+    pub(crate) kills: Vec<Kill>,
+    pub(crate) freezes: u64,
+    role_turn: usize,
+    ports: Option<Ports>,
+    epochs: HashMap<u64, HashMap<u32, u32>>,
+    pub(crate) violations: Vec<String>,
+    last_check: Option<Instant>,
+    pub(crate) checks: u64,
+    pub(crate) last_fault_min: f64,
+    rss_warm: Option<HashMap<u32, (&'static str, f64)>>,
+    rss_end: HashMap<u32, (&'static str, f64)>,
+    warm_after: Duration,
+    sink_procs: usize,
+    pub(crate) sink_ids: Vec<String>,
+}
+
+impl std::fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Monitor").field("kills", &self.kills.len()).field("violations", &self.violations).finish()
+    }
+}
+
+/// splitmix64: a seeded, dependency-free schedule; the same seed gives the
+/// same sequence of victims on every machine.
+fn next(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+impl Monitor {
+    pub(crate) fn new(o: &SoakOptions, silence_ms: u64, sink_procs: usize, sink_ids: Vec<String>) -> Self {
+        let mut rng = o.seed;
+        let jitter = |rng: &mut u64, every: Duration| every.mul_f64(0.5 + (next(rng) % 1000) as f64 / 1000.0);
+        let next_kill = jitter(&mut rng, o.kill_every);
+        let next_freeze = o.freeze_every.map_or(Duration::MAX, |f| jitter(&mut rng, f));
+        Monitor {
+            rng,
+            kill_every: o.kill_every,
+            freeze_every: o.freeze_every,
+            freeze_for: Duration::from_millis(2 * silence_ms),
+            faults_until: o.duration.mul_f64(0.7),
+            next_kill,
+            next_freeze,
+            frozen: None,
+            kills: Vec::new(),
+            freezes: 0,
+            role_turn: (o.seed % 4) as usize,
+            ports: None,
+            epochs: HashMap::new(),
+            violations: Vec::new(),
+            last_check: None,
+            checks: 0,
+            last_fault_min: 0.0,
+            rss_warm: None,
+            rss_end: HashMap::new(),
+            warm_after: o.duration.mul_f64(0.3),
+            sink_procs,
+            sink_ids,
+        }
+    }
+
+    pub(crate) fn violation(&mut self, v: String) {
+        if !self.violations.contains(&v) {
+            tracing::error!("VIOLATION: {v}");
+            self.violations.push(v);
+        }
+    }
+
+    /// The live accounting check.
+    pub(crate) fn check(&mut self, dir: &RunDir) {
+        self.checks += 1;
+        for v in check::accounting(dir, self.sink_procs, &self.sink_ids) {
+            self.violation(v);
+        }
+    }
+
+    /// RSS growth per process kind, warm-up to end.
+    pub(crate) fn rss_growth(&self) -> std::collections::BTreeMap<String, f64> {
+        crate::rss::growth(self.rss_warm.as_ref().unwrap_or(&HashMap::new()), &self.rss_end)
+    }
+
+    fn open_ports(&mut self, w: &Watch<'_>) -> Result<(), SupervisorError> {
+        if self.ports.is_none() {
+            let n = w.node;
+            self.ports = Some(Ports {
+                assignment: ipc::subscriber(&ipc::open_pubsub(n, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+                telemetry: ipc::subscriber(&ipc::open_pubsub(n, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
+                readiness: ipc::subscriber(&ipc::open_pubsub(n, ipc::READINESS)?, ipc::READINESS)?,
+                watermark: ipc::subscriber(&ipc::open_pubsub(n, ipc::WATERMARK)?, ipc::WATERMARK)?,
+            });
+        }
+        Ok(())
+    }
+
+    /// Messages since the last tick: epoch uniqueness and recoveries.
+    fn observe(&mut self) {
+        let Some(ports) = &self.ports else { return };
+        let mut seen: Vec<(Role, usize, u32)> = Vec::new();
+        let mut dup = Vec::new();
+        while let Ok(Some(a)) = ports.assignment.receive() {
+            let a: &Assignment = a.payload();
+            seen.push((Role::Allocator, 0, a.header.incarnation));
+            let owners = self.epochs.entry(a.epoch).or_default();
+            for &s in &a.collect[..(a.n_collect as usize).min(a.collect.len())] {
+                if let Some(&other) = owners.get(&s) {
+                    if other != a.uav {
+                        dup.push(format!("sink {s} assigned to UAVs {other} and {} in epoch {}", a.uav, a.epoch));
+                    }
+                }
+                owners.insert(s, a.uav);
+            }
+        }
+        while let Ok(Some(t)) = ports.telemetry.receive() {
+            seen.push((Role::Uav, t.payload().uav as usize, t.payload().header.incarnation));
+        }
+        while let Ok(Some(r)) = ports.readiness.receive() {
+            seen.push((Role::Sink, r.payload().header.sender as usize, r.payload().header.incarnation));
+        }
+        while let Ok(Some(m)) = ports.watermark.receive() {
+            seen.push((Role::Ledger, 0, m.payload().header.incarnation));
+        }
+        for v in dup {
+            self.violation(v);
+        }
+        if self.epochs.len() > 10_000 {
+            let keep: HashSet<u64> = {
+                let mut e: Vec<u64> = self.epochs.keys().copied().collect();
+                e.sort_unstable();
+                e[e.len() - 100..].iter().copied().collect()
+            };
+            self.epochs.retain(|k, _| keep.contains(k));
+        }
+        for k in self.kills.iter_mut().filter(|k| k.recovered_ms.is_none()) {
+            if seen.iter().any(|&(r, i, inc)| r == k.role && i == k.index && inc > k.incarnation) {
+                k.recovered_ms = Some(k.at.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+
+    fn inject(&mut self, w: &Watch<'_>) {
+        if w.draining || w.elapsed > self.faults_until {
+            if let Some((pid, _)) = self.frozen.take() {
+                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+            }
+            return;
+        }
+        if let Some((pid, since)) = self.frozen {
+            if since.elapsed() >= self.freeze_for {
+                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+                self.frozen = None;
+            }
+        }
+        if w.elapsed >= self.next_kill {
+            // Roles in turn, so every role is hit; the child within a role
+            // at random.
+            let roles = [Role::Uav, Role::Sink, Role::Allocator, Role::Ledger];
+            let role = roles[self.role_turn % roles.len()];
+            self.role_turn += 1;
+            let candidates: Vec<&Supervised> = w.children.iter().filter(|c| c.role == role && c.ready).collect();
+            if !candidates.is_empty() {
+                let c = candidates[(next(&mut self.rng) % candidates.len() as u64) as usize];
+                if let Some(pid) = c.pid() {
+                    if self.frozen.is_some_and(|(f, _)| f == pid as i32) {
+                        self.frozen = None;
+                    }
+                    if kill(Pid::from_raw(pid as i32), Signal::SIGKILL).is_ok() {
+                        self.kills.push(Kill {
+                            role,
+                            index: c.index,
+                            incarnation: c.incarnation,
+                            at: Instant::now(),
+                            recovered_ms: None,
+                        });
+                        self.last_fault_min = w.now_min;
+                    }
+                }
+            }
+            self.next_kill = w.elapsed + self.kill_every.mul_f64(0.5 + (next(&mut self.rng) % 1000) as f64 / 1000.0);
+        }
+        if let Some(every) = self.freeze_every {
+            if w.elapsed >= self.next_freeze && self.frozen.is_none() {
+                let candidates: Vec<&Supervised> =
+                    w.children.iter().filter(|c| matches!(c.role, Role::Uav | Role::Sink) && c.ready).collect();
+                if !candidates.is_empty() {
+                    let c = candidates[(next(&mut self.rng) % candidates.len() as u64) as usize];
+                    if let Some(pid) = c.pid() {
+                        if kill(Pid::from_raw(pid as i32), Signal::SIGSTOP).is_ok() {
+                            self.frozen = Some((pid as i32, Instant::now()));
+                            self.freezes += 1;
+                            self.last_fault_min = w.now_min;
+                        }
+                    }
+                }
+                self.next_freeze = w.elapsed + every.mul_f64(0.5 + (next(&mut self.rng) % 1000) as f64 / 1000.0);
+            }
+        }
+    }
+}
+
+impl Watcher for Monitor {
+    fn tick(&mut self, w: &Watch<'_>) -> Result<(), SupervisorError> {
+        self.open_ports(w)?;
+        self.observe();
+        self.inject(w);
+        if self.last_check.is_none_or(|t| t.elapsed() >= CHECK_EVERY) {
+            // /proc is read at the check's 1 s cadence, not every tick.
+            if self.rss_warm.is_none() && w.elapsed >= self.warm_after {
+                self.rss_warm = Some(rss_by_pid(w.children));
+            }
+            if !w.draining {
+                self.rss_end = rss_by_pid(w.children);
+            }
+            self.check(w.dir);
+            self.last_check = Some(Instant::now());
+        }
+        Ok(())
+    }
+
+    fn before_stop(&mut self, _children: &[Supervised]) {
+        if let Some((pid, _)) = self.frozen.take() {
+            let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+        }
+    }
+}

@@ -1,0 +1,218 @@
+//! One supervised child: its command line, its process, its log, its
+//! restart history.
+//!
+//! Each child is `datamule <role> --run-dir DIR --index I --incarnation N`
+//! from the current executable, in its own process group (a Ctrl-C at the
+//! terminal reaches only the supervisor, which then stops children in
+//! order), with the parent-death signal set to SIGKILL so that no child
+//! outlives a killed supervisor. Its stdout and stderr go, line by line, to
+//! `logs/<name>.log` and to the run's [`Console`]; the line
+//! [`READY_LINE`] on stdout marks it started.
+//!
+//! A child may be started under a launch prefix (a program and its
+//! arguments put before the child's own command line, as ROS launch
+//! files do: `valgrind`, `strace -f -o FILE`, `perf record --`). The
+//! supervisor's own tests use it to start misbehaving stand-ins.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::Sender;
+use datamule_wire::READY_LINE;
+
+use crate::console::Console;
+
+/// The four kinds of child, in start order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    Ledger,
+    Allocator,
+    Sink,
+    Uav,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Ledger => "ledger",
+            Role::Allocator => "allocator",
+            Role::Sink => "sink",
+            Role::Uav => "uav",
+        }
+    }
+}
+
+/// A message from a child's output reader.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReadyMsg {
+    pub slot: usize,
+    pub incarnation: u32,
+}
+
+/// A supervised child.
+#[derive(Debug)]
+pub struct Supervised {
+    pub role: Role,
+    pub index: usize,
+    pub name: String,
+    pub incarnation: u32,
+    pub process: Option<Child>,
+    pub ready: bool,
+    pub spawned_at: Instant,
+    /// When to start it again (after a death and its backoff).
+    pub restart_at: Option<Instant>,
+    pub restarts: u32,
+    /// Failures in a row: the backoff's exponent. A child that ran for a
+    /// whole intensity window before failing starts again at the first step.
+    pub streak: u32,
+    /// A program and its arguments to start the child under (its own
+    /// command line follows them); empty: the child is started directly.
+    pub launch_prefix: Vec<String>,
+    /// Arguments after the usual ones (`--replay` for a replay's allocator).
+    pub extra_args: Vec<String>,
+}
+
+impl Supervised {
+    pub fn new(role: Role, index: usize) -> Self {
+        let name = match role {
+            Role::Ledger | Role::Allocator => role.name().to_owned(),
+            _ => format!("{}-{index}", role.name()),
+        };
+        Supervised {
+            role,
+            index,
+            name,
+            incarnation: 0,
+            process: None,
+            ready: false,
+            spawned_at: Instant::now(),
+            restart_at: None,
+            restarts: 0,
+            streak: 0,
+            launch_prefix: Vec::new(),
+            extra_args: Vec::new(),
+        }
+    }
+
+    /// Why a child that has not reported ready failed to start, if it did:
+    /// it exited, or it is still silent `timeout` after its spawn (then it
+    /// is killed and reaped).
+    pub fn start_failure(&mut self, timeout: Duration) -> Option<String> {
+        if self.ready {
+            return None;
+        }
+        let p = self.process.as_mut()?;
+        if let Ok(Some(status)) = p.try_wait() {
+            return Some(format!("exited with {status} before it was ready (see logs/{}.log)", self.name));
+        }
+        if self.spawned_at.elapsed() > timeout {
+            let _ = p.kill();
+            let _ = p.wait();
+            return Some(format!("did not report ready within {} ms", timeout.as_millis()));
+        }
+        None
+    }
+
+    pub fn pid(&self) -> Option<u32> {
+        self.process.as_ref().map(Child::id)
+    }
+
+    /// Start (or restart) the child.
+    pub fn spawn(
+        &mut self,
+        slot: usize,
+        exe: &Path,
+        run_dir: &Path,
+        console: Option<Arc<dyn Console>>,
+        ready_tx: &Sender<ReadyMsg>,
+    ) -> std::io::Result<()> {
+        let mut cmd = match self.launch_prefix.split_first() {
+            Some((program, args)) => {
+                let mut cmd = Command::new(program);
+                cmd.args(args).arg(exe);
+                cmd
+            }
+            None => Command::new(exe),
+        };
+        cmd.arg(self.role.name())
+            .arg("--run-dir")
+            .arg(run_dir)
+            .arg("--index")
+            .arg(self.index.to_string())
+            .arg("--incarnation")
+            .arg(self.incarnation.to_string())
+            .args(&self.extra_args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        isolate(&mut cmd);
+        let mut child = cmd.spawn()?;
+        let log_path = run_dir.join("logs").join(format!("{}.log", self.name));
+        let log = Arc::new(open_log(&log_path)?);
+        let out = child.stdout.take().expect("stdout is piped");
+        let err = child.stderr.take().expect("stderr is piped");
+        for (stream, is_out) in [(Box::new(out) as Box<dyn std::io::Read + Send>, true), (Box::new(err), false)] {
+            let log = log.clone();
+            let tx = ready_tx.clone();
+            let console = console.clone();
+            let (name, incarnation) = (self.name.clone(), self.incarnation);
+            std::thread::spawn(move || {
+                for line in BufReader::new(stream).lines() {
+                    let Ok(line) = line else { break };
+                    if is_out && line.trim() == READY_LINE {
+                        let _ = tx.send(ReadyMsg { slot, incarnation });
+                    }
+                    let _ = writeln!(log.lock(), "{line}");
+                    if let Some(c) = &console {
+                        c.child_line(&name, incarnation, &line);
+                    }
+                }
+            });
+        }
+        self.process = Some(child);
+        self.ready = false;
+        self.spawned_at = Instant::now();
+        self.restart_at = None;
+        Ok(())
+    }
+}
+
+fn open_log(path: &Path) -> std::io::Result<parking_lot::Mutex<std::fs::File>> {
+    let f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+    Ok(parking_lot::Mutex::new(f))
+}
+
+/// Own process group, and SIGKILL when the supervisor dies.
+#[allow(unsafe_code)]
+fn isolate(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0);
+    // SAFETY: the closure runs in the child between fork and exec and only
+    // calls prctl(2), which is async-signal-safe; it touches no memory of
+    // the parent and allocates nothing.
+    unsafe {
+        cmd.pre_exec(|| {
+            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGKILL).map_err(std::io::Error::from)
+        });
+    }
+}
+
+/// Exponential backoff: `initial * 2^(restarts - 1)`, capped.
+pub fn backoff(initial_ms: u64, max_ms: u64, restarts: u32) -> Duration {
+    let factor = 1u64 << restarts.saturating_sub(1).min(20);
+    Duration::from_millis(initial_ms.saturating_mul(factor).min(max_ms))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_up_to_the_cap() {
+        let b: Vec<u64> = (1..=6).map(|n| backoff(100, 1_000, n).as_millis() as u64).collect();
+        assert_eq!(b, vec![100, 200, 400, 800, 1_000, 1_000]);
+    }
+}

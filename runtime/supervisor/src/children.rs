@@ -1,0 +1,274 @@
+//! The children of a run: starting each one and waiting for its ready
+//! line, reaping and restarting the dead ones with exponential backoff
+//! within the restart intensity, stopping them all, and `children.json`
+//! (their pids, for tests and tools).
+
+use std::path::PathBuf;
+use std::process::Child;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{unbounded, Receiver, Sender};
+use datamule_wire::config::RuntimeConfig;
+use datamule_wire::rundir::{read_json, write_json, RunDir};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use serde::{Deserialize, Serialize};
+
+use crate::child::{backoff, ReadyMsg, Role, Supervised};
+use crate::console::Console;
+use crate::SupervisorError;
+
+/// `RUN_DIR/children.json`: the children and their pids, for tests and
+/// tools, rewritten at every spawn, ready line and stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChildrenFile {
+    pub children: Vec<ChildRecord>,
+}
+
+/// One child in `children.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChildRecord {
+    pub name: String,
+    /// `ledger`, `allocator`, `sink` or `uav`.
+    pub role: String,
+    /// None while it is not running.
+    pub pid: Option<u32>,
+    pub incarnation: u32,
+    pub ready: bool,
+}
+
+impl ChildrenFile {
+    /// The file of a run (None until the supervisor has written it).
+    pub fn read(dir: &RunDir) -> Option<ChildrenFile> {
+        read_json(&dir.children()).ok()
+    }
+}
+
+/// The children of a run and their restart policy.
+pub(crate) struct Children {
+    dir: RunDir,
+    exe: PathBuf,
+    cfg: RuntimeConfig,
+    pub(crate) list: Vec<Supervised>,
+    ready_rx: Receiver<ReadyMsg>,
+    ready_tx: Sender<ReadyMsg>,
+    console: Option<Arc<dyn Console>>,
+    /// When each restart within the intensity window happened.
+    restart_times: Vec<Instant>,
+}
+
+impl Children {
+    /// The children of a run of `problem`: ledger, allocator, the sink
+    /// processes, the UAVs, in start order. `launch_prefix`: programs to
+    /// start named children (or every child of a role) under.
+    pub(crate) fn new(
+        dir: &RunDir,
+        cfg: &RuntimeConfig,
+        sink_procs: usize,
+        uavs: usize,
+        launch_prefix: &[(String, Vec<String>)],
+        console: Option<Arc<dyn Console>>,
+    ) -> Result<Self, SupervisorError> {
+        let mut list = vec![Supervised::new(Role::Ledger, 0), Supervised::new(Role::Allocator, 0)];
+        list.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
+        list.extend((0..uavs).map(|u| Supervised::new(Role::Uav, u)));
+        for (name, prefix) in launch_prefix {
+            let mut matched = false;
+            for c in list.iter_mut().filter(|c| &c.name == name || c.role.name() == name) {
+                c.launch_prefix = prefix.clone();
+                matched = true;
+            }
+            if !matched {
+                let names: Vec<&str> = list.iter().map(|c| c.name.as_str()).collect();
+                return Err(SupervisorError::NoSuchChild { name: name.clone(), children: names.join(", ") });
+            }
+        }
+        let exe =
+            std::env::current_exe().map_err(|source| SupervisorError::Spawn { name: "datamule".into(), source })?;
+        let (ready_tx, ready_rx) = unbounded();
+        Ok(Children {
+            dir: dir.clone(),
+            exe,
+            cfg: cfg.clone(),
+            list,
+            ready_rx,
+            ready_tx,
+            console,
+            restart_times: Vec::new(),
+        })
+    }
+
+    /// Restarts so far, all children.
+    pub(crate) fn restarts(&self) -> u32 {
+        self.list.iter().map(|c| c.restarts).sum()
+    }
+
+    /// Whether every child is running and has said it is ready.
+    pub(crate) fn all_up(&self) -> bool {
+        self.list.iter().all(|c| c.process.is_some() && c.ready)
+    }
+
+    fn write_children(&self) {
+        let file = ChildrenFile {
+            children: self
+                .list
+                .iter()
+                .map(|c| ChildRecord {
+                    name: c.name.clone(),
+                    role: c.role.name().to_owned(),
+                    pid: c.pid(),
+                    incarnation: c.incarnation,
+                    ready: c.ready,
+                })
+                .collect(),
+        };
+        let _ = write_json(&self.dir.children(), &file);
+    }
+
+    fn spawn(&mut self, slot: usize) -> Result<(), SupervisorError> {
+        let c = &mut self.list[slot];
+        c.spawn(slot, &self.exe, &self.dir.root, self.console.clone(), &self.ready_tx)
+            .map_err(|source| SupervisorError::Spawn { name: c.name.clone(), source })?;
+        self.write_children();
+        Ok(())
+    }
+
+    fn drain_ready(&mut self) {
+        let mut changed = false;
+        while let Ok(m) = self.ready_rx.try_recv() {
+            let c = &mut self.list[m.slot];
+            if c.incarnation == m.incarnation && c.process.is_some() && !c.ready {
+                c.ready = true;
+                changed = true;
+            }
+        }
+        // Every spawn writes the file itself; here only a new ready flag.
+        if changed {
+            self.write_children();
+        }
+    }
+
+    /// Count a failure of child `slot` against the restart policy; returns
+    /// its backoff, or the intensity error.
+    fn note_failure(&mut self, slot: usize, why: &str) -> Result<Duration, SupervisorError> {
+        let policy = self.cfg.restart.clone();
+        let now = Instant::now();
+        let c = &mut self.list[slot];
+        let window = Duration::from_secs(policy.window_s);
+        if c.ready && now.duration_since(c.spawned_at) > window {
+            c.streak = 0;
+        }
+        c.process = None;
+        c.ready = false;
+        c.restarts += 1;
+        c.streak += 1;
+        let delay = backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.streak);
+        self.restart_times.push(now);
+        self.restart_times.retain(|t| now.duration_since(*t) <= window);
+        if self.restart_times.len() as u32 > policy.max_restarts {
+            return Err(SupervisorError::Intensity {
+                name: c.name.clone(),
+                why: why.to_owned(),
+                restarts: self.restart_times.len() as u32,
+                window_s: policy.window_s,
+            });
+        }
+        tracing::warn!("{} {why}; restart {} in {} ms", c.name, c.restarts, delay.as_millis());
+        Ok(delay)
+    }
+
+    /// Start one child and wait for its ready line. A child that exits
+    /// first, or stays silent past the start deadline, has failed: it is
+    /// started again after its backoff, within the restart intensity.
+    pub(crate) fn start_and_wait(&mut self, slot: usize) -> Result<(), SupervisorError> {
+        loop {
+            self.spawn(slot)?;
+            let timeout = Duration::from_millis(self.cfg.start_timeout_ms);
+            let why = loop {
+                if let Ok(m) = self.ready_rx.recv_timeout(Duration::from_millis(20)) {
+                    let c = &mut self.list[m.slot];
+                    if c.incarnation == m.incarnation {
+                        c.ready = true;
+                    }
+                }
+                let c = &mut self.list[slot];
+                if c.ready {
+                    self.write_children();
+                    return Ok(());
+                }
+                if let Some(why) = c.start_failure(timeout) {
+                    break why;
+                }
+            };
+            let delay = self.note_failure(slot, &why)?;
+            std::thread::sleep(delay);
+            self.list[slot].incarnation += 1;
+        }
+    }
+
+    /// Reap dead children, schedule and perform restarts.
+    pub(crate) fn supervise(&mut self) -> Result<(), SupervisorError> {
+        self.drain_ready();
+        let now = Instant::now();
+        for slot in 0..self.list.len() {
+            let c = &mut self.list[slot];
+            let failed = if c.ready {
+                match c.process.as_mut().map(Child::try_wait) {
+                    Some(Ok(Some(status))) => Some(format!("died ({status})")),
+                    _ => None,
+                }
+            } else {
+                c.start_failure(Duration::from_millis(self.cfg.start_timeout_ms))
+            };
+            if let Some(why) = failed {
+                let delay = self.note_failure(slot, &why)?;
+                self.list[slot].restart_at = Some(now + delay);
+            }
+            let c = &mut self.list[slot];
+            if c.process.is_none() && c.restart_at.is_some_and(|t| now >= t) {
+                c.incarnation += 1;
+                self.spawn(slot)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// SIGTERM every child, SIGKILL those still alive after the timeout,
+    /// reap them all.
+    pub(crate) fn stop(&mut self) {
+        for c in self.list.iter().rev() {
+            if let Some(pid) = c.pid() {
+                let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + Duration::from_millis(self.cfg.stop_timeout_ms);
+        loop {
+            let mut alive = 0;
+            for c in &mut self.list {
+                if let Some(p) = c.process.as_mut() {
+                    match p.try_wait() {
+                        Ok(Some(_)) | Err(_) => c.process = None,
+                        Ok(None) => alive += 1,
+                    }
+                }
+            }
+            if alive == 0 {
+                break;
+            }
+            if Instant::now() > deadline {
+                for c in &mut self.list {
+                    if let Some(p) = c.process.as_mut() {
+                        tracing::warn!("{} ignored SIGTERM; killing it", c.name);
+                        let _ = p.kill();
+                        let _ = p.wait();
+                        c.process = None;
+                    }
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.write_children();
+    }
+}

@@ -1,0 +1,50 @@
+//! A run's iceoryx2 domain: its fresh prefix, and removing what is left of
+//! it once every process of the run is gone.
+
+use std::path::PathBuf;
+
+use datamule_wire::clock::wall_ns;
+use datamule_wire::ipc::Ipc;
+use iceoryx2::prelude::*;
+
+/// A new iceoryx2 prefix, unique on this host.
+pub fn fresh_prefix() -> String {
+    let n = wall_ns() ^ ((std::process::id() as u64) << 32);
+    format!("dm{:012x}_", n & 0xffff_ffff_ffff)
+}
+
+/// Shared-memory entries of a run's iceoryx2 domain (its prefix).
+pub fn shm_entries(prefix: &str) -> Vec<PathBuf> {
+    std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+/// Remove what is left of a run's domain once every process of it is gone:
+/// iceoryx2 keeps a per-domain management segment (its node counter) by
+/// design, and the prefix is this run's alone. Returns how many entries
+/// were removed.
+pub fn remove_shm(prefix: &str) -> usize {
+    shm_entries(prefix).into_iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
+}
+
+/// Remove what dead nodes of this run left behind.
+pub fn clean_stale(config: &iceoryx2::config::Config) {
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// Clean a finished run's domain: dead nodes' resources, then everything
+/// under its prefix. Returns how many entries the second step removed.
+pub fn clean(config: &iceoryx2::config::Config, prefix: &str) -> usize {
+    clean_stale(config);
+    remove_shm(prefix)
+}

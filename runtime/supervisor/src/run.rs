@@ -1,0 +1,352 @@
+//! A run from set-up to summary: the run directory and `run.json`
+//! ([`Setup`]), the run's services as the supervisor holds them
+//! ([`Domain`]), the flight between the start and the end of the drain
+//! ([`Flight`]), then stop, clean and summarise.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use datamule_ledger::db as ledger;
+use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
+use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
+use datamule_wire::abi::supervisor_to_all::{Control, Phase};
+use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_wire::abi::Header;
+use datamule_wire::clock::wall_ns;
+use datamule_wire::config::RuntimeConfig;
+use datamule_wire::ipc::{self, Ipc, Limits, Notifier, Publisher, RunServices, Subscriber};
+use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::Node;
+
+use crate::children::Children;
+use crate::console::Progress;
+use crate::summary::{self, Summary};
+use crate::{domain, Role, RunOptions, SupervisorError, Until, Watch, Watcher};
+
+/// How often the supervisor reaps, restarts, reads telemetry and asks the
+/// watcher; a child's death is noticed within this.
+const TICK: Duration = Duration::from_millis(50);
+/// How often the progress line is shown (and the ledger counted for it).
+const PROGRESS_EVERY: Duration = Duration::from_secs(1);
+/// The fleet is checked for being home only this long after the drain was
+/// published: telemetry older than the drain says nothing about it.
+const DRAIN_SETTLE: Duration = Duration::from_millis(500);
+
+/// Run a scenario with the full process set.
+pub fn run(opts: &RunOptions) -> Result<Summary, SupervisorError> {
+    run_watched(opts, None)
+}
+
+/// Run a scenario with the full process set and an optional watcher.
+pub fn run_watched<'w>(
+    opts: &RunOptions,
+    mut watcher: Option<&mut (dyn Watcher + 'w)>,
+) -> Result<Summary, SupervisorError> {
+    let started = Instant::now();
+    let Setup { scenario, cfg, dir, mut info } = Setup::prepare(opts)?;
+    let p = &scenario.problem;
+    let mut domain = Domain::open(
+        &info,
+        &Limits {
+            uavs: p.uavs.len(),
+            sinks: p.sinks.len(),
+            sink_procs: info.sink_procs,
+            sinks_per_proc: cfg.sinks_per_process,
+        },
+    )?;
+    let mut children =
+        Children::new(&dir, &cfg, info.sink_procs, p.uavs.len(), &opts.launch_prefix, opts.console.clone())?;
+    let drain_timeout = cfg.drain_timeout_ms.map_or_else(
+        || Duration::from_secs(30).max(info.clock().wall(4.0 * info.round_minutes)),
+        Duration::from_millis,
+    );
+    let mut flight = Flight {
+        opts,
+        dir: &dir,
+        info: &mut info,
+        children: &mut children,
+        domain: &mut domain,
+        watcher: watcher.as_deref_mut(),
+        latest: vec![None; p.uavs.len()],
+        drain_timeout,
+    };
+    let result = flight.fly();
+    if let Some(w) = watcher {
+        w.before_stop(&children.list);
+    }
+    children.stop();
+    let leftover = domain.close(&info.prefix);
+    if let (true, Some(c)) = (leftover > 0, &opts.console) {
+        let s = if leftover == 1 { "y" } else { "ies" };
+        c.note(&format!("removed {leftover} shared-memory entr{s} of this run's domain"));
+    }
+    let (rounds, drained) = result?;
+    let mut summary = summary::compute(&dir, p, info.sink_procs)?;
+    summary.rounds = rounds;
+    summary.drained = drained;
+    summary.wall_seconds = started.elapsed().as_secs_f64();
+    summary.restarts = restarts_by_role(&children);
+    write_json(&dir.summary(), &summary)?;
+    Ok(summary)
+}
+
+/// Restarts by role, and `total`.
+fn restarts_by_role(children: &Children) -> BTreeMap<String, u32> {
+    let mut restarts = BTreeMap::new();
+    for role in [Role::Ledger, Role::Allocator, Role::Sink, Role::Uav] {
+        let n = children.list.iter().filter(|c| c.role == role).map(|c| c.restarts).sum();
+        restarts.insert(role.name().to_owned(), n);
+    }
+    restarts.insert("total".into(), children.restarts());
+    restarts
+}
+
+/// A run set up on disk: its scenario and runtime table (with the command
+/// line's overrides), its directory, and `run.json` written (the clock
+/// epoch is 0 until the start).
+struct Setup {
+    scenario: Scenario,
+    cfg: RuntimeConfig,
+    dir: RunDir,
+    info: RunInfo,
+}
+
+impl Setup {
+    fn prepare(opts: &RunOptions) -> Result<Setup, SupervisorError> {
+        let (scenario, text, format) = match &opts.scenario {
+            Some(path) => {
+                let s = Scenario::load(path)?;
+                let text =
+                    std::fs::read_to_string(path).map_err(|source| RunDirError::Io { path: path.clone(), source })?;
+                let json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+                (s, text, if json { Format::Json } else { Format::Toml })
+            }
+            None => (Scenario::default_scenario(), DEFAULT_SCENARIO.to_owned(), Format::Toml),
+        };
+        let mut cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
+        if opts.time_scale.is_some() || opts.sinks_per_process.is_some() {
+            cfg.time_scale = opts.time_scale.unwrap_or(cfg.time_scale);
+            cfg.sinks_per_process = opts.sinks_per_process.unwrap_or(cfg.sinks_per_process);
+            let table = serde_json::to_value(&cfg).expect("the runtime table serialises");
+            cfg = RuntimeConfig::from_table(Some(&table), "command line")?;
+        }
+        // The run directory, its logs, ledger and buffers are the user's
+        // alone: children inherit the mask.
+        nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077));
+        let root = opts
+            .run_dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("run-{}", wall_ns() / 1_000_000)));
+        let dir = RunDir::new(&root);
+        if dir.info_path().exists() {
+            return Err(SupervisorError::RunDirInUse(root));
+        }
+        dir.create()?;
+        let scenario_file = dir.write_scenario(&text, format)?;
+        let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
+        let info = RunInfo {
+            prefix: domain::fresh_prefix(),
+            epoch_ns: 0,
+            time_scale: cfg.time_scale,
+            scenario_file,
+            round_minutes,
+            handover_lease_min: cfg.handover_lease_min.unwrap_or(2.0 * round_minutes),
+            sink_procs: scenario.problem.sinks.len().div_ceil(cfg.sinks_per_process),
+            supervisor_pid: std::process::id(),
+        };
+        write_json(&dir.info_path(), &info)?;
+        Ok(Setup { scenario, cfg, dir, info })
+    }
+}
+
+/// The first round's planned makespan, minutes.
+fn makespan(s: &Scenario) -> f64 {
+    let p = &s.problem;
+    let state = PlanState::round_start(p);
+    let Ok(plan) = Cooperative.solve(p, &state) else { return 1.0 };
+    plan.routes
+        .iter()
+        .map(|r| {
+            let last = r.eval.arrivals.last().copied().unwrap_or(0.0);
+            last + r.delivery.as_ref().map_or(0.0, |d| d.length / p.uavs[r.uav].speed)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The run's services as the supervisor holds them: every service (alive
+/// for the run's length), the control publisher, a telemetry subscriber
+/// (for the drain check) and a notifier on every wake-up.
+struct Domain {
+    config: iceoryx2::config::Config,
+    node: Node<Ipc>,
+    services: RunServices,
+    control: Publisher<Control>,
+    telemetry: Subscriber<Telemetry>,
+    wakes: Vec<Notifier>,
+    seq: u64,
+}
+
+impl Domain {
+    fn open(info: &RunInfo, limits: &Limits) -> Result<Domain, SupervisorError> {
+        let config = ipc::run_config(&info.prefix)?;
+        let node = ipc::node(&config, "supervisor")?;
+        let services = ipc::create_all(&node, limits)?;
+        let control = ipc::publisher(&services.control, ipc::CONTROL)?;
+        let telemetry = ipc::subscriber(&services.telemetry, ipc::TELEMETRY)?;
+        let wakes = ipc::wake_services(limits.sink_procs, limits.uavs)
+            .iter()
+            .map(|n| ipc::notifier(&node, n))
+            .collect::<Result<_, _>>()?;
+        Ok(Domain { config, node, services, control, telemetry, wakes, seq: 0 })
+    }
+
+    /// Publish the run's phase and clock, and wake every process.
+    fn publish(&mut self, phase: Phase, info: &RunInfo) {
+        self.seq += 1;
+        let c = Control {
+            header: Header {
+                sender: 0,
+                incarnation: 0,
+                seq: self.seq,
+                sim_time: info.clock().now(),
+                wall_ns: wall_ns(),
+            },
+            phase: phase as u32,
+            _pad: 0,
+            epoch_ns: info.epoch_ns,
+            scale: info.time_scale,
+        };
+        let _ = self.control.send_copy(c);
+        for w in &self.wakes {
+            let _ = w.notify();
+        }
+    }
+
+    /// Drop every port and service, then clean the domain (once every
+    /// child is gone). Returns the shared-memory entries removed.
+    fn close(self, prefix: &str) -> usize {
+        let Domain { config, node, services, control, telemetry, wakes, .. } = self;
+        drop((control, telemetry, wakes, services));
+        drop(node);
+        domain::clean(&config, prefix)
+    }
+}
+
+/// The run between the start and the end of the drain.
+struct Flight<'a, 'w> {
+    opts: &'a RunOptions,
+    dir: &'a RunDir,
+    info: &'a mut RunInfo,
+    children: &'a mut Children,
+    domain: &'a mut Domain,
+    watcher: Option<&'a mut (dyn Watcher + 'w)>,
+    /// Each UAV's latest telemetry.
+    latest: Vec<Option<Telemetry>>,
+    drain_timeout: Duration,
+}
+
+impl Flight<'_, '_> {
+    /// Start every child, publish the start, supervise until the end and
+    /// the drain; returns the rounds flown and whether the drain finished.
+    fn fly(&mut self) -> Result<(u32, bool), SupervisorError> {
+        for slot in 0..self.children.list.len() {
+            self.children.start_and_wait(slot)?;
+        }
+        self.info.epoch_ns = wall_ns();
+        write_json(&self.dir.info_path(), &*self.info)?;
+        self.domain.publish(Phase::Run, self.info);
+        let t0 = Instant::now();
+        let mut last_progress = Instant::now();
+        let mut delivered = 0u64;
+        let mut draining: Option<(Instant, u32)> = None;
+        loop {
+            if self.domain.node.wait(TICK).is_err() {
+                return Err(SupervisorError::Interrupted);
+            }
+            self.children.supervise()?;
+            // History (the run's phase and clock) reaches a late subscriber,
+            // such as a restarted child, only when the publisher looks for
+            // new connections: there are no background threads to do it.
+            let _ = self.domain.control.update_connections();
+            self.read_telemetry();
+            let now_min = self.info.clock().now();
+            let round = (now_min / self.info.round_minutes).floor().max(0.0) as u32;
+            self.watch(now_min, t0.elapsed(), draining.is_some())?;
+            if last_progress.elapsed() >= PROGRESS_EVERY {
+                delivered = ledger::open_read_only(&self.dir.ledger_db())
+                    .and_then(|db| ledger::row_count(&db))
+                    .unwrap_or(delivered);
+                self.progress(&Progress {
+                    draining: draining.is_some(),
+                    round,
+                    now_min,
+                    delivered,
+                    restarts: self.children.restarts(),
+                });
+                last_progress = Instant::now();
+            }
+            let done = match self.opts.until {
+                Until::Rounds(n) => now_min >= n as f64 * self.info.round_minutes,
+                Until::Wall(d) => t0.elapsed() >= d,
+            };
+            if done && draining.is_none() {
+                self.domain.publish(Phase::Drain, self.info);
+                draining = Some((Instant::now(), round));
+            }
+            if let Some((since, rounds)) = draining {
+                if since.elapsed() > DRAIN_SETTLE {
+                    if self.all_home(since) && self.children.all_up() {
+                        return Ok((rounds, true));
+                    }
+                    if since.elapsed() > self.drain_timeout {
+                        tracing::warn!("drain timed out after {:?}", since.elapsed());
+                        return Ok((rounds, false));
+                    }
+                }
+            }
+        }
+    }
+
+    fn read_telemetry(&mut self) {
+        while let Ok(Some(t)) = self.domain.telemetry.receive() {
+            let t: Telemetry = *t.payload();
+            if let Some(slot) = self.latest.get_mut(t.uav as usize) {
+                *slot = Some(t);
+            }
+        }
+    }
+
+    fn watch(&mut self, now_min: f64, elapsed: Duration, draining: bool) -> Result<(), SupervisorError> {
+        let Some(w) = self.watcher.as_deref_mut() else { return Ok(()) };
+        w.tick(&Watch {
+            node: &self.domain.node,
+            children: &self.children.list,
+            dir: self.dir,
+            info: self.info,
+            now_min,
+            elapsed,
+            draining,
+        })
+    }
+
+    fn progress(&self, p: &Progress) {
+        if let Some(c) = &self.opts.console {
+            c.progress(p);
+        }
+    }
+
+    /// Whether every UAV reported, since the drain began, that it is idle
+    /// at a base with nothing on board.
+    fn all_home(&self, since: Instant) -> bool {
+        let since_wall = wall_ns().saturating_sub(since.elapsed().as_nanos() as u64);
+        self.latest.iter().all(|t| {
+            t.is_some_and(|t| {
+                UavPhase::from_wire(t.phase) == Some(UavPhase::Idle)
+                    && t.carried_readings == 0
+                    && t.header.wall_ns > since_wall
+            })
+        })
+    }
+}

@@ -1,0 +1,230 @@
+//! The end-of-run accounting, computed from what is durable on disk: the
+//! ledger, the sinks' buffers and counters, the UAVs' final states.
+//!
+//! Each reading (sink, seq) with 1 <= seq <= produced is put in the first
+//! of these that holds it: delivered (a ledger row), carried (on a UAV at
+//! the end), buffered (in its sink's buffer), dropped (evicted by overflow).
+//! A reading in none of them is *lost*; the accounting
+//! `produced = delivered + buffered + carried + dropped` holds exactly when
+//! nothing is lost, and the summary says whether it does rather than
+//! assuming it.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+use datamule_ledger::db as ledger;
+use datamule_planner::Problem;
+use datamule_sinks::store::{self, Held};
+use datamule_uavs::UavSaved;
+use datamule_wire::rundir::{read_json, RunDir};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum SummaryError {
+    #[error("{path}: {source}")]
+    Db { path: String, source: rusqlite::Error },
+}
+
+/// Per-sink (and total) reading counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    pub produced: u64,
+    pub delivered: u64,
+    pub buffered: u64,
+    pub carried: u64,
+    pub dropped: u64,
+    pub lost: u64,
+}
+
+impl Counts {
+    fn add(&mut self, o: &Counts) {
+        self.produced += o.produced;
+        self.delivered += o.delivered;
+        self.buffered += o.buffered;
+        self.carried += o.carried;
+        self.dropped += o.dropped;
+        self.lost += o.lost;
+    }
+}
+
+/// Mean, p95 and max of a sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    pub count: u64,
+    pub mean: f64,
+    pub p50: f64,
+    pub p95: f64,
+    pub p99: f64,
+    #[serde(default)]
+    pub p999: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    pub fn of(mut v: Vec<f64>) -> Spread {
+        if v.is_empty() {
+            return Spread::default();
+        }
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() as f64 - 1.0) * f).round() as usize];
+        Spread {
+            count: v.len() as u64,
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+            p50: q(0.5),
+            p95: q(0.95),
+            p99: q(0.99),
+            p999: q(0.999),
+            max: *v.last().unwrap_or(&0.0),
+        }
+    }
+}
+
+/// `RUN_DIR/summary.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub totals: Counts,
+    pub sinks: BTreeMap<String, Counts>,
+    /// Restarts by role, and `total`.
+    pub restarts: BTreeMap<String, u32>,
+    /// Age of readings at delivery, scenario minutes.
+    pub age_of_information_min: Spread,
+    /// Readiness received to assignment published, microseconds.
+    pub replan_latency_us: Spread,
+    /// Rows in the ledger (equals `totals.delivered`).
+    pub ledger_rows: u64,
+    /// Repeated deliveries the ledger's key refused (harmless, counted).
+    pub ledger_duplicates_refused: u64,
+    /// Malformed readings the ledger refused.
+    pub ledger_rejected: u64,
+    /// `produced = delivered + buffered + carried + dropped` for every sink.
+    pub accounting_holds: bool,
+    pub rounds: u32,
+    pub wall_seconds: f64,
+    /// Whether every UAV was back at a base with nothing on board at the end.
+    pub drained: bool,
+}
+
+fn db_error(path: &std::path::Path) -> impl Fn(rusqlite::Error) -> SummaryError + '_ {
+    move |source| SummaryError::Db { path: path.display().to_string(), source }
+}
+
+/// Compute the summary of a finished run.
+pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, SummaryError> {
+    let ns = p.sinks.len();
+    let mut delivered: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
+    let mut ages = Vec::new();
+    let (mut rows, mut duplicates, mut rejected) = (0u64, 0u64, 0u64);
+    let ledger_path = dir.ledger_db();
+    if ledger_path.exists() {
+        let e = db_error(&ledger_path);
+        let db = ledger::open_read_only(&ledger_path).map_err(&e)?;
+        let index: HashMap<&str, usize> = p.sinks.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
+        for row in ledger::rows(&db).map_err(&e)? {
+            rows += 1;
+            if let Some(&i) = index.get(row.sink.as_str()) {
+                delivered[i].insert(row.seq);
+            }
+            ages.push(row.delivered_at - row.produced_at);
+        }
+        duplicates = ledger::counter(&db, "duplicates");
+        rejected = ledger::counter(&db, "rejected");
+    }
+    let mut carried: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
+    for u in 0..p.uavs.len() {
+        if let Ok(saved) = read_json::<UavSaved>(&dir.uav_state(u)) {
+            for (s, q) in saved.carried {
+                if let Some(set) = carried.get_mut(s as usize) {
+                    set.insert(q);
+                }
+            }
+        }
+    }
+    let mut held: Vec<Held> = vec![Held::default(); ns];
+    for k in 0..sink_procs {
+        let path = dir.sink_db(k);
+        if !path.exists() {
+            continue;
+        }
+        for (s, h) in store::read_held(&path).map_err(db_error(&path))? {
+            if let Some(slot) = held.get_mut(s as usize) {
+                *slot = h;
+            }
+        }
+    }
+    let mut summary = Summary {
+        scenario: p.name.clone(),
+        ledger_rows: rows,
+        ledger_duplicates_refused: duplicates,
+        ledger_rejected: rejected,
+        ..Summary::default()
+    };
+    let mut holds = true;
+    for (i, sink) in p.sinks.iter().enumerate() {
+        let h = &held[i];
+        let mut c = Counts { produced: h.produced, ..Counts::default() };
+        for seq in 1..=h.produced {
+            if delivered[i].contains(&seq) {
+                c.delivered += 1;
+            } else if carried[i].contains(&seq) {
+                c.carried += 1;
+            } else if h.buffered.contains(&seq) {
+                c.buffered += 1;
+            } else if h.dropped.contains(&seq) {
+                c.dropped += 1;
+            } else {
+                c.lost += 1;
+            }
+        }
+        // A ledger row outside 1..=produced would be a reading nobody made.
+        let phantom = delivered[i].iter().filter(|&&s| s == 0 || s > h.produced).count() as u64;
+        holds &= c.lost == 0 && phantom == 0;
+        summary.totals.add(&c);
+        summary.sinks.insert(sink.id.clone(), c);
+    }
+    summary.accounting_holds = holds && rows == summary.totals.delivered;
+    summary.age_of_information_min = Spread::of(ages);
+    let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
+    summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    Ok(summary)
+}
+
+/// The printed summary.
+pub fn render(s: &Summary) -> String {
+    let t = &s.totals;
+    let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
+    format!(
+        "summary of {scenario}: {rounds} rounds in {wall:.1} s\n\
+         readings: produced {p}, delivered {d}, buffered {b}, carried {c}, dropped {dr}, lost {l}\n\
+         accounting produced = delivered + buffered + carried + dropped: {holds}\n\
+         ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused\n\
+         age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
+         re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans\n\
+         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}){drained}",
+        scenario = s.scenario,
+        rounds = s.rounds,
+        wall = s.wall_seconds,
+        p = t.produced,
+        d = t.delivered,
+        b = t.buffered,
+        c = t.carried,
+        dr = t.dropped,
+        l = t.lost,
+        holds = if s.accounting_holds { "holds" } else { "BROKEN" },
+        rows = s.ledger_rows,
+        dup = s.ledger_duplicates_refused,
+        rej = s.ledger_rejected,
+        am = s.age_of_information_min.mean,
+        a95 = s.age_of_information_min.p95,
+        amax = s.age_of_information_min.max,
+        l50 = s.replan_latency_us.p50,
+        l99 = s.replan_latency_us.p99,
+        ln = s.replan_latency_us.count,
+        rt = r("total"),
+        rl = r("ledger"),
+        ra = r("allocator"),
+        rs = r("sink"),
+        ru = r("uav"),
+        drained = if s.drained { "" } else { "\nwarning: the drain timed out; some UAVs had not delivered" },
+    )
+}

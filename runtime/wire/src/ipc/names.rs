@@ -1,0 +1,45 @@
+//! The names of a run's services and the sizes of what they buffer.
+
+/// Read-only observers a run leaves room for on every service.
+pub const PROBE_SLOTS: usize = 4;
+/// Room for a restarted child while its dead predecessor's ports remain.
+pub(crate) const RESTART_SLACK: usize = 2;
+/// Batches a sink may send for one collection request (256 readings each).
+pub const MAX_COLLECT_BATCHES: usize = 32;
+
+pub const CONTROL: &str = "datamule/control";
+pub const READINESS: &str = "datamule/readiness";
+pub const TELEMETRY: &str = "datamule/telemetry";
+pub const ASSIGNMENT: &str = "datamule/assignment";
+pub const WATERMARK: &str = "datamule/watermark";
+pub const DELIVER: &str = "datamule/deliver";
+/// The allocator's journal (`probe record` subscribes).
+pub const JOURNAL: &str = "datamule/allocator/journal";
+/// A replay's input to its allocator (`probe replay` only).
+pub const REPLAY: &str = "datamule/replay/input";
+/// Chunks a journal subscriber may hold unread (4 KiB each).
+pub const JOURNAL_BUFFER: usize = 512;
+pub const WAKE_ALLOCATOR: &str = "datamule/wake/allocator";
+pub const WAKE_LEDGER: &str = "datamule/wake/ledger";
+/// A replay's allocator notifies this after each answered step.
+pub const WAKE_REPLAYER: &str = "datamule/wake/replayer";
+
+pub fn collect_service(sink_proc: usize) -> String {
+    format!("datamule/collect/{sink_proc}")
+}
+pub fn wake_sinks(sink_proc: usize) -> String {
+    format!("datamule/wake/sinks/{sink_proc}")
+}
+pub fn wake_uav(uav: usize) -> String {
+    format!("datamule/wake/uav/{uav}")
+}
+
+/// Every wake-up service of a run: the allocator's, the ledger's, one per
+/// sink process and one per UAV.
+pub fn wake_services(sink_procs: usize, uavs: usize) -> Vec<String> {
+    [WAKE_ALLOCATOR.to_owned(), WAKE_LEDGER.to_owned()]
+        .into_iter()
+        .chain((0..sink_procs).map(wake_sinks))
+        .chain((0..uavs).map(wake_uav))
+        .collect()
+}

@@ -1,0 +1,111 @@
+//! Opening a run's services and making ports on them. Every failure names
+//! what was attempted and on which service.
+
+use std::fmt::Debug;
+
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::prelude::*;
+
+use super::{
+    err, service_name, Client, Event, Ipc, IpcError, Listener, Notifier, PubSub, Publisher, ReqRes, Server, Subscriber,
+};
+
+/// Open a pub-sub service created by the supervisor. A layout other than
+/// the run's (another ABI version) is refused here, at connect.
+pub fn open_pubsub<T: Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str) -> Result<PubSub<T>, IpcError> {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    node.service_builder(&service_name(name)?).publish_subscribe::<T>().open().map_err(|e| match e {
+        E::IncompatibleTypes => IpcError {
+            action: "open",
+            service: name.to_owned(),
+            detail: format!(
+                "incompatible message layout: this binary speaks {} ({} bytes), the run's service another type or ABI version",
+                core::any::type_name::<T>(),
+                core::mem::size_of::<T>()
+            ),
+        },
+        e => err("open", name, e),
+    })
+}
+
+/// Open an event service created by the supervisor.
+pub fn open_event(node: &Node<Ipc>, name: &str) -> Result<Event, IpcError> {
+    node.service_builder(&service_name(name)?).event().open().map_err(|e| err("open", name, e))
+}
+
+/// Open a request-response service created by the supervisor.
+pub fn open_rr<Q: Debug + ZeroCopySend, R: Debug + ZeroCopySend>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<ReqRes<Q, R>, IpcError> {
+    node.service_builder(&service_name(name)?).request_response::<Q, R>().open().map_err(|e| err("open", name, e))
+}
+
+/// A subscriber, connected at once.
+pub fn subscriber<T: Debug + ZeroCopySend>(f: &PubSub<T>, name: &str) -> Result<Subscriber<T>, IpcError> {
+    f.subscriber_builder().create().map_err(|e| err("subscribe to", name, e))
+}
+
+/// A publisher that drops a sample for a full subscriber rather than
+/// block (assignments add retransmission on top, see the allocator).
+pub fn publisher<T: Debug + ZeroCopySend>(f: &PubSub<T>, name: &str) -> Result<Publisher<T>, IpcError> {
+    f.publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| err("publish to", name, e))
+}
+
+/// A publisher that waits while a subscriber's buffer is full rather than
+/// drop: for a stream that must arrive whole (a replay's input).
+pub fn lossless_publisher<T: Debug + ZeroCopySend>(f: &PubSub<T>, name: &str) -> Result<Publisher<T>, IpcError> {
+    f.publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(|e| err("publish to", name, e))
+}
+
+/// A notifier on an event service.
+pub fn notifier(node: &Node<Ipc>, name: &str) -> Result<Notifier, IpcError> {
+    open_event(node, name)?.notifier_builder().create().map_err(|e| err("notify on", name, e))
+}
+
+/// A listener on an event service.
+pub fn listener(node: &Node<Ipc>, name: &str) -> Result<Listener, IpcError> {
+    open_event(node, name)?.listener_builder().create().map_err(|e| err("listen on", name, e))
+}
+
+/// The server of a request-response service created by the supervisor.
+pub fn server<Q: Debug + ZeroCopySend, R: Debug + ZeroCopySend>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Server<Q, R>, IpcError> {
+    open_rr::<Q, R>(node, name)?.server_builder().create().map_err(|e| err("serve", name, e))
+}
+
+/// A client of a request-response service created by the supervisor.
+pub fn client<Q: Debug + ZeroCopySend, R: Debug + ZeroCopySend>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Client<Q, R>, IpcError> {
+    open_rr::<Q, R>(node, name)?.client_builder().create().map_err(|e| err("be a client of", name, e))
+}
+
+/// Notifiers on the UAVs' wake-ups, each opened when first needed: a
+/// server (a sink process, the ledger) wakes the UAV it answered, and does
+/// not know in advance which UAVs will ask.
+#[derive(Debug, Default)]
+pub struct UavWakes {
+    open: std::collections::HashMap<usize, Notifier>,
+}
+
+impl UavWakes {
+    /// Wake UAV `uav`.
+    pub fn notify(&mut self, node: &Node<Ipc>, uav: usize) -> Result<(), IpcError> {
+        let n = match self.open.entry(uav) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => e.insert(notifier(node, &super::wake_uav(uav))?),
+        };
+        let _ = n.notify();
+        Ok(())
+    }
+}

@@ -1,0 +1,30 @@
+//! The wire contract of a datamule run, shared by every process: the ABI
+//! ([`abi`], the only `#[repr(C)]` + `ZeroCopySend` types), the services
+//! of a run with their names and limits ([`ipc`]), scenario time and
+//! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
+//! run directory every child reads its setup from ([`rundir`]) and the
+//! `[runtime]` table ([`config`]), and the skeleton of a child process's
+//! loop ([`child`]).
+//!
+//! Nothing here is one process's behaviour: the allocator, ledger, sinks
+//! and UAVs live in their own crates and depend on this one; this crate
+//! depends on no process.
+
+pub mod abi;
+pub mod child;
+pub mod clock;
+pub mod config;
+pub mod ipc;
+pub mod nodes;
+pub mod rundir;
+
+/// The line a child prints on stdout once it is ready; the supervisor
+/// counts a child as started only when it has seen it.
+pub const READY_LINE: &str = "datamule-ready";
+
+/// Keep iceoryx2's own log to errors: its warnings (a dead node found and
+/// cleaned, no config file) are expected events in a supervised run and
+/// would flood the children's logs.
+pub fn quiet_iceoryx2() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}

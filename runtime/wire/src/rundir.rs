@@ -1,0 +1,149 @@
+//! The run directory: what the supervisor writes for its children and what
+//! every process leaves behind. Layout:
+//!
+//! ```text
+//! RUN_DIR/run.json          run facts for children (prefix, clock, sizes)
+//! RUN_DIR/scenario.(toml|json)  the scenario being run
+//! RUN_DIR/ledger.sqlite     delivered readings (the ledger)
+//! RUN_DIR/state/            sink buffers (sqlite), UAV states, allocator stats
+//! RUN_DIR/logs/             one log per child
+//! RUN_DIR/children.json     the children and their pids, as they change
+//! RUN_DIR/summary.json      the end-of-run summary
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use datamule_planner::scenario::{Format, Scenario};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::clock::SimClock;
+use crate::config::{RuntimeConfig, RuntimeConfigError};
+
+/// Facts every child needs, written once by the supervisor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// iceoryx2 prefix of this run's resources.
+    pub prefix: String,
+    pub epoch_ns: u64,
+    pub time_scale: f64,
+    pub scenario_file: String,
+    pub round_minutes: f64,
+    pub handover_lease_min: f64,
+    pub sink_procs: usize,
+    pub supervisor_pid: u32,
+}
+
+impl RunInfo {
+    pub fn clock(&self) -> SimClock {
+        SimClock { epoch_ns: self.epoch_ns, scale: self.time_scale }
+    }
+}
+
+/// Why a child could not set itself up from the run directory.
+#[derive(Debug, Error)]
+pub enum RunDirError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Json { path: PathBuf, source: serde_json::Error },
+    #[error(transparent)]
+    Scenario(#[from] datamule_planner::ScenarioLoadError),
+    #[error(transparent)]
+    Runtime(#[from] RuntimeConfigError),
+}
+
+/// Paths of a run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        RunDir { root: root.into() }
+    }
+    pub fn info_path(&self) -> PathBuf {
+        self.root.join("run.json")
+    }
+    pub fn ledger_db(&self) -> PathBuf {
+        self.root.join("ledger.sqlite")
+    }
+    pub fn state(&self) -> PathBuf {
+        self.root.join("state")
+    }
+    pub fn logs(&self) -> PathBuf {
+        self.root.join("logs")
+    }
+    pub fn summary(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+    /// The children and their pids (written by the supervisor).
+    pub fn children(&self) -> PathBuf {
+        self.root.join("children.json")
+    }
+    pub fn sink_db(&self, proc_index: usize) -> PathBuf {
+        self.state().join(format!("sinks-{proc_index}.sqlite"))
+    }
+    pub fn uav_state(&self, uav: usize) -> PathBuf {
+        self.state().join(format!("uav-{uav}.json"))
+    }
+    /// Malformed or stale messages a child counted and dropped.
+    pub fn dropped_counter(&self, child: &str) -> PathBuf {
+        self.state().join(format!("dropped-{child}.txt"))
+    }
+    pub fn allocator_stats(&self) -> PathBuf {
+        self.state().join("allocator-latency.txt")
+    }
+
+    /// Make the directory and its `logs/` and `state/`, readable by the
+    /// owner only (the ledger and logs are the mission's data).
+    pub fn create(&self) -> Result<(), RunDirError> {
+        use std::os::unix::fs::PermissionsExt;
+        for d in [self.root.clone(), self.logs(), self.state()] {
+            std::fs::create_dir_all(&d).map_err(|source| RunDirError::Io { path: d.clone(), source })?;
+            std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700))
+                .map_err(|source| RunDirError::Io { path: d.clone(), source })?;
+        }
+        Ok(())
+    }
+
+    pub fn read_info(&self) -> Result<RunInfo, RunDirError> {
+        read_json(&self.info_path())
+    }
+
+    /// The scenario of this run and its runtime table.
+    pub fn scenario(&self, info: &RunInfo) -> Result<(Scenario, RuntimeConfig), RunDirError> {
+        let path = self.root.join(&info.scenario_file);
+        let s = Scenario::load(&path)?;
+        let cfg = RuntimeConfig::from_table(s.raw.runtime.as_ref(), &s.source)?;
+        Ok((s, cfg))
+    }
+
+    /// Write the scenario text into the run directory; returns its file name.
+    pub fn write_scenario(&self, text: &str, format: Format) -> Result<String, RunDirError> {
+        let name = match format {
+            Format::Toml => "scenario.toml",
+            Format::Json => "scenario.json",
+        };
+        let path = self.root.join(name);
+        std::fs::write(&path, text).map_err(|source| RunDirError::Io { path, source })?;
+        Ok(name.to_owned())
+    }
+}
+
+/// Read a JSON file.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RunDirError::Io { path: path.to_owned(), source })?;
+    serde_json::from_str(&text).map_err(|source| RunDirError::Json { path: path.to_owned(), source })
+}
+
+/// Write a JSON file atomically (temporary file, then rename), so a reader
+/// or a crash never sees half of it.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
+    let tmp = path.with_extension("tmp");
+    let text =
+        serde_json::to_string_pretty(value).map_err(|source| RunDirError::Json { path: path.to_owned(), source })?;
+    std::fs::write(&tmp, text).map_err(|source| RunDirError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, path).map_err(|source| RunDirError::Io { path: path.to_owned(), source })
+}

@@ -1,0 +1,41 @@
+//! The hidden roles the supervisor starts its children as: `datamule
+//! ledger|allocator|sink|uav --run-dir DIR --index I --incarnation N`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use datamule_wire::rundir::RunDir;
+
+#[derive(Debug, clap::Args)]
+pub struct ChildArgs {
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    pub index: usize,
+    #[arg(long, default_value_t = 0)]
+    pub incarnation: u32,
+    /// (allocator) take inputs from a replayer instead of the run.
+    #[arg(long)]
+    pub replay: bool,
+}
+
+/// Which child.
+#[derive(Debug, Clone, Copy)]
+pub enum Role {
+    Ledger,
+    Allocator,
+    Sink,
+    Uav,
+}
+
+/// Run a child until SIGTERM.
+pub fn child(role: Role, a: ChildArgs) -> Result<()> {
+    let dir = RunDir::new(&a.run_dir);
+    match role {
+        Role::Ledger => datamule_ledger::run(&dir, a.incarnation)?,
+        Role::Allocator => datamule_allocator::run(&dir, a.incarnation, a.replay)?,
+        Role::Sink => datamule_sinks::run(&dir, a.index, a.incarnation)?,
+        Role::Uav => datamule_uavs::run(&dir, a.index, a.incarnation)?,
+    }
+    Ok(())
+}

@@ -1,0 +1,167 @@
+//! `datamule probe`: attach read-only to a running run.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Subcommand;
+
+#[derive(Debug, clap::Args)]
+pub struct ProbeArgs {
+    #[command(subcommand)]
+    pub what: ProbeCommand,
+    /// The run to attach to (default: the only one running under ./runs).
+    #[arg(long, global = true)]
+    pub run_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ProbeCommand {
+    /// The run's nodes (alive or dead) and services, with their ports.
+    List,
+    /// Decoded messages of a topic, one a line.
+    Echo {
+        /// telemetry, readiness, assignment, watermark or control.
+        topic: String,
+        #[arg(long, default_value_t = 10)]
+        count: usize,
+        /// JSON lines instead of human lines.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Message rate and period statistics of a topic.
+    Hz {
+        topic: String,
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// Publish-to-receive delay per topic, from the message header.
+    Latency {
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// A live table of UAVs and sinks, refreshing in place (Ctrl-C to stop).
+    Status {
+        /// Print one table and exit.
+        #[arg(long)]
+        once: bool,
+    },
+    /// Record the allocator's inputs and decisions to FILE, until the run ends (or Ctrl-C).
+    Record {
+        file: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Overwrite FILE if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Replay a recording into a fresh allocator and check it decides what it decided live.
+    Replay {
+        file: PathBuf,
+        /// Keep the replay's run directory here (default: a temporary one, removed);
+        /// probes can attach to it while the replay runs.
+        #[arg(long)]
+        keep_dir: Option<PathBuf>,
+        /// Pace the steps as recorded instead of as fast as the allocator answers.
+        #[arg(long)]
+        realtime: bool,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn probe(args: ProbeArgs) -> Result<()> {
+    use datamule_probe::{self as probe, record, replay};
+    if let ProbeCommand::Replay { file, keep_dir, realtime, json } = &args.what {
+        if let (Some(d), false) = (keep_dir, *json) {
+            println!("replaying into {} (attach probes with --run-dir {})", d.display(), d.display());
+        }
+        let r = replay::replay(file, keep_dir.as_deref(), *realtime)?;
+        if *json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!(
+                "replayed {}: {} inputs, {} steps in {:.2} s; decisions recorded {}, replayed {}",
+                r.recording, r.inputs, r.steps, r.seconds, r.decisions_recorded, r.decisions_replayed
+            );
+            for g in &r.skipped {
+                println!("not replayed: {g}");
+            }
+        }
+        return match &r.first_difference {
+            None => {
+                if !*json {
+                    println!("identical: the allocator decided exactly what it decided live");
+                }
+                Ok(())
+            }
+            Some(d) => Err(anyhow::anyhow!("the replayed allocator decided differently: {d}")),
+        };
+    }
+    let dir = probe::find_run(args.run_dir.as_deref())?;
+    match args.what {
+        ProbeCommand::List => print!("{}", probe::list(&dir)?),
+        ProbeCommand::Echo { topic, count, json } => probe::echo(&dir, &topic, count, json, |l| println!("{l}"))?,
+        ProbeCommand::Hz { topic, seconds } => {
+            let r = probe::hz(&dir, &topic, seconds)?;
+            println!(
+                "{topic}: {} messages in {seconds} s; average rate {:.3} Hz per sender\n  period mean {:.4} s, min {:.4} s, max {:.4} s, std dev {:.4} s",
+                r.messages, r.rate_hz, r.period_mean_s, r.period_min_s, r.period_max_s, r.period_std_s
+            );
+        }
+        ProbeCommand::Latency { seconds } => {
+            println!(
+                "{:<12} {:>8} {:>10} {:>10} {:>10} {:>10}",
+                "topic", "count", "p50 us", "p99 us", "p99.9 us", "max us"
+            );
+            for (topic, s) in probe::latency(&dir, seconds)? {
+                println!("{topic:<12} {:>8} {:>10.0} {:>10.0} {:>10.0} {:>10.0}", s.count, s.p50, s.p99, s.p999, s.max);
+            }
+        }
+        ProbeCommand::Status { once } => loop {
+            let table = probe::status(&dir, 0.3)?;
+            if once {
+                print!("{table}");
+                break;
+            }
+            print!("\x1b[2J\x1b[H{table}");
+            if !dir.info_path().exists() || dir.summary().exists() {
+                break;
+            }
+        },
+        ProbeCommand::Record { file, seconds, force } => {
+            if file.exists() && !force {
+                anyhow::bail!("{} exists; give --force to overwrite it", file.display());
+            }
+            let bar = indicatif::ProgressBar::new_spinner();
+            let stats = record::record(&dir, &file, seconds, |s| {
+                bar.set_message(format!(
+                    "{:.0} s: {} records ({} steps, {} decisions), {} chunks lost",
+                    s.seconds, s.records, s.steps, s.decisions, s.lost_chunks
+                ));
+                bar.tick();
+            })?;
+            bar.finish_and_clear();
+            println!(
+                "recorded {} records in {:.1} s to {}: {} snapshots, {} inputs, {} steps, {} decisions, {} bytes",
+                stats.records,
+                stats.seconds,
+                file.display(),
+                stats.snapshots,
+                stats.inputs,
+                stats.steps,
+                stats.decisions,
+                stats.bytes
+            );
+            if stats.lost_chunks > 0 {
+                println!("warning: {} chunks lost (the recorder fell behind); replay stops there", stats.lost_chunks);
+            }
+            if stats.records == 0 {
+                anyhow::bail!("nothing recorded: the allocator never sent a snapshot (is it running?)");
+            }
+        }
+        ProbeCommand::Replay { .. } => unreachable!("handled above"),
+    }
+    Ok(())
+}

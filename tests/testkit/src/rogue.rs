@@ -1,0 +1,157 @@
+//! A rogue process for the tests of bad messages (`datamule-rogue --run-dir
+//! DIR --attack messages|abi`): it opens a live run's services and sends what no well-behaved process
+//! would, so the receivers' counting and dropping can be checked. Or it
+//! tries to connect with another ABI version's layout, which must be
+//! refused at connect.
+//!
+//! Messages sent by `messages`:
+//! - telemetry for an unknown UAV, with NaN positions, and a replay
+//!   (incarnation 0, sequence 1) of UAV 0;
+//! - readiness of an unknown sink;
+//! - assignments from a past epoch and with unknown sinks, to UAV 0;
+//! - a delivery with an unknown sink, seq 0, NaN and future production
+//!   times, and one from an unknown UAV;
+//! - a watermark beyond anything produced.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::ledger_to_sink::Watermarks;
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_wire::abi::{Header, Reading, NO_NODE};
+use datamule_wire::clock::wall_ns;
+use datamule_wire::ipc::{self, IpcError, Publisher};
+use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
+
+/// The layout of a message from another ABI version.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v0.Telemetry")]
+pub struct TelemetryV0 {
+    pub uav: u32,
+    pub x: f32,
+}
+
+/// What a rogue run reports.
+#[derive(Debug, Default)]
+pub struct RogueReport {
+    pub sent: u32,
+    /// The ledger's answer to the bad deliveries: (accepted, rejected).
+    pub ledger_ack: Option<(u32, u32)>,
+}
+
+/// Why a rogue could not do its work.
+#[derive(Debug, thiserror::Error)]
+pub enum RogueError {
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("unknown attack `{0}` (messages or abi)")]
+    Unknown(String),
+}
+
+/// A publisher connected to the subscribers that exist now, so that what
+/// it sends at once reaches them (no background thread connects it).
+fn connected<T: std::fmt::Debug + ZeroCopySend>(p: Publisher<T>) -> Publisher<T> {
+    let _ = p.update_connections();
+    p
+}
+
+fn header(seq: u64, incarnation: u32) -> Header {
+    Header { sender: 0, incarnation, seq, sim_time: 0.0, wall_ns: wall_ns() }
+}
+
+/// Attack a live run.
+pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
+    let info = dir.read_info()?;
+    let config = ipc::run_config(&info.prefix)?;
+    let node = ipc::node(&config, "rogue")?;
+    match kind {
+        "abi" => {
+            ipc::open_pubsub::<TelemetryV0>(&node, ipc::TELEMETRY)?;
+            Ok(RogueReport::default())
+        }
+        "messages" => messages(&node, &info),
+        other => Err(RogueError::Unknown(other.to_owned())),
+    }
+}
+
+fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueError> {
+    let mut report = RogueReport::default();
+    let big = u64::MAX / 2;
+    let telemetry = connected(ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?);
+    let base = Telemetry { leg_from: NO_NODE, leg_to: NO_NODE, at: 0, last_collected: -1, ..Telemetry::default() };
+    for t in [
+        Telemetry { header: header(big, u32::MAX), uav: 99, ..base },
+        Telemetry { header: header(big, u32::MAX), uav: 0, pos: [f64::NAN, 0.0, 0.0], ..base },
+        Telemetry { header: header(1, 0), uav: 0, ..base },
+    ] {
+        let _ = telemetry.send_copy(t);
+        report.sent += 1;
+    }
+    let readiness = connected(ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?);
+    let _ = readiness.send_copy(Readiness { header: header(big, u32::MAX), sink: 9_999, ..Readiness::default() });
+    report.sent += 1;
+    let assignment =
+        connected(ipc::publisher(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?);
+    let mut past = Assignment { header: header(1, 0), epoch: 1, uav: 0, base: 0, ..Assignment::default() };
+    let _ = assignment.send_copy(past);
+    past.epoch = big;
+    past.n_collect = 1;
+    past.collect[0] = 9_999;
+    let _ = assignment.send_copy(past);
+    report.sent += 2;
+    let watermark = connected(ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?);
+    let mut w = Watermarks { header: header(big, u32::MAX), count: 1, ..Watermarks::default() };
+    w.upto[0] = big;
+    let _ = watermark.send_copy(w);
+    report.sent += 1;
+    // Wake everyone so the bad messages are read at once.
+    for name in
+        [ipc::WAKE_ALLOCATOR.to_owned(), ipc::wake_uav(0)].into_iter().chain((0..info.sink_procs).map(ipc::wake_sinks))
+    {
+        if let Ok(n) = ipc::notifier(node, &name) {
+            let _ = n.notify();
+        }
+    }
+    // Bad deliveries, and the ledger's verdict.
+    let client = ipc::client::<Delivery, DeliveryAck>(node, ipc::DELIVER)?;
+    let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let bad = [
+        Reading { sink: 9_999, seq: 1, produced_at: 0.0, bytes: 1, _reserved: 0 },
+        Reading { sink: 0, seq: 0, produced_at: 0.0, bytes: 1, _reserved: 0 },
+        Reading { sink: 0, seq: big, produced_at: f64::NAN, bytes: 1, _reserved: 0 },
+        Reading { sink: 0, seq: big, produced_at: 1e12, bytes: 1, _reserved: 0 },
+    ];
+    let mut d = Delivery { header: header(1, 0), uav: 0, base: 0, count: bad.len() as u32, ..Delivery::default() };
+    d.readings[..bad.len()].copy_from_slice(&bad);
+    let mut totals = (0, 0);
+    for (uav, n) in [(0u32, bad.len()), (99, 1)] {
+        d.uav = uav;
+        d.count = n as u32;
+        if let Ok(pending) = client.send_copy(d) {
+            let _ = wake_ledger.notify();
+            let start = Instant::now();
+            while start.elapsed() < Duration::from_secs(5) {
+                if let Ok(Some(ack)) = pending.receive() {
+                    totals.0 += ack.accepted;
+                    totals.1 += ack.rejected;
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        report.sent += 1;
+    }
+    report.ledger_ack = Some(totals);
+    // Stay a moment: receivers that read on their next tick (the sinks read
+    // watermarks every 100 ms) find the samples while the publisher lives.
+    std::thread::sleep(Duration::from_millis(500));
+    Ok(report)
+}
