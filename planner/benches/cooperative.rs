@@ -6,7 +6,9 @@
 //! `cargo bench -p datamule-planner --bench cooperative`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use datamule_planner::scenario::raw::{RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawUav};
+use datamule_planner::scenario::raw::{
+    RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawUav, SinkSinkLinks,
+};
 use datamule_planner::scenario::Format;
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
 
@@ -16,7 +18,7 @@ fn network(sinks: i64, uavs: usize) -> Scenario {
     let raw = RawScenario {
         name: Some(format!("bench-{sinks}-{uavs}")),
         links: Some(RawLinks {
-            sink_sink: Some("complete".into()),
+            sink_sink: Some(SinkSinkLinks::Complete.into()),
             base_sink: Some(RawBaseSink::Rule(RawBaseSinkRule {
                 nearest: Some((uavs as i64 / bases).max(3)),
                 radius: None,

@@ -7,7 +7,7 @@
 //! `cargo run --release -p datamule-planner --example gap [instances]`
 
 use datamule_planner::scenario::raw::{
-    RawBaseSink, RawBaseSinkRule, RawCost, RawGenerate, RawLinks, RawScenario, RawUav,
+    RawBaseSink, RawBaseSinkRule, RawCost, RawGenerate, RawLinks, RawScenario, RawUav, SinkSinkLinks,
 };
 use datamule_planner::scenario::Format;
 use datamule_planner::{Cooperative, Exact, Local, PlanState, Scenario, Solver};
@@ -17,7 +17,7 @@ fn network(seed: u64, weight: f64) -> Scenario {
         name: Some(format!("gap-{seed}")),
         cost: Some(RawCost { alpha: Some(weight), beta: Some(weight), gamma: Some(1.0) }),
         links: Some(RawLinks {
-            sink_sink: Some("complete".into()),
+            sink_sink: Some(SinkSinkLinks::Complete.into()),
             base_sink: Some(RawBaseSink::Rule(RawBaseSinkRule { nearest: Some(3), radius: None })),
             extra: Vec::new(),
         }),

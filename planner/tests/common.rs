@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use datamule_planner::scenario::raw::{
-    RawBase, RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawSink, RawUav,
+    BaseSinkWord, RawBase, RawBaseSink, RawBaseSinkRule, RawGenerate, RawLinks, RawScenario, RawSink, RawUav,
+    SinkSinkLinks,
 };
 use datamule_planner::scenario::Format;
 use datamule_planner::Scenario;
@@ -41,10 +42,10 @@ pub fn generated(seed: u64, sinks: i64, bases: i64, uavs: usize, nearest: Option
     RawScenario {
         name: Some(format!("gen-{seed}")),
         links: Some(RawLinks {
-            sink_sink: Some("complete".into()),
+            sink_sink: Some(SinkSinkLinks::Complete.into()),
             base_sink: Some(match nearest {
                 Some(k) => RawBaseSink::Rule(RawBaseSinkRule { nearest: Some(k), radius: None }),
-                None => RawBaseSink::Word("complete".into()),
+                None => RawBaseSink::Word(BaseSinkWord::Complete.into()),
             }),
             extra: Vec::new(),
         }),

@@ -40,17 +40,49 @@ pub struct RawBounds {
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawLinks {
-    pub sink_sink: Option<String>,
+    pub sink_sink: Option<Spelled<SinkSinkLinks>>,
     pub base_sink: Option<RawBaseSink>,
     #[serde(default)]
     pub extra: Vec<Vec<String>>,
+}
+
+/// A word the schema knows, or any other string, kept as written: serde
+/// alone would stop the whole parse at the first unknown word, without the
+/// field's path, where validation reports every broken rule with its field.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Spelled<T> {
+    Known(T),
+    Other(String),
+}
+
+impl<T> From<T> for Spelled<T> {
+    fn from(v: T) -> Self {
+        Spelled::Known(v)
+    }
+}
+
+/// `sink_sink`: every pair of sinks linked, or none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SinkSinkLinks {
+    Complete,
+    None,
+}
+
+/// `base_sink` as a word: every base linked to every sink, or none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BaseSinkWord {
+    Complete,
+    None,
 }
 
 /// `"complete"`, `"none"`, `{ nearest = k }` or `{ radius = m }`.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum RawBaseSink {
-    Word(String),
+    Word(Spelled<BaseSinkWord>),
     Rule(RawBaseSinkRule),
 }
 
