@@ -75,10 +75,21 @@ fn label(v: f64) -> String {
     }
 }
 
-impl LineChart {
-    /// Render to an SVG document.
-    pub fn render(&self) -> String {
-        let pts = self.series.iter().flat_map(|s| s.points.iter());
+/// The plot area: data ranges and where they land on the picture.
+struct Axes {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    /// Plot width and height.
+    pw: f64,
+    ph: f64,
+}
+
+impl Axes {
+    /// Ranges that hold every finite point, y from zero where it is near.
+    fn of(series: &[Series]) -> Axes {
+        let pts = series.iter().flat_map(|s| s.points.iter());
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         for &(x, y) in pts.filter(|p| p.0.is_finite() && p.1.is_finite()) {
             x0 = x0.min(x);
@@ -101,9 +112,22 @@ impl LineChart {
         }
         let pad = (y1 - y0) * 0.05;
         let (y0, y1) = (if y0 == 0.0 { 0.0 } else { y0 - pad }, y1 + pad);
-        let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
-        let sx = |x: f64| LEFT + (x - x0) / (x1 - x0) * pw;
-        let sy = |y: f64| TOP + ph - (y - y0) / (y1 - y0) * ph;
+        Axes { x0, x1, y0, y1, pw: W - LEFT - RIGHT, ph: H - TOP - BOTTOM }
+    }
+
+    fn sx(&self, x: f64) -> f64 {
+        LEFT + (x - self.x0) / (self.x1 - self.x0) * self.pw
+    }
+
+    fn sy(&self, y: f64) -> f64 {
+        TOP + self.ph - (y - self.y0) / (self.y1 - self.y0) * self.ph
+    }
+}
+
+impl LineChart {
+    /// Render to an SVG document.
+    pub fn render(&self) -> String {
+        let ax = Axes::of(&self.series);
         let mut s = String::new();
         let _ = writeln!(
             s,
@@ -111,8 +135,19 @@ impl LineChart {
         );
         let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
         let _ = writeln!(s, r#"<text x="{LEFT}" y="24" font-size="15">{}</text>"#, escape(&self.title));
-        for t in ticks(y0, y1) {
-            let y = sy(t);
+        self.axes(&mut s, &ax);
+        for (i, series) in self.series.iter().enumerate() {
+            self.series(&mut s, &ax, i, series);
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// Grid lines and tick labels, the frame, the axis labels.
+    fn axes(&self, s: &mut String, ax: &Axes) {
+        let (pw, ph) = (ax.pw, ax.ph);
+        for t in ticks(ax.y0, ax.y1) {
+            let y = ax.sy(t);
             let _ =
                 writeln!(s, r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#e4e4e4"/>"##, LEFT + pw);
             let _ = writeln!(
@@ -123,8 +158,8 @@ impl LineChart {
                 label(t)
             );
         }
-        for t in ticks(x0, x1) {
-            let x = sx(t);
+        for t in ticks(ax.x0, ax.x1) {
+            let x = ax.sx(t);
             let _ = writeln!(
                 s,
                 r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#888888"/>"##,
@@ -154,44 +189,39 @@ impl LineChart {
             TOP + ph / 2.0,
             escape(&self.y_label)
         );
-        for (i, series) in self.series.iter().enumerate() {
-            let c = if series.emphasis { "#000000" } else { colour(i) };
-            let mut path = Vec::new();
-            for (k, &(x, y)) in series.points.iter().enumerate() {
-                if self.steps && k > 0 {
-                    let prev_y = series.points[k - 1].1;
-                    path.push(format!("{:.1},{:.1}", sx(x), sy(prev_y)));
-                }
-                path.push(format!("{:.1},{:.1}", sx(x), sy(y)));
+    }
+
+    /// One series: its line (and markers), and its legend entry.
+    fn series(&self, s: &mut String, ax: &Axes, i: usize, series: &Series) {
+        let c = if series.emphasis { "#000000" } else { colour(i) };
+        let mut path = Vec::new();
+        for (k, &(x, y)) in series.points.iter().enumerate() {
+            if self.steps && k > 0 {
+                let prev_y = series.points[k - 1].1;
+                path.push(format!("{:.1},{:.1}", ax.sx(x), ax.sy(prev_y)));
             }
-            let (width, dash) = if series.emphasis { (2.5, r#" stroke-dasharray="6 4""#) } else { (1.8, "") };
-            let _ = writeln!(
-                s,
-                r#"<polyline fill="none" stroke="{c}" stroke-width="{width}"{dash} points="{}"/>"#,
-                path.join(" ")
-            );
-            if !self.steps {
-                for &(x, y) in &series.points {
-                    let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="2.6" fill="{c}"/>"#, sx(x), sy(y));
-                }
-            }
-            let ly = TOP + 14.0 + 18.0 * i as f64;
-            let lx = LEFT + pw + 14.0;
-            let _ = writeln!(
-                s,
-                r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{c}" stroke-width="{width}"{dash}/>"#,
-                lx + 22.0
-            );
-            let _ = writeln!(
-                s,
-                r#"<text x="{}" y="{}" font-size="12">{}</text>"#,
-                lx + 28.0,
-                ly + 4.0,
-                escape(&series.name)
-            );
+            path.push(format!("{:.1},{:.1}", ax.sx(x), ax.sy(y)));
         }
-        s.push_str("</svg>\n");
-        s
+        let (width, dash) = if series.emphasis { (2.5, r#" stroke-dasharray="6 4""#) } else { (1.8, "") };
+        let _ = writeln!(
+            s,
+            r#"<polyline fill="none" stroke="{c}" stroke-width="{width}"{dash} points="{}"/>"#,
+            path.join(" ")
+        );
+        if !self.steps {
+            for &(x, y) in &series.points {
+                let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="2.6" fill="{c}"/>"#, ax.sx(x), ax.sy(y));
+            }
+        }
+        let ly = TOP + 14.0 + 18.0 * i as f64;
+        let lx = LEFT + ax.pw + 14.0;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{c}" stroke-width="{width}"{dash}/>"#,
+            lx + 22.0
+        );
+        let _ =
+            writeln!(s, r#"<text x="{}" y="{}" font-size="12">{}</text>"#, lx + 28.0, ly + 4.0, escape(&series.name));
     }
 }
 
