@@ -503,4 +503,41 @@ mod tests {
         // An unknown record kind is refused, not misread.
         assert!(matches!(decode_record(&[42]), Err(CodecError::Decode(_))));
     }
+
+    /// The bytes of a recording are a contract (`FORMAT_VERSION`): the same
+    /// records must encode to the same bytes in every build, or files
+    /// recorded by one build no longer replay in another. These were
+    /// checked against the encoding of the previous build (recordings made
+    /// by each replayed identically in the other).
+    #[test]
+    fn the_encoding_is_the_recorded_format() {
+        let step = encode_record(&Record::Step { now: 1.25, wall: 300 });
+        assert_eq!(step, [4, 0, 0, 0, 0, 0, 0, 244, 63, 251, 44, 1]);
+        let t = Telemetry {
+            header: Header { sender: 1, incarnation: 2, seq: 300, sim_time: 1.5, wall_ns: 7 },
+            uav: 1,
+            phase: 1,
+            pos: [1.0, 2.0, 3.0],
+            at: -1,
+            leg_from: 0,
+            leg_to: 5,
+            leg_remaining_m: 2.5,
+            energy_used: 10.0,
+            carried_readings: 3,
+            carried_bytes: 768,
+            epoch: 9,
+            done: 1,
+            last_collected: 4,
+            epoch_recv_ns: 11,
+            ..Telemetry::default()
+        };
+        let bytes = encode_record(&Record::Telemetry { msg: t, recv_wall: 12 });
+        #[rustfmt::skip]
+        let want = [
+            3, 1, 2, 251, 44, 1, 0, 0, 0, 0, 0, 0, 248, 63, 7, 1, 1, 0, 0, 0, 0, 0, 0, 240, 63, 0, 0, 0, 0, 0, 0,
+            0, 64, 0, 0, 0, 0, 0, 0, 8, 64, 1, 0, 10, 0, 0, 0, 0, 0, 0, 0, 4, 64, 0, 0, 0, 0, 0, 0, 36, 64, 3, 0,
+            251, 0, 3, 9, 1, 8, 11, 12,
+        ];
+        assert_eq!(bytes, want);
+    }
 }

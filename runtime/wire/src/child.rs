@@ -51,6 +51,7 @@ pub struct Child {
     pub scenario: Scenario,
     pub cfg: RuntimeConfig,
     pub incarnation: u32,
+    name: String,
     node: Node<Ipc>,
     control: Subscriber<Control>,
     wake: Listener,
@@ -66,7 +67,7 @@ impl Child {
         let node = ipc::node(&ipc::run_config(&info.prefix)?, node_name)?;
         let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
         let wake = ipc::listener(&node, wake)?;
-        Ok(Child { dir: dir.clone(), info, scenario, cfg, incarnation, node, control, wake })
+        Ok(Child { dir: dir.clone(), info, scenario, cfg, incarnation, name: node_name.to_owned(), node, control, wake })
     }
 
     pub fn node(&self) -> &Node<Ipc> {
@@ -104,7 +105,9 @@ impl Child {
     pub fn start(&self) -> Option<Start> {
         self.report_ready();
         let c = ipc::await_start(&self.node, &self.control, &self.wake)?;
-        Some(Start { clock: SimClock { epoch_ns: c.epoch_ns, scale: c.scale }, phase: Phase::of(&c) })
+        let start = Start { clock: SimClock { epoch_ns: c.epoch_ns, scale: c.scale }, phase: Phase::of(&c) };
+        tracing::info!("{} started at t = {:.2} min ({:?})", self.name, start.clock.now(), start.phase);
+        Some(start)
     }
 
     /// Wait on the wake-up event and every `tick`, and call `step` once per
@@ -128,7 +131,10 @@ impl Child {
                 CallbackProgression::Continue
             });
             match result {
-                Ok(r) if ipc::should_stop(&self.node, &r) => return Ok(()),
+                Ok(r) if ipc::should_stop(&self.node, &r) => {
+                    tracing::info!("{} stopping: termination requested", self.name);
+                    return Ok(());
+                }
                 Ok(_) => {}
                 Err(e) => return Err(ipc::wait_error(&e).into()),
             }
