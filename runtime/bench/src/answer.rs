@@ -77,9 +77,7 @@ where
     let iters = 1_000;
     let warm = iters / 10 + 5;
     let barrier = Arc::new(Barrier::new(2));
-    let fail = move |action: &'static str| {
-        move |e: &dyn std::fmt::Debug| IpcError { action, service: service.into(), detail: format!("{e:?}") }
-    };
+    let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::new(action, service, e);
     let (c2, b2) = (config.clone(), barrier.clone());
     let server = std::thread::spawn(move || -> Result<f64, IpcError> {
         pin(cores.1);

@@ -66,7 +66,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     let Mode { iters, spin, handover } = mode;
     let node = ipc::node(config, name)?;
     fn e<'a>(action: &'static str, s: &'a str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError + 'a {
-        move |err| IpcError { action, service: s.to_owned(), detail: format!("{err:?}") }
+        move |err| IpcError::new(action, s, err)
     }
     let open = |s: &str| {
         node.service_builder(&ServiceName::new(s).map_err(|x| e("name", s)(&x))?)
@@ -162,11 +162,7 @@ fn prepare<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     stamp: Option<fn(&mut H, &mut Stamper)>,
     i: usize,
 ) -> Result<iceoryx2::sample_mut::SampleMut<Ipc, [u8], H>, IpcError> {
-    let mut s = publisher.loan_slice_uninit(bytes.max(1)).map_err(|x| IpcError {
-        action: "loan",
-        service: "bench".into(),
-        detail: format!("{x:?}"),
-    })?;
+    let mut s = publisher.loan_slice_uninit(bytes.max(1)).map_err(|x| IpcError::new("loan", "bench", x))?;
     if let Some(f) = stamp {
         f(s.user_header_mut(), stamper);
     }
@@ -189,7 +185,7 @@ fn send<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
 fn send_prepared<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     s: iceoryx2::sample_mut::SampleMut<Ipc, [u8], H>,
 ) -> Result<(), IpcError> {
-    s.send().map_err(|x| IpcError { action: "send", service: "bench".into(), detail: format!("{x:?}") })?;
+    s.send().map_err(|x| IpcError::new("send", "bench", x))?;
     Ok(())
 }
 
@@ -239,9 +235,7 @@ pub(crate) fn iox_pingpong(
                 run_side(&config, ping, runtime_path, mode, &barrier)
             })
             .join()
-            .unwrap_or_else(|_| {
-                Err(IpcError { action: "run", service: "bench".into(), detail: "ping panicked".into() })
-            })
+            .unwrap_or_else(|_| Err(IpcError::new("run", "bench", "the ping thread panicked")))
     });
     domain::remove_shm(&prefix);
     rtts

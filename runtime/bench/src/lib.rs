@@ -42,6 +42,7 @@ mod stats;
 use serde::Serialize;
 
 use datamule_wire::ipc::IpcError;
+use thiserror::Error;
 
 pub use answer::AnswerCase;
 pub use live::ReplanCase;
@@ -52,6 +53,16 @@ use answer::{answer_waits, PLACEMENTS};
 use hop::{data_work, iox_pingpong, unix_pingpong};
 use live::{big_network, idle_cpu, replan_live};
 use stats::{combine, spread_us, TRIALS};
+
+/// Why a benchmark could not be run.
+#[derive(Debug, Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A Unix socket, a child run or its files.
+    #[error("{0}")]
+    Io(std::io::Error),
+}
 
 /// The whole report.
 #[derive(Debug, Clone, Serialize)]
@@ -110,8 +121,8 @@ impl Part {
 }
 
 /// Run the cases of `parts`; `progress` is told each case as it starts.
-pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport, IpcError> {
-    let io = |e: std::io::Error| IpcError { action: "use", service: "unix socket".into(), detail: e.to_string() };
+pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
+    let io = BenchError::Io;
     let has = |p: Part| parts.contains(&p);
     let mut hop = Vec::new();
     for bytes in [64, 256, 4_096, 65_536].into_iter().filter(|_| has(Part::Hop)) {

@@ -40,7 +40,7 @@ pub fn render(r: &SoakReport) -> String {
         "soak: seed {}, {:.1} s, {} kills {:?}, {} freezes, {} live checks\n\
          recovery (kill to first useful message, ms): p50 {:.0}, p99 {:.0}, max {:.0} over {} ({} unrecovered)\n\
          restarts: {:?}\nRSS growth (end / warm-up): {:?}\n/dev/shm entries: {} before, {} after\n\
-         readings: produced {}, delivered {}, buffered {}, carried {}, dropped {}, lost {}\n",
+         readings: {}\n",
         r.seed,
         r.duration_s,
         r.kills,
@@ -56,12 +56,7 @@ pub fn render(r: &SoakReport) -> String {
         r.rss_growth_ratio.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>(),
         r.shm_entries_before,
         r.shm_entries_after,
-        r.summary.totals.produced,
-        r.summary.totals.delivered,
-        r.summary.totals.buffered,
-        r.summary.totals.carried,
-        r.summary.totals.dropped,
-        r.summary.totals.lost,
+        r.summary.totals,
     );
     if r.violations.is_empty() {
         s.push_str("violations: none\n");

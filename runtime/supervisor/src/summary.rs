@@ -36,6 +36,17 @@ pub struct Counts {
     pub lost: u64,
 }
 
+impl std::fmt::Display for Counts {
+    /// `produced P, delivered D, buffered B, carried C, dropped X, lost L`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "produced {}, delivered {}, buffered {}, carried {}, dropped {}, lost {}",
+            self.produced, self.delivered, self.buffered, self.carried, self.dropped, self.lost
+        )
+    }
+}
+
 impl Counts {
     fn add(&mut self, o: &Counts) {
         self.produced += o.produced;
@@ -191,11 +202,10 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
 
 /// The printed summary.
 pub fn render(s: &Summary) -> String {
-    let t = &s.totals;
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
     format!(
         "summary of {scenario}: {rounds} rounds in {wall:.1} s\n\
-         readings: produced {p}, delivered {d}, buffered {b}, carried {c}, dropped {dr}, lost {l}\n\
+         readings: {totals}\n\
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
@@ -204,12 +214,7 @@ pub fn render(s: &Summary) -> String {
         scenario = s.scenario,
         rounds = s.rounds,
         wall = s.wall_seconds,
-        p = t.produced,
-        d = t.delivered,
-        b = t.buffered,
-        c = t.carried,
-        dr = t.dropped,
-        l = t.lost,
+        totals = s.totals,
         holds = if s.accounting_holds { "holds" } else { "BROKEN" },
         rows = s.ledger_rows,
         dup = s.ledger_duplicates_refused,

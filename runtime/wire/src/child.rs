@@ -67,7 +67,17 @@ impl Child {
         let node = ipc::node(&ipc::run_config(&info.prefix)?, node_name)?;
         let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
         let wake = ipc::listener(&node, wake)?;
-        Ok(Child { dir: dir.clone(), info, scenario, cfg, incarnation, name: node_name.to_owned(), node, control, wake })
+        Ok(Child {
+            dir: dir.clone(),
+            info,
+            scenario,
+            cfg,
+            incarnation,
+            name: node_name.to_owned(),
+            node,
+            control,
+            wake,
+        })
     }
 
     pub fn node(&self) -> &Node<Ipc> {

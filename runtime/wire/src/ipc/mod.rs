@@ -52,8 +52,15 @@ pub struct IpcError {
     pub detail: String,
 }
 
+impl IpcError {
+    /// `action` on `service` failed with `e`.
+    pub fn new(action: &'static str, service: &str, e: impl Debug) -> Self {
+        IpcError { action, service: service.to_owned(), detail: format!("{e:?}") }
+    }
+}
+
 pub(crate) fn err(action: &'static str, service: &str, e: impl Debug) -> IpcError {
-    IpcError { action, service: service.to_owned(), detail: format!("{e:?}") }
+    IpcError::new(action, service, e)
 }
 
 /// The iceoryx2 configuration of a run: the default with the run's prefix.
