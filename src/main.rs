@@ -7,6 +7,7 @@ mod child;
 mod duration;
 mod experiment;
 mod logging;
+mod model;
 mod plan;
 mod probe;
 mod run;
@@ -36,6 +37,10 @@ enum Command {
     Probe(probe::ProbeArgs),
     /// Measure the transports side by side: message hops and bulk hand-over.
     Bench(bench::BenchArgs),
+    /// Print the resolved problem as JSON, for solvers outside datamule.
+    Model(model::ModelArgs),
+    /// Cost routes planned elsewhere by datamule's model.
+    Evaluate(model::EvaluateArgs),
     /// (child of `run`) the base-station ledger.
     #[command(hide = true)]
     Ledger(child::ChildArgs),
@@ -63,6 +68,8 @@ fn main() -> ExitCode {
         Command::Soak(args) => run::soak(args),
         Command::Probe(args) => probe::probe(args),
         Command::Bench(args) => bench::bench(args),
+        Command::Model(args) => model::model(args),
+        Command::Evaluate(args) => model::evaluate(args),
         Command::Ledger(a) => child::child(child::Role::Ledger, a),
         Command::Allocator(a) => child::child(child::Role::Allocator, a),
         Command::Sink(a) => child::child(child::Role::Sink, a),

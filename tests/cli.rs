@@ -192,3 +192,75 @@ fn replay_refuses_a_file_that_is_not_a_whole_recording() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
 }
+
+/// `plan --json` without its elapsed time (the only part that may differ
+/// between two identical runs).
+fn plan_json(args: &[&str]) -> serde_json::Value {
+    let o = datamule(args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    v.as_object_mut().unwrap().remove("elapsed_us");
+    v
+}
+
+#[test]
+fn search_with_iterations_is_reproducible_and_beats_the_greedy() {
+    let args = ["plan", "--solver", "search", "--iterations", "300", "--seed", "4", "--json"];
+    let a = plan_json(&args);
+    assert_eq!(a, plan_json(&args), "same seed and iterations, same plan");
+    assert_eq!(a["solver"], "search");
+    let greedy = plan_json(&["plan", "--json"]);
+    let total = |v: &serde_json::Value| v["rounds"][0]["cost"]["total"].as_f64().unwrap();
+    let unvisited = |v: &serde_json::Value| v["rounds"][0]["unvisited"].as_array().unwrap().len();
+    assert!(unvisited(&a) <= unvisited(&greedy));
+    assert!(total(&a) < total(&greedy), "search {} against the greedy's {}", total(&a), total(&greedy));
+    // Options of the search are refused for other solvers.
+    let o = datamule(&["plan", "--iterations", "10"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("options of --solver search"), "{}", stderr(&o));
+}
+
+#[test]
+fn evaluate_costs_routes_from_elsewhere_and_search_starts_from_them() {
+    // The search's own routes, written as another solver would.
+    let plan = plan_json(&["plan", "--solver", "search", "--iterations", "200", "--json"]);
+    let round = &plan["rounds"][0];
+    let mut routes = serde_json::Map::new();
+    for r in round["routes"].as_array().unwrap() {
+        routes.insert(r["uav"].as_str().unwrap().to_string(), r["collect"].clone());
+    }
+    let file = tmp("routes.json");
+    std::fs::write(&file, serde_json::json!({ "routes": routes, "solver": "elsewhere" }).to_string()).unwrap();
+    let net = scenario("paper-random.toml");
+    let evaluated = plan_json(&["evaluate", &net, file.to_str().unwrap(), "--json"]);
+    let total = |v: &serde_json::Value| v["rounds"][0]["cost"]["total"].as_f64().unwrap();
+    assert!(
+        (total(&evaluated) - total(&plan)).abs() <= 1e-6 * total(&plan),
+        "{} vs {}",
+        total(&evaluated),
+        total(&plan)
+    );
+    // A warm start from them is no worse.
+    let warm = plan_json(&[
+        "plan",
+        &net,
+        "--solver",
+        "search",
+        "--iterations",
+        "100",
+        "--start",
+        file.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(total(&warm) <= total(&plan) * (1.0 + 1e-9));
+    // A routes file naming an unknown sink is refused, naming it.
+    std::fs::write(&file, r#"{"routes": {"Drone1": ["999"]}}"#).unwrap();
+    let o = datamule(&["evaluate", &net, file.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("unknown sink `999`"), "{}", stderr(&o));
+    // The model export is JSON naming every sink.
+    let o = datamule(&["model", &net]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).expect("model is JSON");
+    assert_eq!(m["sinks"].as_array().map(Vec::len), Some(30), "{m}");
+}

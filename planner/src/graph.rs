@@ -167,6 +167,12 @@ impl Metric {
     /// sinks not marked in `blocked` (indexed by sink). `None` where no such
     /// path exists. From a base, only that base is reachable (length 0).
     pub fn delivery_paths(&self, from: Node, blocked: &[bool]) -> Vec<Option<DeliveryPath>> {
+        self.delivery_paths_avoiding(from, |v| blocked[v])
+    }
+
+    /// [`Metric::delivery_paths`] with the blocked sinks given by a
+    /// predicate (no vector over every sink per call).
+    pub fn delivery_paths_avoiding(&self, from: Node, blocked: impl Fn(usize) -> bool) -> Vec<Option<DeliveryPath>> {
         let s = match from {
             Node::Base(b) => {
                 let mut out = vec![None; self.nb];
@@ -176,10 +182,10 @@ impl Metric {
             Node::Sink(s) => s,
         };
         if self.complete {
-            return (0..self.nb).map(|b| self.two_hop_delivery(s, b, blocked)).collect();
+            return (0..self.nb).map(|b| self.two_hop_delivery(s, b, &blocked)).collect();
         }
         let start = self.nb + s;
-        let (dist, prev) = self.dijkstra(start, |n| n == start || !blocked[n - self.nb]);
+        let (dist, prev) = self.dijkstra(start, |n| n == start || !blocked(n - self.nb));
         (0..self.nb)
             .map(|b| {
                 if !dist[b].is_finite() {
@@ -197,14 +203,95 @@ impl Metric {
             .collect()
     }
 
-    fn two_hop_delivery(&self, s: usize, b: usize, blocked: &[bool]) -> Option<DeliveryPath> {
+    /// The nodes flown over between `a` and `b` on a shortest path over P
+    /// (both excluded; empty along a link), consistent with
+    /// [`Metric::dist`]: what a UAV flies for a leg the plan prices at that
+    /// distance. `None` where P does not connect them.
+    pub fn path(&self, a: Node, b: Node) -> Option<Vec<Node>> {
+        if a == b {
+            return Some(Vec::new());
+        }
+        let (ia, ib) = (index(self.nb, a), index(self.nb, b));
+        if !self.dist(a, b).is_finite() {
+            return None;
+        }
+        if self.complete {
+            return Some(self.complete_path(ia, ib));
+        }
+        let (_, prev) = self.dijkstra(ia, |_| true);
+        let mut via = Vec::new();
+        let mut at = prev[ib];
+        while at != ia {
+            if at == usize::MAX {
+                return None;
+            }
+            via.push(self.node(at));
+            at = prev[at];
+        }
+        via.reverse();
+        Some(via)
+    }
+
+    /// [`Metric::path`] with complete sink-sink links: direct, except
+    /// between a base and a sink it is not linked to (through the linked
+    /// sink that makes the distance) and between two bases.
+    fn complete_path(&self, ia: usize, ib: usize) -> Vec<Node> {
+        let (base, other) = match (ia < self.nb, ib < self.nb) {
+            (false, false) => return Vec::new(),
+            (true, _) => (ia, ib),
+            (false, true) => (ib, ia),
+        };
+        if self.adj[base].iter().any(|&(n, _)| n == other) {
+            return Vec::new();
+        }
+        let target = self.base_dist[base][other];
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        for &(j, d) in &self.adj[base] {
+            if j < self.nb {
+                continue;
+            }
+            let (len, mut hops) = if other < self.nb {
+                // Base to base: the linked sinks of each, then direct.
+                match self.adj[other]
+                    .iter()
+                    .filter(|&&(k, _)| k >= self.nb)
+                    .map(|&(k, e)| (d + self.euclid(j, k) + e, k))
+                    .min_by(|x, y| x.0.total_cmp(&y.0))
+                {
+                    Some((len, k)) if k == j => (len, vec![j]),
+                    Some((len, k)) => (len, vec![j, k]),
+                    None => continue,
+                }
+            } else {
+                (d + self.euclid(j, other), vec![j])
+            };
+            if best.as_ref().is_none_or(|(l, _)| len < *l) {
+                if ib == base {
+                    hops.reverse();
+                }
+                best = Some((len, hops));
+            }
+        }
+        debug_assert!(best.as_ref().is_none_or(|(l, _)| (l - target).abs() <= 1e-6 * target.max(1.0)));
+        best.map_or_else(Vec::new, |(_, hops)| hops.into_iter().map(|i| self.node(i)).collect())
+    }
+
+    fn node(&self, i: usize) -> Node {
+        if i < self.nb {
+            Node::Base(i)
+        } else {
+            Node::Sink(i - self.nb)
+        }
+    }
+
+    fn two_hop_delivery(&self, s: usize, b: usize, blocked: &impl Fn(usize) -> bool) -> Option<DeliveryPath> {
         let from = self.nb + s;
         if let Some(&(_, d)) = self.adj[b].iter().find(|&&(n, _)| n == from) {
             return Some(DeliveryPath { base: b, via: Vec::new(), length: d });
         }
         let mut best: Option<DeliveryPath> = None;
         for j in self.base_links(b) {
-            if j == s || blocked[j] {
+            if j == s || blocked(j) {
                 continue;
             }
             let length = self.euclid(from, self.nb + j) + self.euclid(self.nb + j, b);

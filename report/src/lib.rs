@@ -3,6 +3,8 @@
 //! §4 experiments as pure functions from a network to a CSV table,
 //! figures and a printed summary.
 //!
+//! [`model`] writes the resolved problem for solvers outside datamule.
+//!
 //! Everything here is computed from the planner's [`RoundPlan`]s; no
 //! figure is recomputed or adjusted for display. Files are written by the
 //! caller (the CLI), except [`png::svg_to_png`], which writes the PNG it
@@ -13,6 +15,7 @@
 
 pub mod experiments;
 pub mod map;
+pub mod model;
 pub mod plot;
 pub mod png;
 pub mod svg;

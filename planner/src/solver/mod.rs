@@ -6,6 +6,7 @@ mod delivery;
 mod exact;
 mod local;
 mod pool;
+mod search;
 
 use std::str::FromStr;
 
@@ -18,6 +19,7 @@ use crate::state::PlanState;
 pub use cooperative::Cooperative;
 pub use exact::{Exact, EXACT_MAX_SINKS, EXACT_MAX_UAVS};
 pub use local::Local;
+pub use search::{Search, Session};
 
 /// A round planner.
 pub trait Solver {
@@ -42,6 +44,7 @@ pub enum SolverKind {
     Cooperative,
     Exact,
     Local,
+    Search,
 }
 
 impl SolverKind {
@@ -51,6 +54,7 @@ impl SolverKind {
             SolverKind::Cooperative => Box::new(Cooperative),
             SolverKind::Exact => Box::new(Exact),
             SolverKind::Local => Box::new(Local::default()),
+            SolverKind::Search => Box::new(Search::default()),
         }
     }
 }
@@ -62,9 +66,24 @@ impl FromStr for SolverKind {
             "cooperative" => Ok(SolverKind::Cooperative),
             "exact" => Ok(SolverKind::Exact),
             "local" => Ok(SolverKind::Local),
-            other => Err(format!("unknown solver `{other}` (expected cooperative, local or exact)")),
+            "search" => Ok(SolverKind::Search),
+            other => Err(format!("unknown solver `{other}` (expected cooperative, local, search or exact)")),
         }
     }
+}
+
+/// The plan of given collection orders, one per UAV, delivered as the
+/// cooperative solver delivers (MODEL.md §6 step 4: cheapest first, within
+/// capacities, no shared intermediates) and evaluated by the cost model:
+/// for plans made elsewhere. A sink after which its UAV can reach no base
+/// is given up (`undeliverable`).
+pub fn plan_of(problem: &Problem, state: &PlanState, mut collect: Vec<Vec<usize>>) -> Result<RoundPlan, SolveError> {
+    check_state(problem, state)?;
+    collect.resize(problem.uavs.len(), Vec::new());
+    let (deliveries, given_up) = delivery::deliver(problem, state, &mut collect);
+    let mut plan = RoundPlan::evaluate(problem, state, collect.into_iter().zip(deliveries).collect());
+    plan.undeliverable = given_up;
+    Ok(plan)
 }
 
 pub(crate) fn check_state(problem: &Problem, state: &PlanState) -> Result<(), SolveError> {
