@@ -59,6 +59,7 @@ fn search_of(args: &PlanArgs) -> Search {
         },
         iterations: args.iterations,
         seed: args.seed,
+        local_search: true,
     }
 }
 

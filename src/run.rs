@@ -1,5 +1,6 @@
 //! `datamule run` and `datamule soak`: the full process set, supervised.
 
+use datamule_wire::config::RuntimeSolver;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -28,6 +29,11 @@ pub struct RunArgs {
     /// Sinks hosted by one sink process (default: the scenario's [runtime] sinks_per_process, else 1).
     #[arg(long)]
     pub sinks_per_process: Option<usize>,
+    /// The allocator's solver: search (warm-started from the plan being flown)
+    /// or cooperative (the paper's greedy, re-solved on every event); default:
+    /// the scenario's [runtime] solver, else search.
+    #[arg(long, value_enum)]
+    pub solver: Option<RunSolver>,
     /// Do not echo the children's output.
     #[arg(long)]
     pub quiet: bool,
@@ -37,6 +43,22 @@ pub struct RunArgs {
     /// 'uav-0=valgrind --tool=massif' or 'allocator=strace -f -o alloc.trace'.
     #[arg(long, value_name = "CHILD=COMMAND", value_parser = parse_launch_prefix)]
     pub launch_prefix: Vec<(String, Vec<String>)>,
+}
+
+/// `run --solver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RunSolver {
+    Search,
+    Cooperative,
+}
+
+impl RunSolver {
+    fn runtime(self) -> RuntimeSolver {
+        match self {
+            RunSolver::Search => RuntimeSolver::Search,
+            RunSolver::Cooperative => RuntimeSolver::Cooperative,
+        }
+    }
 }
 
 fn parse_launch_prefix(s: &str) -> Result<(String, Vec<String>), String> {
@@ -69,6 +91,9 @@ pub struct SoakArgs {
     /// Scenario minutes per wall second.
     #[arg(long)]
     pub time_scale: Option<f64>,
+    /// The allocator's solver (default: the scenario's [runtime] solver, else search).
+    #[arg(long, value_enum)]
+    pub solver: Option<RunSolver>,
 }
 
 /// The terminal as a run's console: children's lines prefixed with their
@@ -109,6 +134,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         run_dir: args.run_dir,
         time_scale: args.time_scale,
         sinks_per_process: args.sinks_per_process,
+        solver: args.solver.map(RunSolver::runtime),
         console: Some(Arc::new(Terminal { echo: !args.quiet })),
         launch_prefix: args.launch_prefix,
     };
@@ -130,6 +156,7 @@ pub fn soak(args: SoakArgs) -> Result<()> {
         seed: args.seed,
         run_dir: args.run_dir,
         time_scale: args.time_scale,
+        solver: args.solver.map(RunSolver::runtime),
         console: Some(Arc::new(Terminal { echo: false })),
     };
     let (report, dir) = soak::soak(&opts)?;

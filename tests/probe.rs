@@ -69,10 +69,14 @@ fn probes_attach_to_a_live_run() {
     let lat = datamule(&["probe", "latency", "--seconds", "2", "--run-dir", d]);
     let l = text(&lat);
     assert!(l.lines().any(|l| l.starts_with("telemetry")), "{l}");
-    // The re-plan path: readiness published -> assignment at the UAV.
-    let path = l.lines().find(|l| l.starts_with("readiness->uav")).unwrap_or_else(|| panic!("{l}"));
+    // The assignment path: published -> received by the UAV. (The re-plan
+    // path, readiness -> assignment at the UAV, is listed too; it has
+    // samples only when a readiness change alters a route, which the
+    // warm-started allocator does not do for a collection on plan.)
+    assert!(l.lines().any(|l| l.starts_with("readiness->uav")), "{l}");
+    let path = l.lines().find(|l| l.starts_with("assignment->uav")).unwrap_or_else(|| panic!("{l}"));
     let count: u64 = path.split_whitespace().nth(1).unwrap().parse().unwrap();
-    assert!(count > 0, "no re-plan seen in 2 s:\n{l}");
+    assert!(count > 0, "no assignment reached a UAV in 2 s:\n{l}");
 
     let status = datamule(&["probe", "status", "--once", "--run-dir", d]);
     let s = text(&status);

@@ -136,9 +136,29 @@ fn wait_ready(dir: &Path, name: &str, deadline: Instant) -> i32 {
 
 #[test]
 fn killed_children_are_restarted_and_nothing_is_lost() {
-    let dir = run_dir("faults");
-    let child =
-        start(&["run", &fixture("small-run.toml"), "--duration", "9s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    kill_each_role("search");
+}
+
+#[test]
+fn killed_children_are_restarted_and_nothing_is_lost_with_the_greedy() {
+    kill_each_role("cooperative");
+}
+
+/// SIGKILL a UAV, the allocator, a sink process and the ledger in turn while
+/// the allocator plans with `solver`; each is restarted and nothing is lost.
+fn kill_each_role(solver: &str) {
+    let dir = run_dir(&format!("faults-{solver}"));
+    let child = start(&[
+        "run",
+        &fixture("small-run.toml"),
+        "--solver",
+        solver,
+        "--duration",
+        "9s",
+        "--run-dir",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
     let deadline = Instant::now() + Duration::from_secs(60);
     for name in ["uav-0", "allocator", "sink-2", "ledger"] {
         let pid = wait_ready(&dir, name, deadline);
@@ -157,6 +177,7 @@ fn killed_children_are_restarted_and_nothing_is_lost() {
     }
     // Deliveries went on after the last kill: more than one round's worth.
     assert!(s["totals"]["delivered"].as_u64().unwrap() > 20, "{s}");
+    assert_eq!(s["conformance"]["solver"], solver, "{s}");
 }
 
 #[test]

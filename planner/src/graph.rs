@@ -417,10 +417,8 @@ mod tests {
         assert!(m.delivery_paths(Node::Sink(1), &[true, false])[0].is_none());
     }
 
-    #[test]
-    fn sparse_mode_uses_the_closure_and_never_flies_through_a_base() {
-        // Chain: s0 - B0 - s1 and s0 - s2 - s1 (longer). Through B0 would be
-        // 20 m, but a base is not an intermediate, so s0 -> s1 is 30 m.
+    /// Sparse: s0 - B0 - s1, and s0 - s2 - s1 around the base.
+    fn around_a_base() -> Metric {
         let bases = [p(0.0, 0.0)];
         let sinks = [p(-10.0, 0.0), p(10.0, 0.0), p(0.0, 10.0)];
         let links = [
@@ -429,11 +427,35 @@ mod tests {
             (Node::Sink(0), Node::Sink(2)),
             (Node::Sink(2), Node::Sink(1)),
         ];
-        let m = Metric::build(&bases, &sinks, false, &links);
+        Metric::build(&bases, &sinks, false, &links)
+    }
+
+    #[test]
+    fn sparse_mode_uses_the_closure_and_never_flies_through_a_base() {
+        // Chain: s0 - B0 - s1 and s0 - s2 - s1 (longer). Through B0 would be
+        // 20 m, but a base is not an intermediate, so s0 -> s1 is 30 m.
+        let m = around_a_base();
         let d = m.dist(Node::Sink(0), Node::Sink(1));
         assert!((d - 2.0 * 200f64.sqrt()).abs() < 1e-9, "{d}");
         let via = m.delivery_paths(Node::Sink(2), &[false; 3])[0].clone().unwrap();
         assert_eq!(via.via.len(), 1);
         assert_eq!(m.degree(Node::Base(0)), 2);
+    }
+
+    #[test]
+    fn paths_are_the_legs_the_distances_price() {
+        // Complete: B0 reaches sink 1 only through sink 0, its one link.
+        let m =
+            Metric::build(&[p(0.0, 0.0)], &[p(100.0, 0.0), p(100.0, 100.0)], true, &[(Node::Base(0), Node::Sink(0))]);
+        assert_eq!(m.path(Node::Base(0), Node::Sink(1)), Some(vec![Node::Sink(0)]));
+        assert_eq!(m.path(Node::Sink(1), Node::Base(0)), Some(vec![Node::Sink(0)]));
+        assert_eq!(m.path(Node::Sink(0), Node::Sink(1)), Some(vec![]));
+        // Sparse: s0 - s2 - s1 around B0, which is never flown over.
+        let m = around_a_base();
+        let via = m.path(Node::Sink(0), Node::Sink(1)).unwrap();
+        assert_eq!(via, vec![Node::Sink(2)]);
+        let hops: f64 = [Node::Sink(0), Node::Sink(2), Node::Sink(1)].windows(2).map(|w| m.dist(w[0], w[1])).sum();
+        assert!((hops - m.dist(Node::Sink(0), Node::Sink(1))).abs() < 1e-9);
+        assert_eq!(m.path(Node::Base(0), Node::Sink(2)).unwrap().len(), 1);
     }
 }

@@ -26,5 +26,5 @@ pub mod state;
 pub use model::{Node, Problem};
 pub use plan::{RoundPlan, Route};
 pub use scenario::{Scenario, ScenarioLoadError};
-pub use solver::{plan_of, Cooperative, Exact, Local, Search, Session, SolveError, Solver, SolverKind};
+pub use solver::{plan_of, Cooperative, Exact, Local, Search, SearchCache, Session, SolveError, Solver, SolverKind};
 pub use state::{Location, PlanState, SinkState, UavState};

@@ -20,6 +20,12 @@ pub enum Location {
         to: Node,
         remaining_m: f64,
     },
+    /// Standing at a node and committed to it (a collection's transfer
+    /// time) until an absolute time: it plans from there, leaving then.
+    Busy {
+        at: Node,
+        until: f64,
+    },
 }
 
 /// A UAV's live state.
@@ -96,6 +102,7 @@ impl PlanState {
             Location::Flying { to, remaining_m, .. } => {
                 Origin { node: to, delay: remaining_m / problem.uavs[u].speed, leg_m: remaining_m }
             }
+            Location::Busy { at, until } => Origin { node: at, delay: (until - self.now).max(0.0), leg_m: 0.0 },
         }
     }
 }

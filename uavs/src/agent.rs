@@ -1,18 +1,45 @@
-//! The UAV agent's state machine, without IPC: where it is, what it flies
-//! to next, what it carries, its battery use; fed with assignments and
-//! time, it says which waypoint it reached and builds its telemetry. The
-//! process loop ([`crate::process`]) does the talking.
+//! The UAV agent's flight model, without IPC: it flies the node path of its
+//! assignment over P in scenario time, exactly (a tick's time left after
+//! reaching a node is carried into the next leg), waits for data no longer
+//! than the plan allows, spends the transfer time at each collection,
+//! keeps its battery and memory, and keeps the books of what it flew
+//! against what was planned. The process loop ([`crate::process`]) does
+//! the talking: [`Agent::advance`] says when a collection or a delivery is
+//! due, and the loop reports back how it went.
 
+use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use datamule_planner::model::{Node, Pos, Problem};
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_wire::abi::uav_to_allocator::{
+    Telemetry, UavPhase, VIOLATION_BATTERY, VIOLATION_LATENESS, VIOLATION_MEMORY, VIOLATION_WAITING,
+};
 use datamule_wire::abi::{Header, Reading, NO_NODE};
 use datamule_wire::clock::{wall_ns, SimClock, Stamper};
-use datamule_wire::nodes::node_to_wire;
+use datamule_wire::nodes::{node_from_wire, node_to_wire};
 use datamule_wire::rundir::{write_json, RunDir};
 use serde::{Deserialize, Serialize};
+
+/// Slack on bound checks, scenario minutes (the planner's own tolerance).
+const EPS: f64 = 1e-6;
+
+/// Flown against planned, kept across restarts (in [`UavSaved`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Conformance {
+    /// Flight energy of the legs flown, as planned (each leg's planned
+    /// length times the UAV's rate) and as flown.
+    pub energy_planned: f64,
+    pub energy_flown: f64,
+    /// Flown minus planned arrival at each collection and landing,
+    /// scenario minutes.
+    pub arrival_deviation: Vec<f64>,
+    /// Bounds not kept: waiting, lateness, battery, memory.
+    pub violations: [u64; 4],
+    /// Realised cost (Eq. 1 terms of what was flown: flight energy, alpha
+    /// times waiting, beta times lateness, gamma times e_i) per round.
+    pub realised: BTreeMap<u32, f64>,
+}
 
 /// What a UAV leaves in the run directory.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -24,18 +51,48 @@ pub struct UavSaved {
     pub carried: Vec<(u32, u64)>,
     pub delivered: u64,
     pub duplicates: u64,
-    /// Assignments refused (a past epoch, unknown sinks or bases, non-finite
-    /// times); those addressed to another UAV are simply not ours.
+    /// Assignments refused (a past epoch, unknown nodes, non-finite times,
+    /// a path that does not follow P); those addressed to another UAV are
+    /// simply not ours.
     #[serde(default)]
     pub dropped_messages: u64,
+    #[serde(default)]
+    pub conformance: Conformance,
 }
 
-/// A stop of the route being flown.
+/// A stop of the path being flown (an assignment's [`Stop`], checked).
+///
+/// [`Stop`]: datamule_wire::abi::allocator_to_uav::Stop
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Waypoint {
-    Collect { sink: usize, ready_at: f64 },
-    Pass(Node),
-    Land(usize),
+pub struct Waypoint {
+    pub node: Node,
+    pub action: StopAction,
+    pub leg_m: f64,
+    pub arrive: f64,
+    pub ready_at: f64,
+    pub service: f64,
+    pub max_wait: Option<f64>,
+    pub latest: Option<f64>,
+    /// From an assignment (false: the UAV's own way home).
+    pub planned: bool,
+}
+
+/// What the flight model needs from the outside world now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Need {
+    /// Collect this sink's readings (then [`Agent::collected`]).
+    Collect(usize),
+    /// Deliver everything carried at this base (then [`Agent::delivered`]).
+    Deliver(usize),
+}
+
+/// Where the UAV is at the current stop.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct AtStop {
+    /// Arrival time at the node.
+    arrived: f64,
+    /// Collection (or delivery) start, once done.
+    served_at: Option<f64>,
 }
 
 /// One UAV in flight.
@@ -48,9 +105,18 @@ pub struct Agent<'a> {
     pub dir: RunDir,
     pub pos: Pos,
     pub at: Option<Node>,
+    /// The leg flown: from, to.
     pub leg: Option<(Node, Node)>,
-    pub waypoints: Vec<Waypoint>,
+    /// Scenario time up to which the flight model has run.
+    pub t: f64,
+    pub waypoints: VecDeque<Waypoint>,
+    stop: Option<AtStop>,
+    /// After a collection the UAV stays until then, whatever it is assigned.
+    hold_until: f64,
+    /// Planned length of the leg being flown.
+    leg_planned_m: f64,
     pub epoch: u64,
+    pub round: u32,
     /// When the assignment of `epoch` arrived (wall ns).
     pub epoch_recv_ns: u64,
     pub done: u32,
@@ -60,17 +126,77 @@ pub struct Agent<'a> {
     pub phase: UavPhase,
     pub stamp: Stamper,
     pub saved: UavSaved,
-    pub last_tick: Instant,
+    /// This incarnation's violations, for telemetry.
+    pub violations: [u32; 4],
+    /// Every node reached, in order, when set (tests and debugging).
+    pub trace: Option<Vec<Node>>,
     pub last_telemetry: Instant,
 }
 
-impl Agent<'_> {
+impl<'a> Agent<'a> {
+    /// A UAV standing at `at` at scenario time `t`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        u: usize,
+        p: &'a Problem,
+        clock: SimClock,
+        per_proc: usize,
+        dir: RunDir,
+        at: Node,
+        stamp: Stamper,
+        saved: UavSaved,
+    ) -> Self {
+        Agent {
+            u,
+            p,
+            clock,
+            per_proc,
+            dir,
+            pos: p.pos(at),
+            at: Some(at),
+            leg: None,
+            t: clock.now(),
+            waypoints: VecDeque::new(),
+            stop: None,
+            hold_until: f64::NEG_INFINITY,
+            leg_planned_m: 0.0,
+            epoch: 0,
+            round: 0,
+            epoch_recv_ns: 0,
+            done: 0,
+            last_collected: -1,
+            energy_used: saved.energy_used,
+            carried: Vec::new(),
+            phase: if matches!(at, Node::Base(_)) { UavPhase::Idle } else { UavPhase::Waiting },
+            stamp,
+            saved: UavSaved { carried: Vec::new(), ..saved },
+            violations: [0; 4],
+            trace: None,
+            last_telemetry: Instant::now(),
+        }
+    }
+
     pub fn header(&mut self) -> Header {
         self.stamp.stamp()
     }
 
     pub fn carried_bytes(&self) -> u64 {
         self.carried.iter().map(|r| r.bytes as u64).sum()
+    }
+
+    fn violate(&mut self, kind: usize) {
+        self.violations[kind] = self.violations[kind].saturating_add(1);
+        self.saved.conformance.violations[kind] += 1;
+    }
+
+    /// When the UAV is committed to stay where it is (in its transfer
+    /// time), or negative.
+    pub fn busy_until(&self) -> f64 {
+        match self.stop.and_then(|s| s.served_at) {
+            Some(start) => (start + self.waypoints.front().map_or(0.0, |w| w.service)).max(self.hold_until),
+            None if self.hold_until > self.t => self.hold_until,
+            None => -1.0,
+        }
     }
 
     /// The telemetry message of now (stamped: call it only to send it).
@@ -100,6 +226,9 @@ impl Agent<'_> {
             done: self.done,
             last_collected: self.last_collected,
             epoch_recv_ns: self.epoch_recv_ns,
+            at_time: self.t,
+            busy_until: self.busy_until(),
+            violations: self.violations,
         }
     }
 
@@ -112,16 +241,60 @@ impl Agent<'_> {
         }
     }
 
-    /// Take a newer assignment.
-    pub fn assign(&mut self, a: &Assignment) {
+    /// Check an assignment's path: known nodes, finite times, each hop a
+    /// link of P (or the rest of the leg being flown), collections at
+    /// sinks, a landing only at the end and at a base.
+    fn checked_path(&self, a: &Assignment) -> Option<VecDeque<Waypoint>> {
+        let mut out = VecDeque::with_capacity(a.stops().len());
+        let stops = a.stops();
+        // The first hop starts where the allocator last knew the UAV to be
+        // (it may have moved on since): not checked; the rest must be
+        // links of P.
+        let mut prev = None;
+        for (k, s) in stops.iter().enumerate() {
+            let node = node_from_wire(self.p, s.node)?;
+            let action = StopAction::from_wire(s.action)?;
+            let times = [s.leg_m, s.arrive, s.ready_at, s.service, s.max_wait, s.latest];
+            if !times.iter().all(|x| x.is_finite()) || s.leg_m < 0.0 || s.service < 0.0 {
+                return None;
+            }
+            match (action, node) {
+                (StopAction::Collect, Node::Sink(_)) | (StopAction::Pass, _) => {}
+                (StopAction::Land, Node::Base(_)) if k + 1 == stops.len() => {}
+                _ => return None,
+            }
+            // A hop flies straight: its planned length is the distance,
+            // and that is the distance over P (a shortest path of its own).
+            if let Some(from) = prev {
+                let direct = (self.p.pos(node) - self.p.pos(from)).norm();
+                let tol = 1e-6 * direct.max(1.0);
+                if (direct - s.leg_m).abs() > tol || self.p.metric.dist(from, node) > direct + tol {
+                    return None;
+                }
+            }
+            prev = Some(node);
+            out.push_back(Waypoint {
+                node,
+                action,
+                leg_m: s.leg_m,
+                arrive: s.arrive,
+                ready_at: s.ready_at,
+                service: s.service,
+                max_wait: (s.max_wait >= 0.0).then_some(s.max_wait),
+                latest: (s.latest >= 0.0).then_some(s.latest),
+                planned: true,
+            });
+        }
+        Some(out)
+    }
+
+    /// Take a newer assignment, received at scenario time `now` (the model
+    /// has run up to about then).
+    pub fn assign(&mut self, a: &Assignment, now: f64) {
         if a.uav as usize != self.u {
             return;
         }
-        let n = (a.n_collect as usize).min(a.collect.len());
-        let malformed = a.collect[..n].iter().any(|&s| s as usize >= self.p.sinks.len())
-            || a.ready_at[..n].iter().any(|t| !t.is_finite())
-            || (a.base >= 0 && a.base as usize >= self.p.bases.len());
-        if a.epoch < self.epoch || malformed {
+        if a.epoch < self.epoch {
             self.saved.dropped_messages += 1;
             return;
         }
@@ -129,68 +302,414 @@ impl Agent<'_> {
             // A re-send of the assignment being flown.
             return;
         }
+        let Some(mut path) = self.checked_path(a) else {
+            self.saved.dropped_messages += 1;
+            return;
+        };
+        // Standing free, it leaves no earlier than it hears of the plan.
+        if self.at.is_some() && self.busy_until() < 0.0 {
+            self.t = self.t.max(now);
+        }
+        // In flight, the leg is finished first: the plan starts at its end.
+        if let (None, Some((_, to))) = (self.at, self.leg) {
+            if path.front().is_none_or(|w| w.node != to) {
+                let rest = (self.p.pos(to) - self.pos).norm();
+                let arrive = self.t + rest / self.p.uavs[self.u].speed;
+                path.push_front(Waypoint {
+                    node: to,
+                    action: StopAction::Pass,
+                    leg_m: rest,
+                    arrive,
+                    ready_at: 0.0,
+                    service: 0.0,
+                    max_wait: None,
+                    latest: None,
+                    planned: true,
+                });
+            }
+        }
+        // Standing at a node: a path that starts there starts here.
+        if let Some(here) = self.at {
+            if path.front().is_some_and(|w| w.node == here && w.action == StopAction::Pass) {
+                path.pop_front();
+            }
+            // The transfer time of a collection is spent whatever comes next.
+            if let Some(AtStop { served_at: Some(start), .. }) = self.stop {
+                let service = self.waypoints.front().map_or(0.0, |w| w.service);
+                self.hold_until = self.hold_until.max(start + service);
+            }
+            let keeps_stop = path.front().is_some_and(|w| w.node == here);
+            if !keeps_stop {
+                self.stop = None;
+            }
+        }
+        // Standing, it leaves when the plan says (it is planned to leave a
+        // little after the plan is made, so the plan's times hold).
+        if let (Some(_), Some(first)) = (self.at, path.front()) {
+            let leave = first.arrive - first.leg_m / self.p.uavs[self.u].speed;
+            if first.leg_m > 0.0 && leave > self.t {
+                self.hold_until = self.hold_until.max(leave);
+            }
+        }
         self.epoch = a.epoch;
+        self.round = a.round;
         self.epoch_recv_ns = wall_ns();
         self.done = 0;
-        let mut w = Vec::new();
-        if let (None, Some((_, to))) = (self.at, self.leg) {
-            // Finish the leg first: the plan starts at its end.
-            let first_is_it = n > 0 && Node::Sink(a.collect[0] as usize) == to;
-            if !first_is_it {
-                w.push(Waypoint::Pass(to));
+        self.waypoints = path;
+    }
+
+    /// Energy for the path up to the next collection and from it to the
+    /// nearest base: what the planner reserves before each collection.
+    fn battery_ok(&self) -> bool {
+        let Some(battery) = self.p.uavs[self.u].battery else { return true };
+        let mut m = 0.0;
+        for w in &self.waypoints {
+            m += w.leg_m;
+            match (w.action, w.node) {
+                (StopAction::Collect, Node::Sink(s)) => {
+                    m += self.p.metric.nearest_base_dist(s);
+                    break;
+                }
+                (StopAction::Land, _) => break,
+                _ => {}
             }
         }
-        for k in 0..n {
-            w.push(Waypoint::Collect { sink: a.collect[k] as usize, ready_at: a.ready_at[k] });
-        }
-        let nv = (a.n_via as usize).min(a.via.len());
-        for &s in &a.via[..nv] {
-            if (s as usize) < self.p.sinks.len() {
-                w.push(Waypoint::Pass(Node::Sink(s as usize)));
-            }
-        }
-        if a.base >= 0 && (a.base as usize) < self.p.bases.len() {
-            w.push(Waypoint::Land(a.base as usize));
+        self.energy_used + self.p.uavs[self.u].energy_per_m * m <= battery * (1.0 + 1e-9) + EPS
+    }
+
+    /// Battery short: drop the collections left and fly to the route's
+    /// landing base, or the nearest, over P.
+    fn divert_home(&mut self) {
+        let here = self.at.unwrap_or(Node::Base(self.p.uavs[self.u].base));
+        let land = self.waypoints.iter().rev().find(|w| w.action == StopAction::Land).map(|w| w.node);
+        let base = match land {
+            Some(Node::Base(b)) => b,
+            _ => (0..self.p.bases.len())
+                .min_by(|&a, &b| {
+                    self.p.metric.dist(here, Node::Base(a)).total_cmp(&self.p.metric.dist(here, Node::Base(b)))
+                })
+                .unwrap_or(self.p.uavs[self.u].base),
+        };
+        let mut w = VecDeque::new();
+        let mut from = here;
+        let mut t = self.t;
+        let via = self.p.metric.path(here, Node::Base(base)).unwrap_or_default();
+        for node in via.into_iter().chain(std::iter::once(Node::Base(base))) {
+            let leg_m = (self.p.pos(node) - self.p.pos(from)).norm();
+            t += leg_m / self.p.uavs[self.u].speed;
+            let action = if node == Node::Base(base) { StopAction::Land } else { StopAction::Pass };
+            w.push_back(Waypoint {
+                node,
+                action,
+                leg_m,
+                arrive: t,
+                ready_at: 0.0,
+                service: 0.0,
+                max_wait: None,
+                latest: None,
+                planned: false,
+            });
+            from = node;
         }
         self.waypoints = w;
     }
 
-    pub fn target(&self) -> Option<Node> {
-        self.waypoints.first().map(|w| match *w {
-            Waypoint::Collect { sink, .. } => Node::Sink(sink),
-            Waypoint::Pass(n) => n,
-            Waypoint::Land(b) => Node::Base(b),
-        })
+    fn arrive_at(&mut self, w: &Waypoint, t: f64) {
+        self.at = Some(w.node);
+        self.leg = None;
+        self.pos = self.p.pos(w.node);
+        self.t = t;
+        self.stop = Some(AtStop { arrived: t, served_at: None });
+        if let Some(trace) = &mut self.trace {
+            trace.push(w.node);
+        }
+        // The leg as planned by the assignment it was started for (a new
+        // assignment in flight does not change the leg being flown).
+        let k = self.p.uavs[self.u].energy_per_m;
+        self.saved.conformance.energy_planned += k * std::mem::take(&mut self.leg_planned_m);
+        if w.action != StopAction::Pass {
+            self.saved.conformance.arrival_deviation.push(t - w.arrive);
+        }
     }
 
-    /// Advance the kinematics by one tick; returns a reached waypoint.
-    pub fn fly(&mut self) -> Option<Waypoint> {
-        let dt_min = self.clock.scale * self.last_tick.elapsed().as_secs_f64();
-        self.last_tick = Instant::now();
-        let target = self.target()?;
-        if self.at == Some(target) {
-            return Some(self.waypoints[0]);
+    fn flown(&mut self, metres: f64) {
+        let e = self.p.uavs[self.u].energy_per_m * metres;
+        self.energy_used += e;
+        self.saved.conformance.energy_flown += e;
+        *self.saved.conformance.realised.entry(self.round).or_default() += e;
+    }
+
+    /// Run the flight model up to scenario time `now`; returns what is due
+    /// (a collection or a delivery at the current node), or None when the
+    /// model has reached `now` (flying, waiting, or idle).
+    pub fn advance(&mut self, now: f64) -> Option<Need> {
+        loop {
+            if self.t < self.hold_until {
+                if self.hold_until > now {
+                    self.t = self.t.max(now);
+                    return None;
+                }
+                self.t = self.hold_until;
+            }
+            let Some(w) = self.waypoints.front().copied() else {
+                self.t = self.t.max(now);
+                if matches!(self.at, Some(Node::Base(_))) {
+                    self.phase = UavPhase::Idle;
+                }
+                return None;
+            };
+            if self.at != Some(w.node) {
+                if self.at.is_some() && !self.battery_ok() {
+                    self.violate(VIOLATION_BATTERY);
+                    self.divert_home();
+                    continue;
+                }
+                if self.at.is_some() {
+                    // Leaving a node: the leg's planned length (nothing for
+                    // a way home the UAV chose itself).
+                    self.leg_planned_m = if w.planned { w.leg_m } else { 0.0 };
+                }
+                let from = self.at.or(self.leg.map(|l| l.0)).unwrap_or(w.node);
+                if self.leg.is_none_or(|l| l.1 != w.node) {
+                    self.leg = Some((from, w.node));
+                }
+                self.at = None;
+                self.stop = None;
+                self.phase = UavPhase::Flying;
+                let goal = self.p.pos(w.node);
+                let left = (goal - self.pos).norm();
+                let speed = self.p.uavs[self.u].speed;
+                let reach = self.t + left / speed;
+                if reach <= now {
+                    self.flown(left);
+                    self.arrive_at(&w, reach);
+                    continue;
+                }
+                let moved = speed * (now - self.t);
+                if left > 0.0 {
+                    self.pos += (goal - self.pos) * (moved / left);
+                }
+                self.flown(moved);
+                self.t = now;
+                return None;
+            }
+            let at = *self.stop.get_or_insert(AtStop { arrived: self.t, served_at: None });
+            match w.action {
+                // Over a base with readings on board (a plan made while it
+                // was flying there): it lands, delivers, and goes on.
+                StopAction::Pass if matches!(w.node, Node::Base(_)) && !self.carried.is_empty() => {
+                    let Node::Base(base) = w.node else { unreachable!("matched a base") };
+                    self.phase = UavPhase::Delivering;
+                    return Some(Need::Deliver(base));
+                }
+                StopAction::Pass => {
+                    self.waypoints.pop_front();
+                    self.stop = None;
+                }
+                StopAction::Collect => {
+                    let Node::Sink(sink) = w.node else { unreachable!("checked: collections are at sinks") };
+                    if let Some(start) = at.served_at {
+                        let leave = start + w.service;
+                        if leave > now {
+                            self.phase = UavPhase::Waiting;
+                            self.t = now;
+                            return None;
+                        }
+                        self.t = leave;
+                        self.waypoints.pop_front();
+                        self.stop = None;
+                        self.done += 1;
+                        continue;
+                    }
+                    let mut start = at.arrived.max(w.ready_at);
+                    if let Some(max) = w.max_wait {
+                        start = start.min(at.arrived + max);
+                    }
+                    let start = start.max(self.t);
+                    if start > now {
+                        self.phase = UavPhase::Waiting;
+                        self.t = now;
+                        return None;
+                    }
+                    self.t = start;
+                    return Some(Need::Collect(sink));
+                }
+                StopAction::Land => {
+                    let Node::Base(base) = w.node else { unreachable!("checked: landings are at bases") };
+                    self.phase = UavPhase::Delivering;
+                    return Some(Need::Deliver(base));
+                }
+            }
         }
-        let goal = self.p.pos(target);
-        let from = self.at.or(self.leg.map(|l| l.0));
-        if self.leg.is_none_or(|l| l.1 != target) {
-            self.leg = Some((from.unwrap_or(target), target));
+    }
+
+    /// The collection [`Need::Collect`] asked for: done (`ok`) at the
+    /// model's time, or to be tried again from `now`.
+    pub fn collected(&mut self, ok: bool, now: f64) {
+        let (Some(w), Some(at)) = (self.waypoints.front().copied(), self.stop.as_mut()) else { return };
+        if !ok {
+            self.t = self.t.max(now);
+            return;
         }
-        self.at = None;
-        self.phase = UavPhase::Flying;
-        let step = self.p.uavs[self.u].speed * dt_min;
-        let left = (goal - self.pos).norm();
-        let moved = step.min(left);
-        if left > 0.0 {
-            self.pos += (goal - self.pos) * (moved / left);
+        at.served_at = Some(self.t);
+        let Node::Sink(sink) = w.node else { return };
+        let arrived = at.arrived;
+        let s = &self.p.sinks[sink];
+        let wait = self.t - arrived;
+        let late = (arrived - w.ready_at).max(0.0);
+        if w.max_wait.is_some_and(|m| w.ready_at - arrived > m + EPS) {
+            self.violate(VIOLATION_WAITING);
         }
-        self.energy_used += self.p.uavs[self.u].energy_per_m * moved;
-        if moved >= left {
-            self.pos = goal;
-            self.at = Some(target);
-            self.leg = None;
-            return Some(self.waypoints[0]);
+        if w.latest.is_some_and(|l| arrived > l + EPS) {
+            self.violate(VIOLATION_LATENESS);
         }
-        None
+        if self.p.uavs[self.u].memory.is_some_and(|m| self.carried_bytes() >= m) {
+            self.violate(VIOLATION_MEMORY);
+        }
+        let weights = &self.p.weights;
+        let cost = weights.alpha * wait + weights.beta * late + weights.gamma * s.energy;
+        *self.saved.conformance.realised.entry(self.round).or_default() += cost;
+        self.last_collected = sink as i32;
+        self.phase = UavPhase::Waiting;
+    }
+
+    /// The delivery [`Need::Deliver`] asked for: all acknowledged (`ok`),
+    /// or to be tried again from `now`.
+    pub fn delivered(&mut self, ok: bool, now: f64) {
+        if !ok {
+            self.t = self.t.max(now);
+            return;
+        }
+        self.waypoints.pop_front();
+        self.stop = None;
+        self.energy_used = 0.0;
+        self.phase = UavPhase::Idle;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use datamule_allocator::Picture;
+    use datamule_planner::scenario::Format;
+    use datamule_planner::Scenario;
+    use datamule_wire::config::RuntimeConfig;
+
+    /// The tiny network with a sparse P: sinks in a chain, each base linked
+    /// to its 2 nearest, so legs pass over other sinks; `extra` goes into
+    /// the scenario text (bounds, say).
+    fn sparse_tiny(extra: &str) -> Scenario {
+        let text = include_str!("../../scenarios/tiny.toml");
+        let chain: Vec<String> = (1..8).map(|i| format!("[\"{i}\", \"{}\"]", i + 1)).collect();
+        let text =
+            text.replace("sink_sink = \"complete\"", &format!("sink_sink = \"none\"\nextra = [{}]", chain.join(", ")));
+        let text = text.replace("[links]", &format!("{extra}\n[links]"));
+        Scenario::parse(&text, "tiny-sparse", Format::Toml).expect("the sparse variant loads")
+    }
+
+    /// The round-start assignments the allocator's picture makes.
+    fn assignments(p: &Problem) -> Vec<Assignment> {
+        let mut pic = Picture::new(p, 60.0, &RuntimeConfig::default());
+        for u in 0..p.uavs.len() {
+            pic.on_telemetry(&Telemetry::standing(u as u32, 1, p.uavs[u].base as i32), 0);
+        }
+        pic.on_tick(0.0, 0);
+        pic.plan(0.0, 1_000_000).expect("a round start plans").sent
+    }
+
+    fn agent<'a>(p: &'a Problem, u: usize, dir: &std::path::Path) -> Agent<'a> {
+        let clock = SimClock { epoch_ns: wall_ns(), scale: 10.0 };
+        let at = Node::Base(p.uavs[u].base);
+        let mut a =
+            Agent::new(u, p, clock, 1, RunDir::new(dir), at, Stamper::new(u as u32, 0, clock), UavSaved::default());
+        a.t = 0.0;
+        a
+    }
+
+    /// Fly `a` in ticks of `tick` scenario minutes, every hand-over answered
+    /// at once; the nodes reached, in order.
+    fn fly(agent: &mut Agent<'_>, a: &Assignment, tick: f64) -> Vec<Node> {
+        agent.assign(a, 0.0);
+        agent.trace = Some(Vec::new());
+        let mut now = 0.0;
+        while !agent.waypoints.is_empty() && now < 10_000.0 {
+            now += tick;
+            loop {
+                match agent.advance(now) {
+                    None => break,
+                    Some(Need::Collect(_)) => agent.collected(true, now),
+                    Some(Need::Deliver(_)) => agent.delivered(true, now),
+                }
+            }
+        }
+        agent.trace.take().unwrap_or_default()
+    }
+
+    fn temp_dir(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("datamule-agent-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).expect("a temporary directory");
+        d
+    }
+
+    #[test]
+    fn flies_the_assignment_path_exactly_over_a_sparse_p() {
+        let s = sparse_tiny("");
+        let p = &s.problem;
+        let dir = temp_dir("path");
+        let mut passes = 0;
+        for a in assignments(p) {
+            let stops: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
+            passes += a.stops().iter().filter(|s| s.action == StopAction::Pass as u32).count();
+            // Coarse ticks: reaching a node mid-tick carries the rest on.
+            let mut ag = agent(p, a.uav as usize, &dir);
+            let flown = fly(&mut ag, &a, 0.37);
+            assert_eq!(flown, stops, "UAV {}: flown path against the assignment's", a.uav);
+            let c = &ag.saved.conformance;
+            assert!((c.energy_flown - a.planned_energy).abs() <= 1e-9 * (1.0 + a.planned_energy), "UAV {}", a.uav);
+            assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown));
+            assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-9), "UAV {}: {:?}", a.uav, c.arrival_deviation);
+            assert_eq!(c.violations, [0; 4]);
+        }
+        assert!(passes > 0, "a sparse P makes some UAV pass over sinks");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn keeps_w_zero_and_says_so_when_it_cannot() {
+        let s = sparse_tiny("[bounds]\nmax_wait = 0.0\n");
+        let p = &s.problem;
+        let dir = temp_dir("wait");
+        for a in assignments(p) {
+            let mut ag = agent(p, a.uav as usize, &dir);
+            fly(&mut ag, &a, 0.05);
+            assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 0, "UAV {}", a.uav);
+        }
+        // An assignment that arrives a minute before the data is mature,
+        // with W = 0: the UAV collects on arrival, no waiting, and counts
+        // the broken bound.
+        let mut a = assignments(p).into_iter().find(|a| a.n_collect > 0).expect("someone collects");
+        let k = a.stops().iter().position(|s| s.action == StopAction::Collect as u32).unwrap();
+        a.path[k].ready_at = a.path[k].arrive + 1.0;
+        let mut ag = agent(p, a.uav as usize, &dir);
+        fly(&mut ag, &a, 0.05);
+        assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 1);
+        assert!(ag.saved.conformance.arrival_deviation.iter().all(|d| d.abs() < 1e-9));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn refuses_a_path_that_leaves_p() {
+        let s = sparse_tiny("");
+        let p = &s.problem;
+        let dir = temp_dir("refuse");
+        let mut a = assignments(p).into_iter().find(|a| a.n_stops > 2).expect("a route of some length");
+        // Skip a node: the hop is no longer a link of P.
+        let n = a.n_stops as usize;
+        a.path.copy_within(2..n, 1);
+        a.n_stops -= 1;
+        let mut ag = agent(p, a.uav as usize, &dir);
+        ag.assign(&a, 0.0);
+        assert!(ag.waypoints.is_empty() && ag.saved.dropped_messages == 1 && ag.epoch == 0);
+        let _ = std::fs::remove_dir_all(dir);
     }
 }

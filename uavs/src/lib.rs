@@ -1,18 +1,21 @@
-//! The UAV agent process (`datamule uav --index U`): flies its assignment
-//! kinematically at a fixed tick (straight legs at the scenario speed),
-//! publishes telemetry at a fixed rate, collects at each sink
-//! (request-response), delivers at its base and drops its copies only
-//! after the ledger's ack. Battery use is integrated and reset when it lands
-//! and delivers (recharge); memory limits are passed to each sink.
+//! The UAV agent process (`datamule uav --index U`): flies the node path of
+//! its assignment over P in scenario time, exactly (each hop a link of P at
+//! the scenario speed; a tick's time left after a node goes into the next
+//! leg), leaves when the plan says, waits for data no longer than W_i,
+//! spends the transfer time, publishes telemetry at a fixed rate and at
+//! every node, collects at each sink (request-response), delivers where it
+//! lands and drops its copies only after the ledger's ack. Battery use is
+//! integrated, checked before each collection leg (with the way to the
+//! nearest base kept) and reset when it lands and delivers (recharge);
+//! memory limits are passed to each sink. It keeps the books of flown
+//! against planned ([`agent::Conformance`]).
 //!
 //! A newer assignment replaces the current one; the UAV first finishes the
-//! leg it is on (the planner plans from the leg's end). Its position is saved
-//! in the run directory at every stop, so a restarted agent resumes where
-//! its predecessor last stood; what that one carried is lost with it and
-//! handed out again by the sinks after their lease.
-//!
-//! Deliberately simple: legs are straight lines between waypoints, so a
-//! base-to-sink leg that P routes over another sink is flown direct.
+//! leg it is on (the planner plans from the leg's end) and the transfer
+//! time it is in. Its position is saved in the run directory at every stop,
+//! so a restarted agent resumes where its predecessor last stood; what that
+//! one carried is lost with it and handed out again by the sinks after
+//! their lease.
 //!
 //! - [`agent`]: the state machine, without IPC;
 //! - [`link`]: its requests (collect, deliver) and telemetry;

@@ -1,10 +1,10 @@
 //! The UAV process loop: assignments in, one kinematics tick per wake-up,
 //! the requests a reached waypoint calls for, telemetry at its rate.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use datamule_planner::model::Node;
-use datamule_wire::abi::uav_to_allocator::UavPhase;
+use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::Stamper;
 use datamule_wire::ipc::{self, IpcError};
@@ -12,7 +12,7 @@ use datamule_wire::nodes::node_from_wire;
 use datamule_wire::rundir::{read_json, RunDir};
 use thiserror::Error;
 
-use crate::agent::{Agent, UavSaved, Waypoint};
+use crate::agent::{Agent, Need, UavSaved};
 use crate::link::Link;
 
 /// Why a UAV process stopped.
@@ -34,34 +34,24 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let saved: UavSaved =
         read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });
     let at = node_from_wire(p, saved.at).unwrap_or(Node::Base(p.uavs[u].base));
-    let mut agent = Agent {
-        u,
-        p,
-        clock: start.clock,
-        per_proc: cfg.sinks_per_process,
-        dir: dir.clone(),
-        pos: p.pos(at),
-        at: Some(at),
-        leg: None,
-        waypoints: Vec::new(),
-        epoch: 0,
-        epoch_recv_ns: 0,
-        done: 0,
-        last_collected: -1,
-        energy_used: saved.energy_used,
-        carried: Vec::new(),
-        phase: if matches!(at, Node::Base(_)) { UavPhase::Idle } else { UavPhase::Waiting },
-        stamp: Stamper::new(u as u32, incarnation, start.clock),
-        saved: UavSaved { carried: Vec::new(), ..saved },
-        last_tick: Instant::now(),
-        last_telemetry: Instant::now(),
-    };
+    let stamp = Stamper::new(u as u32, incarnation, start.clock);
+    let mut agent = Agent::new(u, p, start.clock, cfg.sinks_per_process, dir.clone(), at, stamp, saved);
     agent.save();
     let telemetry_period = Duration::from_secs_f64(1.0 / cfg.telemetry_hz);
     link.send_telemetry(&mut agent);
     child.serve(Duration::from_millis(cfg.tick_ms), |_| -> Result<(), UavRunError> {
-        while let Ok(Some(a)) = link.assignments.receive() {
-            agent.assign(a.payload());
+        // The model runs up to now under the plan it had, then takes the
+        // new one: it cannot have acted on a plan before it heard of it.
+        step(&mut agent, &link);
+        let epoch = agent.epoch;
+        while let Ok(Some(sample)) = link.assignments.receive() {
+            // Copied out of shared memory before it is checked.
+            let a: Assignment = *sample.payload();
+            agent.assign(&a, agent.clock.now());
+        }
+        if agent.epoch != epoch {
+            // Acknowledged at once: the allocator plans from what it flies.
+            link.send_telemetry(&mut agent);
         }
         step(&mut agent, &link);
         if agent.last_telemetry.elapsed() >= telemetry_period {
@@ -73,52 +63,35 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     Ok(())
 }
 
-/// One tick of the state machine: fly, and act at a reached waypoint.
+/// One tick: run the flight model up to now, doing the collections and
+/// deliveries it calls for on the way; telemetry at every node reached.
 fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
-    let Some(reached) = agent.fly() else {
-        if agent.waypoints.is_empty() && matches!(agent.at, Some(Node::Base(_))) {
-            agent.phase = UavPhase::Idle;
-        }
-        return;
-    };
-    match reached {
-        Waypoint::Pass(Node::Base(base)) if !agent.carried.is_empty() => {
-            // Passing over a base with readings on board: deliver them.
-            agent.phase = UavPhase::Delivering;
-            if link.deliver(agent, base) {
-                agent.waypoints.remove(0);
-                agent.energy_used = 0.0;
-                agent.save();
-                link.send_telemetry(agent);
-            }
-        }
-        Waypoint::Pass(_) => {
-            agent.waypoints.remove(0);
+    // A tick can pass several nodes; each due hand-over is done in turn.
+    loop {
+        let at = agent.at;
+        let need = agent.advance(agent.clock.now());
+        if agent.at != at {
+            // Reached a node or left one: the allocator plans from this.
             agent.save();
+            link.send_telemetry(agent);
         }
-        Waypoint::Collect { sink, ready_at } => {
-            if agent.clock.now() < ready_at {
-                agent.phase = UavPhase::Waiting;
-                return;
+        let ok = match need {
+            None => return,
+            Some(Need::Collect(sink)) => {
+                let ok = link.collect(agent, sink);
+                agent.collected(ok, agent.clock.now());
+                ok
             }
-            if link.collect(agent, sink) {
-                agent.waypoints.remove(0);
-                agent.done += 1;
-                agent.last_collected = sink as i32;
-                agent.phase = UavPhase::Flying;
-                agent.save();
-                link.send_telemetry(agent);
+            Some(Need::Deliver(base)) => {
+                let ok = link.deliver(agent, base);
+                agent.delivered(ok, agent.clock.now());
+                ok
             }
-        }
-        Waypoint::Land(base) => {
-            agent.phase = UavPhase::Delivering;
-            if link.deliver(agent, base) {
-                agent.waypoints.remove(0);
-                agent.energy_used = 0.0;
-                agent.phase = UavPhase::Idle;
-                agent.save();
-                link.send_telemetry(agent);
-            }
+        };
+        agent.save();
+        link.send_telemetry(agent);
+        if !ok {
+            return;
         }
     }
 }

@@ -19,7 +19,7 @@ use crate::state::PlanState;
 pub use cooperative::Cooperative;
 pub use exact::{Exact, EXACT_MAX_SINKS, EXACT_MAX_UAVS};
 pub use local::Local;
-pub use search::{Search, Session};
+pub use search::{Search, SearchCache, Session};
 
 /// A round planner.
 pub trait Solver {

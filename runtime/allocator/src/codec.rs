@@ -22,7 +22,7 @@ use bincode::enc::{Encode, Encoder};
 use bincode::error::{DecodeError, EncodeError};
 use thiserror::Error;
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::allocator_to_uav::{Assignment, Stop};
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::{Control, Phase};
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -34,7 +34,7 @@ use crate::state::{PictureState, UavView};
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -199,22 +199,37 @@ fields!(Telemetry {
     done,
     last_collected,
     epoch_recv_ns,
+    at_time,
+    busy_until,
+    violations,
 });
 fields!(Control { header, phase, _pad, epoch_ns, scale });
+fields!(Stop { node, action, leg_m, arrive, ready_at, service, max_wait, latest });
 fields!(Assignment {
     header,
     epoch,
     uav,
     round,
+    n_stops,
     n_collect,
-    base,
-    collect,
-    ready_at,
-    n_via,
-    _pad,
-    via,
-    trigger_published_ns
+    planned_cost,
+    planned_energy,
+    trigger_published_ns,
+    path
 });
+
+impl<const N: usize> Field for [Stop; N] {
+    fn put<E: Encoder>(&self, e: &mut E) -> Result<(), EncodeError> {
+        self.iter().try_for_each(|s| s.put(e))
+    }
+    fn take<D: Decoder>(d: &mut D) -> Result<Self, DecodeError> {
+        let mut out = [Stop::default(); N];
+        for s in &mut out {
+            *s = Stop::take(d)?;
+        }
+        Ok(out)
+    }
+}
 fields!(UavView { last, seen_wall, alive, base });
 fields!(PictureState {
     round,
@@ -229,6 +244,9 @@ fields!(PictureState {
     trigger_wall,
     trigger_published,
     dropped,
+    started_wall,
+    improved_wall,
+    dispatch_ns,
 });
 fields!(RecordingHeader { format, abi, info_json, scenario_text, source, started_wall_ns });
 
@@ -412,10 +430,19 @@ mod tests {
     use datamule_wire::abi::NO_NODE;
 
     fn records() -> Vec<Record> {
-        let mut a = Assignment { epoch: 7, uav: 2, round: 1, n_collect: 2, base: 1, n_via: 1, ..Assignment::default() };
-        a.collect[..2].copy_from_slice(&[4, 9]);
-        a.ready_at[..2].copy_from_slice(&[1.5, 2.25]);
-        a.via[0] = 3;
+        let mut a = Assignment { epoch: 7, uav: 2, round: 1, n_stops: 3, n_collect: 2, ..Assignment::default() };
+        a.path[0] = Stop {
+            node: 4,
+            action: 1,
+            leg_m: 10.0,
+            arrive: 1.0,
+            ready_at: 1.5,
+            service: 0.1,
+            max_wait: 2.0,
+            latest: -1.0,
+        };
+        a.path[1] = Stop { node: 9, action: 1, arrive: 2.0, ready_at: 2.25, ..Stop::default() };
+        a.path[2] = Stop { node: 1, action: 2, arrive: 3.0, ..Stop::default() };
         let t = Telemetry {
             header: Header { sender: 2, incarnation: 1, seq: 40, sim_time: 3.5, wall_ns: 99 },
             uav: 2,
@@ -440,6 +467,9 @@ mod tests {
             trigger_wall: Some(44),
             trigger_published: Some(40),
             dropped: 3,
+            started_wall: Some(5),
+            improved_wall: 6,
+            dispatch_ns: 7,
         };
         vec![
             Record::Snapshot(Box::new(state)),
@@ -536,7 +566,7 @@ mod tests {
         let want = [
             3, 1, 2, 251, 44, 1, 0, 0, 0, 0, 0, 0, 248, 63, 7, 1, 1, 0, 0, 0, 0, 0, 0, 240, 63, 0, 0, 0, 0, 0, 0,
             0, 64, 0, 0, 0, 0, 0, 0, 8, 64, 1, 0, 10, 0, 0, 0, 0, 0, 0, 0, 4, 64, 0, 0, 0, 0, 0, 0, 36, 64, 3, 0,
-            251, 0, 3, 9, 1, 8, 11, 12,
+            251, 0, 3, 9, 1, 8, 11, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12,
         ];
         assert_eq!(bytes, want);
     }

@@ -7,6 +7,7 @@
 //! - [`picture`]: [`Picture`], the state machine from messages and time to
 //!   decisions; no IPC inside, one path for live and replay
 //!   ([`Picture::apply`]);
+//! - [`path`]: a planned route as the node path a UAV flies, with times;
 //! - [`record`]: journal entries, the inputs and outputs of decisions;
 //! - [`codec`]: their binary encoding (the only user of bincode);
 //! - [`journal`]: records on the wire, cut into chunks and put together;
@@ -17,10 +18,11 @@
 
 pub mod codec;
 pub mod journal;
+pub mod path;
 pub mod picture;
 pub mod process;
 pub mod record;
 pub mod state;
 
-pub use picture::{Applied, Picture};
+pub use picture::{Applied, Picture, Planned, Planner};
 pub use process::{run, AllocatorRunError};

@@ -70,7 +70,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         seq: 0,
     };
     let mut journal = JournalWriter::open(node, ipc::JOURNAL, incarnation, false)?;
-    let mut picture = Picture::new(p, child.info.round_minutes, child.cfg.uav_silence_ms);
+    let mut picture = Picture::new(p, child.info.round_minutes, &child.cfg);
     if replay {
         return run_replay(&child, &mut picture, &mut outbox, &mut journal);
     }
@@ -82,6 +82,12 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         .append(true)
         .open(&stats)
         .map_err(|source| RunDirError::Io { path: stats.clone(), source })?;
+    let plans_path = dir.allocator_plans();
+    let mut plans = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&plans_path)
+        .map_err(|source| RunDirError::Io { path: plans_path.clone(), source })?;
     let Some(start) = child.start() else { return Ok(()) };
     let clock = start.clock;
     picture.on_phase(start.phase);
@@ -118,6 +124,13 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         if let Some(t) = out.trigger {
             let us = wall_ns().saturating_sub(t) / 1_000;
             let _ = writeln!(latencies, "{us}");
+        }
+        if let Some(planned) = &out.planned {
+            let _ = writeln!(
+                plans,
+                "{{\"round\":{},\"z\":{},\"unvisited\":{},\"background\":{},\"changed\":{}}}",
+                planned.round, planned.z, planned.unvisited, planned.background, planned.changed
+            );
         }
         Ok(())
     })?;

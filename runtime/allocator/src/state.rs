@@ -38,4 +38,11 @@ pub struct PictureState {
     pub trigger_published: Option<u64>,
     /// Malformed or stale messages dropped.
     pub dropped: u64,
+    /// Wall time of the first planning attempt (the start waits to hear
+    /// from every UAV) and of the last background improvement.
+    pub started_wall: Option<u64>,
+    pub improved_wall: u64,
+    /// Recent time for an assignment to reach its UAV (decaying maximum,
+    /// wall ns): a standing UAV is planned to leave no sooner.
+    pub dispatch_ns: u64,
 }

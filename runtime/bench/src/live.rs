@@ -25,18 +25,10 @@ pub struct ReplanCase {
     pub assignment_to_uav_us: Spread,
 }
 
-/// The 1,000-sink, 50-UAV network of the live re-plan case.
+/// The 1,000-sink, 50-UAV network of the live re-plan case (shipped as
+/// `scenarios/big-1000x50.toml`).
 pub(crate) fn big_network() -> String {
-    let mut t = String::from(
-        "name = \"bench-1000x50\"\n[cost]\nalpha = 0.5\nbeta = 0.5\ngamma = 1.0\n\
-         [links]\nsink_sink = \"complete\"\nbase_sink = { nearest = 3 }\n\
-         [generate]\nseed = 7\nsinks = 1000\nbases = 20\narea = [10000.0, 10000.0]\n\
-         energy = [1.0, 20.0]\nrevisit = [0.0, 5.0]\n[runtime]\nsinks_per_process = 50\n",
-    );
-    for u in 0..50 {
-        t.push_str(&format!("[[uav]]\nid = \"U{}\"\nbase = \"B{}\"\nspeed = 500.0\n", u + 1, u % 20 + 1));
-    }
-    t
+    include_str!("../../../scenarios/big-1000x50.toml").to_owned()
 }
 
 /// Fly `scenario` (None: the built-in network) for `seconds` and measure

@@ -93,10 +93,18 @@ fn decode_readiness(r: &Readiness) -> Value {
 }
 
 fn decode_assignment(a: &Assignment) -> Value {
-    let n = (a.n_collect as usize).min(a.collect.len());
+    let path: Vec<Value> = a
+        .stops()
+        .iter()
+        .map(|s| {
+            json!({"node": s.node, "action": s.action, "leg_m": s.leg_m, "arrive": s.arrive, "ready_at": s.ready_at,
+                   "service": s.service, "max_wait": s.max_wait, "latest": s.latest})
+        })
+        .collect();
     json!({"header": header_json(&a.header), "epoch": a.epoch, "uav": a.uav, "round": a.round,
-           "collect": &a.collect[..n], "ready_at": &a.ready_at[..n], "base": a.base,
-           "via": &a.via[..(a.n_via as usize).min(a.via.len())], "trigger_published_ns": a.trigger_published_ns})
+           "collect": a.collections().collect::<Vec<_>>(), "land": a.land(), "path": path,
+           "planned_cost": a.planned_cost, "planned_energy": a.planned_energy,
+           "trigger_published_ns": a.trigger_published_ns})
 }
 
 fn decode_watermarks(w: &Watermarks) -> Value {

@@ -82,19 +82,19 @@ pub fn split(records: &[Record]) -> Plan<'_> {
 pub fn first_difference(recorded: &[Assignment], replayed: &[Assignment]) -> Option<String> {
     for (k, (a, b)) in recorded.iter().zip(replayed).enumerate() {
         if a != b {
-            fn route(x: &Assignment) -> &[u32] {
-                &x.collect[..(x.n_collect as usize).min(x.collect.len())]
+            fn route(x: &Assignment) -> Vec<i32> {
+                x.collections().collect()
             }
             return Some(format!(
-                "decision {k}: recorded epoch {} UAV {} route {:?} base {}, replayed epoch {} UAV {} route {:?} base {}",
+                "decision {k}: recorded epoch {} UAV {} route {:?} landing {:?}, replayed epoch {} UAV {} route {:?} landing {:?}",
                 a.epoch,
                 a.uav,
                 route(a),
-                a.base,
+                a.land(),
                 b.epoch,
                 b.uav,
                 route(b),
-                b.base
+                b.land()
             ));
         }
     }
@@ -378,7 +378,11 @@ mod tests {
 
     /// A live allocator's journal: inputs, steps, and what it decided.
     fn live(p: &Problem) -> Vec<Record> {
-        let mut pic = Picture::new(p, 10.0, 1_000);
+        let mut pic = Picture::new(
+            p,
+            10.0,
+            &datamule_wire::config::RuntimeConfig { uav_silence_ms: 1_000, ..Default::default() },
+        );
         let mut journal = vec![Record::Snapshot(Box::new(pic.snapshot()))];
         let mut inputs: Vec<Record> =
             (0..p.uavs.len()).map(|u| telemetry(u, 1, p.uavs[u].base as i32, 1_000_000)).collect();
@@ -397,7 +401,11 @@ mod tests {
 
     fn replay_in_process(p: &Problem, records: &[Record]) -> (Vec<Assignment>, Vec<Assignment>) {
         let plan = split(records);
-        let mut pic = Picture::new(p, 10.0, 1_000);
+        let mut pic = Picture::new(
+            p,
+            10.0,
+            &datamule_wire::config::RuntimeConfig { uav_silence_ms: 1_000, ..Default::default() },
+        );
         let replayed = plan.inputs.into_iter().flat_map(|r| pic.apply(r).sent).collect();
         (plan.decisions, replayed)
     }
@@ -438,7 +446,11 @@ mod tests {
             + 1;
         // Lost: everything between the first step's decisions and the
         // second step, where the allocator then snapshots its state.
-        let mut pic = Picture::new(p, 10.0, 1_000);
+        let mut pic = Picture::new(
+            p,
+            10.0,
+            &datamule_wire::config::RuntimeConfig { uav_silence_ms: 1_000, ..Default::default() },
+        );
         for r in split(&journal[..second_step]).inputs {
             pic.apply(r);
         }

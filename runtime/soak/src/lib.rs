@@ -48,6 +48,8 @@ pub struct SoakOptions {
     pub seed: u64,
     pub run_dir: Option<PathBuf>,
     pub time_scale: Option<f64>,
+    /// The allocator's solver (None: the scenario's).
+    pub solver: Option<datamule_wire::config::RuntimeSolver>,
     /// Where the run's progress goes (the children's output is not shown).
     pub console: Option<Arc<dyn Console>>,
 }
@@ -62,6 +64,7 @@ impl std::fmt::Debug for SoakOptions {
             .field("seed", &self.seed)
             .field("run_dir", &self.run_dir)
             .field("time_scale", &self.time_scale)
+            .field("solver", &self.solver)
             .finish()
     }
 }
@@ -86,6 +89,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     let mut monitor = Monitor::new(o, cfg.uav_silence_ms, sink_procs, sink_ids);
     let shm_before = std::fs::read_dir("/dev/shm").map_or(0, |d| d.count());
     let opts = RunOptions {
+        solver: o.solver,
         scenario: o.scenario.clone(),
         until: Until::Wall(o.duration),
         run_dir: Some(run_dir.clone()),

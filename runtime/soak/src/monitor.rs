@@ -157,10 +157,10 @@ impl Monitor {
             let a: &Assignment = a.payload();
             seen.push((Role::Allocator, 0, a.header.incarnation));
             let owners = self.epochs.entry(a.epoch).or_default();
-            for &s in &a.collect[..(a.n_collect as usize).min(a.collect.len())] {
+            for s in a.collections().map(|n| n as u32) {
                 if let Some(&other) = owners.get(&s) {
                     if other != a.uav {
-                        dup.push(format!("sink {s} assigned to UAVs {other} and {} in epoch {}", a.uav, a.epoch));
+                        dup.push(format!("node {s} assigned to UAVs {other} and {} in epoch {}", a.uav, a.epoch));
                     }
                 }
                 owners.insert(s, a.uav);

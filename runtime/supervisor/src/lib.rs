@@ -27,6 +27,7 @@ pub mod domain;
 pub mod run;
 pub mod summary;
 
+use datamule_wire::config::RuntimeSolver;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -60,6 +61,8 @@ pub struct RunOptions {
     pub time_scale: Option<f64>,
     /// Sinks per sink process (overrides `[runtime] sinks_per_process`).
     pub sinks_per_process: Option<usize>,
+    /// The allocator's solver (overrides `[runtime] solver`).
+    pub solver: Option<RuntimeSolver>,
     /// Where children's output, progress and notes go (None: nowhere; the
     /// children's logs are written either way).
     pub console: Option<Arc<dyn Console>>,
@@ -77,6 +80,7 @@ impl std::fmt::Debug for RunOptions {
             .field("run_dir", &self.run_dir)
             .field("time_scale", &self.time_scale)
             .field("sinks_per_process", &self.sinks_per_process)
+            .field("solver", &self.solver)
             .field("console", &self.console.is_some())
             .field("launch_prefix", &self.launch_prefix)
             .finish()

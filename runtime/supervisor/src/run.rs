@@ -88,6 +88,9 @@ pub fn run_watched<'w>(
     summary.drained = drained;
     summary.wall_seconds = started.elapsed().as_secs_f64();
     summary.restarts = restarts_by_role(&children);
+    summary.conformance.solver = cfg.solver.name().to_owned();
+    // The drain round is planned but not flown.
+    summary.conformance.rounds.retain(|r| r.round < rounds);
     write_json(&dir.summary(), &summary)?;
     Ok(summary)
 }
@@ -126,9 +129,10 @@ impl Setup {
             None => (Scenario::default_scenario(), DEFAULT_SCENARIO.to_owned(), Format::Toml),
         };
         let mut cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
-        if opts.time_scale.is_some() || opts.sinks_per_process.is_some() {
+        if opts.time_scale.is_some() || opts.sinks_per_process.is_some() || opts.solver.is_some() {
             cfg.time_scale = opts.time_scale.unwrap_or(cfg.time_scale);
             cfg.sinks_per_process = opts.sinks_per_process.unwrap_or(cfg.sinks_per_process);
+            cfg.solver = opts.solver.unwrap_or(cfg.solver);
             let table = serde_json::to_value(&cfg).expect("the runtime table serialises");
             cfg = RuntimeConfig::from_table(Some(&table), "command line")?;
         }
@@ -155,6 +159,7 @@ impl Setup {
             handover_lease_min: cfg.handover_lease_min.unwrap_or(2.0 * round_minutes),
             sink_procs: scenario.problem.sinks.len().div_ceil(cfg.sinks_per_process),
             supervisor_pid: std::process::id(),
+            runtime: cfg.clone(),
         };
         write_json(&dir.info_path(), &info)?;
         Ok(Setup { scenario, cfg, dir, info })

@@ -90,6 +90,55 @@ impl Spread {
     }
 }
 
+/// Flown against planned (`summary.json`'s `conformance`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Conformance {
+    /// The solver the allocator planned with.
+    pub solver: String,
+    /// Flight energy of the legs flown: as planned (each leg's planned
+    /// length) and as flown; totals, and per UAV under `uavs`.
+    pub energy_planned: f64,
+    pub energy_flown: f64,
+    pub uavs: BTreeMap<String, UavConformance>,
+    /// Flown minus planned arrival per collection and landing, scenario
+    /// minutes.
+    pub arrival_deviation_min: Spread,
+    /// Hard bounds not kept, by kind.
+    pub violations: Violations,
+    /// Per round: Z of the round's first plan, and the realised cost of what
+    /// was flown in it (Eq. 1 terms of the flown legs and collections).
+    pub rounds: Vec<RoundConformance>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UavConformance {
+    pub energy_planned: f64,
+    pub energy_flown: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Violations {
+    pub waiting: u64,
+    pub lateness: u64,
+    pub battery: u64,
+    pub memory: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RoundConformance {
+    pub round: u32,
+    pub planned_z: f64,
+    pub realised_z: f64,
+}
+
+/// One line of `allocator-plans.jsonl`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+struct PlanLine {
+    round: u32,
+    z: f64,
+    background: bool,
+}
+
 /// `RUN_DIR/summary.json`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -114,6 +163,8 @@ pub struct Summary {
     pub wall_seconds: f64,
     /// Whether every UAV was back at a base with nothing on board at the end.
     pub drained: bool,
+    #[serde(default)]
+    pub conformance: Conformance,
 }
 
 fn db_error(path: &std::path::Path) -> impl Fn(rusqlite::Error) -> SummaryError + '_ {
@@ -142,8 +193,26 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
         rejected = ledger::counter(&db, "rejected");
     }
     let mut carried: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
+    let mut conf = Conformance::default();
+    let mut deviations = Vec::new();
+    let mut realised: BTreeMap<u32, f64> = BTreeMap::new();
     for u in 0..p.uavs.len() {
         if let Ok(saved) = read_json::<UavSaved>(&dir.uav_state(u)) {
+            let c = &saved.conformance;
+            conf.energy_planned += c.energy_planned;
+            conf.energy_flown += c.energy_flown;
+            conf.uavs.insert(
+                p.uavs[u].id.clone(),
+                UavConformance { energy_planned: c.energy_planned, energy_flown: c.energy_flown },
+            );
+            deviations.extend_from_slice(&c.arrival_deviation);
+            let [waiting, lateness, battery, memory] = c.violations;
+            let v = &mut conf.violations;
+            (v.waiting, v.lateness, v.battery, v.memory) =
+                (v.waiting + waiting, v.lateness + lateness, v.battery + battery, v.memory + memory);
+            for (&r, &z) in &c.realised {
+                *realised.entry(r).or_default() += z;
+            }
             for (s, q) in saved.carried {
                 if let Some(set) = carried.get_mut(s as usize) {
                     set.insert(q);
@@ -197,6 +266,25 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
     summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    conf.arrival_deviation_min = Spread::of(deviations);
+    // The first event plan of each round is what the round was planned to
+    // cost (later lines are re-plans and background improvements).
+    let plans = std::fs::read_to_string(dir.allocator_plans()).unwrap_or_default();
+    let mut planned: BTreeMap<u32, f64> = BTreeMap::new();
+    for line in plans.lines().filter_map(|l| serde_json::from_str::<PlanLine>(l).ok()) {
+        if !line.background {
+            planned.entry(line.round).or_insert(line.z);
+        }
+    }
+    conf.rounds = planned
+        .iter()
+        .map(|(&round, &planned_z)| RoundConformance {
+            round,
+            planned_z,
+            realised_z: realised.get(&round).copied().unwrap_or(0.0),
+        })
+        .collect();
+    summary.conformance = conf;
     Ok(summary)
 }
 
@@ -210,7 +298,11 @@ pub fn render(s: &Summary) -> String {
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
          re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans\n\
-         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}){drained}",
+         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru})\n\
+         flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
+         arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
+         bound violations: waiting {vw}, lateness {vl}, battery {vb}, memory {vm}\n\
+         rounds (planned Z -> realised): {rounds_z}{drained}",
         scenario = s.scenario,
         rounds = s.rounds,
         wall = s.wall_seconds,
@@ -230,6 +322,24 @@ pub fn render(s: &Summary) -> String {
         ra = r("allocator"),
         rs = r("sink"),
         ru = r("uav"),
+        solver = s.conformance.solver,
+        ef = s.conformance.energy_flown,
+        ep = s.conformance.energy_planned,
+        ed = 100.0 * (s.conformance.energy_flown / s.conformance.energy_planned.max(1e-12) - 1.0),
+        d50 = s.conformance.arrival_deviation_min.p50,
+        d99 = s.conformance.arrival_deviation_min.p99,
+        dmax = s.conformance.arrival_deviation_min.max,
+        vw = s.conformance.violations.waiting,
+        vl = s.conformance.violations.lateness,
+        vb = s.conformance.violations.battery,
+        vm = s.conformance.violations.memory,
+        rounds_z = s
+            .conformance
+            .rounds
+            .iter()
+            .map(|r| format!("{}: {:.1} -> {:.1}", r.round, r.planned_z, r.realised_z))
+            .collect::<Vec<_>>()
+            .join(", "),
         drained = if s.drained { "" } else { "\nwarning: the drain timed out; some UAVs had not delivered" },
     )
 }

@@ -24,6 +24,25 @@ impl Default for RestartPolicy {
     }
 }
 
+/// The solver the allocator plans with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RuntimeSolver {
+    /// The paper's greedy, re-solved from scratch on every event.
+    Cooperative,
+    /// `search`, warm-started from the plan being flown.
+    Search,
+}
+
+impl RuntimeSolver {
+    pub fn name(self) -> &'static str {
+        match self {
+            RuntimeSolver::Cooperative => "cooperative",
+            RuntimeSolver::Search => "search",
+        }
+    }
+}
+
 /// The `[runtime]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -59,6 +78,22 @@ pub struct RuntimeConfig {
     /// default: the longer of 30 s and 4 rounds).
     pub drain_timeout_ms: Option<u64>,
     pub restart: RestartPolicy,
+    /// What the allocator plans with (the CLI's `run --solver`).
+    pub solver: RuntimeSolver,
+    /// `search`: ruin-and-recreate iterations per event (deterministic, so
+    /// a recording replays to the same decisions), capped at
+    /// `replan_budget_ms` of wall time (0: no cap).
+    pub replan_iterations: u64,
+    pub replan_budget_ms: f64,
+    /// `search`: iterations of background improvement per idle allocator
+    /// tick (0: none); an improved route is sent only if the plan gets
+    /// cheaper by more than `resend_margin` (a share of Z).
+    pub improve_iterations: u64,
+    pub resend_margin: f64,
+    /// A UAV standing free is planned to leave this long (wall ms) after
+    /// the plan is made, and waits until then: the plan's times hold if it
+    /// arrives within the lead.
+    pub dispatch_lead_ms: f64,
 }
 
 impl Default for RuntimeConfig {
@@ -78,6 +113,12 @@ impl Default for RuntimeConfig {
             start_timeout_ms: 15_000,
             drain_timeout_ms: None,
             restart: RestartPolicy::default(),
+            solver: RuntimeSolver::Search,
+            replan_iterations: 8,
+            replan_budget_ms: 0.0,
+            improve_iterations: 200,
+            resend_margin: 0.005,
+            dispatch_lead_ms: 10.0,
         }
     }
 }
@@ -114,6 +155,15 @@ impl RuntimeConfig {
         if let Some(r) = cfg.round_minutes {
             if !(r.is_finite() && r > 0.0) {
                 return Err(bad("round_minutes", format!("must be greater than 0, got {r}")));
+            }
+        }
+        for (field, v) in [
+            ("replan_budget_ms", cfg.replan_budget_ms),
+            ("resend_margin", cfg.resend_margin),
+            ("dispatch_lead_ms", cfg.dispatch_lead_ms),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(field, format!("must be a finite number of at least 0, got {v}")));
             }
         }
         if cfg.sinks_per_process == 0 {

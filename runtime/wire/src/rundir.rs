@@ -32,6 +32,9 @@ pub struct RunInfo {
     pub handover_lease_min: f64,
     pub sink_procs: usize,
     pub supervisor_pid: u32,
+    /// The `[runtime]` table in force: the scenario's, with the command
+    /// line's overrides (children read it here, not from the scenario).
+    pub runtime: RuntimeConfig,
 }
 
 impl RunInfo {
@@ -96,6 +99,12 @@ impl RunDir {
         self.state().join("allocator-latency.txt")
     }
 
+    /// One JSON line per plan the allocator made: round, Z, unvisited
+    /// sinks, whether it was a background improvement.
+    pub fn allocator_plans(&self) -> PathBuf {
+        self.state().join("allocator-plans.jsonl")
+    }
+
     /// Make the directory and its `logs/` and `state/`, readable by the
     /// owner only (the ledger and logs are the mission's data).
     pub fn create(&self) -> Result<(), RunDirError> {
@@ -116,8 +125,7 @@ impl RunDir {
     pub fn scenario(&self, info: &RunInfo) -> Result<(Scenario, RuntimeConfig), RunDirError> {
         let path = self.root.join(&info.scenario_file);
         let s = Scenario::load(&path)?;
-        let cfg = RuntimeConfig::from_table(s.raw.runtime.as_ref(), &s.source)?;
-        Ok((s, cfg))
+        Ok((s, info.runtime.clone()))
     }
 
     /// Write the scenario text into the run directory; returns its file name.

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::allocator_to_uav::{Assignment, Stop};
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -100,11 +100,12 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     report.sent += 1;
     let assignment =
         connected(ipc::publisher(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?);
-    let mut past = Assignment { header: header(1, 0), epoch: 1, uav: 0, base: 0, ..Assignment::default() };
+    let mut past = Assignment { header: header(1, 0), epoch: 1, uav: 0, ..Assignment::default() };
     let _ = assignment.send_copy(past);
     past.epoch = big;
+    past.n_stops = 1;
     past.n_collect = 1;
-    past.collect[0] = 9_999;
+    past.path[0] = Stop { node: 9_999, action: 1, ..Stop::default() };
     let _ = assignment.send_copy(past);
     report.sent += 2;
     let watermark = connected(ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?);

@@ -2,7 +2,8 @@
 //! the problem and the state it plans from, each UAV's constants, each
 //! sink's delivery options and its nearest neighbours.
 
-use std::cell::RefCell;
+use std::cell::{OnceCell, RefCell};
+use std::rc::Rc;
 
 use crate::cost::Cursor;
 use crate::graph::DeliveryPath;
@@ -43,6 +44,49 @@ pub(super) struct DelOpt {
     pub length: f64,
 }
 
+/// What the search derives from a problem alone (neighbour lists, the
+/// distance matrix, delivery options): built once and shared by every
+/// search on that problem, so a re-plan after an event does not rebuild
+/// it. Cheap to clone.
+#[derive(Debug, Clone)]
+pub struct SearchCache {
+    sinks: usize,
+    bases: usize,
+    near: Rc<Vec<Vec<usize>>>,
+    nearest_base: Rc<Vec<f64>>,
+    capacity: Rc<Vec<usize>>,
+    matrix: Option<Rc<[f64]>>,
+    del_opts: Rc<RefCell<Vec<Option<Vec<DelOpt>>>>>,
+}
+
+impl SearchCache {
+    pub fn new(problem: &Problem) -> Self {
+        let ns = problem.sinks.len();
+        SearchCache {
+            sinks: ns,
+            bases: problem.bases.len(),
+            near: Rc::new(neighbours(problem, NEIGHBOURS)),
+            nearest_base: Rc::new((0..ns).map(|s| problem.metric.nearest_base_dist(s)).collect()),
+            capacity: Rc::new(problem.bases.iter().map(|b| b.capacity).collect()),
+            matrix: (ns <= MATRIX_UP_TO).then(|| {
+                let mut m = vec![0.0; ns * ns];
+                for i in 0..ns {
+                    for j in 0..ns {
+                        m[i * ns + j] = problem.dist(Node::Sink(i), Node::Sink(j));
+                    }
+                }
+                Rc::from(m)
+            }),
+            del_opts: Rc::new(RefCell::new(vec![None; ns])),
+        }
+    }
+
+    /// Whether the cache was made for a problem of this shape.
+    pub fn fits(&self, problem: &Problem) -> bool {
+        self.sinks == problem.sinks.len() && self.bases == problem.bases.len()
+    }
+}
+
 /// The search's fixed inputs.
 #[derive(Debug)]
 pub(super) struct Ctx<'a> {
@@ -53,21 +97,22 @@ pub(super) struct Ctx<'a> {
     pub open: Vec<usize>,
     pub is_open: Vec<bool>,
     /// Per sink: its nearest sinks, nearest first (open or not).
-    pub near: Vec<Vec<usize>>,
-    /// Per UAV: the open sinks nearest its origin, nearest first.
-    pub origin_near: Vec<Vec<usize>>,
-    /// Per sink: the UAVs whose origins are nearest it, nearest first (the
-    /// routes a granular move tries to start with it).
-    pub near_origins: Vec<Vec<usize>>,
+    pub near: Rc<Vec<Vec<usize>>>,
+    /// Per UAV, when first asked: the open sinks nearest its origin.
+    origin_near: Vec<OnceCell<Vec<usize>>>,
+    /// Per sink, when first asked: the UAVs whose origins are nearest it
+    /// (the routes a granular move tries to start with it). Lazy, so a
+    /// re-plan that touches a few sinks does not pay for all of them.
+    near_origins: Vec<OnceCell<Vec<usize>>>,
     /// Per sink: k * nearest-base distance is the battery reserve.
-    pub nearest_base: Vec<f64>,
+    pub nearest_base: Rc<Vec<f64>>,
     /// Per sink, computed when first needed: delivery options by length.
-    del_opts: RefCell<Vec<Option<Vec<DelOpt>>>>,
+    del_opts: Rc<RefCell<Vec<Option<Vec<DelOpt>>>>>,
     /// Base capacities.
-    pub capacity: Vec<usize>,
+    pub capacity: Rc<Vec<usize>>,
     /// Sink-to-sink distances as a matrix, on networks small enough
     /// ([`MATRIX_UP_TO`]): looked up rather than computed in the hot loops.
-    matrix: Option<Vec<f64>>,
+    matrix: Option<Rc<[f64]>>,
 }
 
 /// The distance matrix is kept up to this many sinks (1,500^2 * 8 B = 18 MB).
@@ -75,6 +120,13 @@ const MATRIX_UP_TO: usize = 1_500;
 
 impl<'a> Ctx<'a> {
     pub fn new(problem: &'a Problem, state: &'a PlanState) -> Self {
+        Self::with_cache(problem, state, &SearchCache::new(problem))
+    }
+
+    /// The inputs for `state`, with what the problem alone gives taken
+    /// from `cache` (made for this problem).
+    pub fn with_cache(problem: &'a Problem, state: &'a PlanState, cache: &SearchCache) -> Self {
+        debug_assert!(cache.fits(problem));
         let uavs: Vec<Uav> = (0..problem.uavs.len())
             .map(|u| {
                 let cur = Cursor::start(problem, state, u);
@@ -94,53 +146,37 @@ impl<'a> Ctx<'a> {
         let ns = problem.sinks.len();
         let is_open: Vec<bool> = state.sinks.iter().map(|s| !s.taken).collect();
         let open: Vec<usize> = (0..ns).filter(|&s| is_open[s]).collect();
-        let origin_near = uavs
-            .iter()
-            .map(|u: &Uav| {
-                let mut d: Vec<(f64, usize)> = open
-                    .iter()
-                    .map(|&s| (problem.dist(u.origin, Node::Sink(s)), s))
-                    .filter(|(d, _)| d.is_finite())
-                    .collect();
-                let k = NEIGHBOURS.min(d.len());
-                if k < d.len() {
-                    d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                    d.truncate(k);
-                }
-                d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                d.into_iter().map(|(_, s)| s).collect()
-            })
-            .collect();
-        let near_origins = (0..ns)
-            .map(|s| {
-                let mut d: Vec<(f64, usize)> =
-                    uavs.iter().enumerate().map(|(r, u)| (problem.dist(u.origin, Node::Sink(s)), r)).collect();
-                d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                d.into_iter().take(NEAR_ORIGINS).filter(|(d, _)| d.is_finite()).map(|(_, r)| r).collect()
-            })
-            .collect();
         Ctx {
             problem,
             state,
             uavs,
-            near_origins,
+            near_origins: (0..ns).map(|_| OnceCell::new()).collect(),
+            origin_near: (0..problem.uavs.len()).map(|_| OnceCell::new()).collect(),
             open,
             is_open,
-            near: neighbours(problem, NEIGHBOURS),
-            origin_near,
-            nearest_base: (0..ns).map(|s| problem.metric.nearest_base_dist(s)).collect(),
-            del_opts: RefCell::new(vec![None; ns]),
-            capacity: problem.bases.iter().map(|b| b.capacity).collect(),
-            matrix: (ns <= MATRIX_UP_TO).then(|| {
-                let mut m = vec![0.0; ns * ns];
-                for i in 0..ns {
-                    for j in 0..ns {
-                        m[i * ns + j] = problem.dist(Node::Sink(i), Node::Sink(j));
-                    }
-                }
-                m
-            }),
+            near: Rc::clone(&cache.near),
+            nearest_base: Rc::clone(&cache.nearest_base),
+            del_opts: Rc::clone(&cache.del_opts),
+            capacity: Rc::clone(&cache.capacity),
+            matrix: cache.matrix.clone(),
         }
+    }
+
+    /// The open sinks nearest UAV `u`'s origin, nearest first.
+    pub fn origin_near(&self, u: usize) -> &[usize] {
+        self.origin_near[u].get_or_init(|| {
+            let origin = self.uavs[u].origin;
+            let d = self.open.iter().map(|&s| (self.problem.dist(origin, Node::Sink(s)), s));
+            nearest(d, NEIGHBOURS)
+        })
+    }
+
+    /// The UAVs whose origins are nearest sink `s`, nearest first.
+    pub fn near_origins(&self, s: usize) -> &[usize] {
+        self.near_origins[s].get_or_init(|| {
+            let d = self.uavs.iter().enumerate().map(|(r, u)| (self.problem.dist(u.origin, Node::Sink(s)), r));
+            nearest(d, NEAR_ORIGINS)
+        })
     }
 
     pub fn dist(&self, a: Node, b: Node) -> f64 {
@@ -182,6 +218,19 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// The `k` nearest of `(distance, index)` pairs, nearest first (ties to the
+/// lower index); infinite distances are left out.
+fn nearest(d: impl Iterator<Item = (f64, usize)>, k: usize) -> Vec<usize> {
+    let mut d: Vec<(f64, usize)> = d.filter(|(d, _)| d.is_finite()).collect();
+    let k = k.min(d.len());
+    if k < d.len() {
+        d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        d.truncate(k);
+    }
+    d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    d.into_iter().map(|(_, i)| i).collect()
+}
+
 /// Each sink's `k` nearest other sinks over P, nearest first (ties to the
 /// lower index, so the lists are deterministic).
 fn neighbours(problem: &Problem, k: usize) -> Vec<Vec<usize>> {
@@ -191,20 +240,7 @@ fn neighbours(problem: &Problem, k: usize) -> Vec<Vec<usize>> {
         return grid_neighbours(problem, k);
     }
     (0..ns)
-        .map(|s| {
-            let mut all: Vec<(f64, usize)> = (0..ns)
-                .filter(|&t| t != s)
-                .map(|t| (problem.dist(Node::Sink(s), Node::Sink(t)), t))
-                .filter(|(d, _)| d.is_finite())
-                .collect();
-            let kk = k.min(all.len());
-            if kk < all.len() {
-                all.select_nth_unstable_by(kk, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                all.truncate(kk);
-            }
-            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            all.into_iter().map(|(_, t)| t).collect()
-        })
+        .map(|s| nearest((0..ns).filter(|&t| t != s).map(|t| (problem.dist(Node::Sink(s), Node::Sink(t)), t)), k))
         .collect()
 }
 

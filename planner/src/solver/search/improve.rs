@@ -160,7 +160,7 @@ const MAX_STRETCH: usize = 120;
 /// another UAV's origin, put at the front of that UAV's route.
 fn split_off(ctx: &Ctx<'_>, sol: &Solution, z: f64, best: &mut BestRewrite) {
     for b in 0..sol.routes.len() {
-        for &x in &ctx.origin_near[b] {
+        for &x in ctx.origin_near(b) {
             let Some((a, i)) = sol.pos_of[x] else { continue };
             if a == b {
                 continue;
@@ -403,7 +403,7 @@ fn relocate(ctx: &Ctx<'_>, sol: &mut Solution, x: usize, len: usize, z: f64) -> 
             try_at(r, sol.routes[r].len(), &mut best);
         }
     } else {
-        for &r in &ctx.near_origins[x] {
+        for &r in ctx.near_origins(x) {
             try_at(r, 0, &mut best);
         }
     }

@@ -51,10 +51,10 @@ pub(super) fn candidates(ctx: &Ctx<'_>, sol: &Solution, x: usize, out: &mut Vec<
     }
     // The front of the routes starting nearest, and either side of each
     // neighbour (the front already in where the neighbour is first).
-    out.extend(ctx.near_origins[x].iter().map(|&r| (r, 0)));
+    out.extend(ctx.near_origins(x).iter().map(|&r| (r, 0)));
     for &y in &ctx.near[x] {
         if let Some((r, j)) = sol.pos_of[y] {
-            if j > 0 || !ctx.near_origins[x].contains(&r) {
+            if j > 0 || !ctx.near_origins(x).contains(&r) {
                 out.push((r, j));
             }
             out.push((r, j + 1));

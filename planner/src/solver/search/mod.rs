@@ -48,6 +48,7 @@ use rand_chacha::ChaCha8Rng;
 
 use self::clock::Clock;
 use self::ctx::Ctx;
+pub use self::ctx::SearchCache;
 use self::insert::Stray;
 use self::solution::{Key, Solution};
 use super::{check_state, Cooperative, SolveError, Solver};
@@ -87,12 +88,16 @@ pub struct Search {
     /// Ruin-and-recreate iterations (None: no limit).
     pub iterations: Option<u64>,
     pub seed: u64,
+    /// A local search to a local optimum at the start and on the best
+    /// plan at the end (off: iterations only, for re-plans that must take
+    /// well under a millisecond on large networks).
+    pub local_search: bool,
 }
 
 impl Default for Search {
     /// One second.
     fn default() -> Self {
-        Search { budget: Some(Duration::from_secs(1)), iterations: None, seed: 1 }
+        Search { budget: Some(Duration::from_secs(1)), iterations: None, seed: 1, local_search: true }
     }
 }
 
@@ -122,26 +127,70 @@ impl Search {
         previous: &RoundPlan,
         state: &PlanState,
     ) -> Result<RoundPlan, SolveError> {
+        Ok(self.repair_and_improve(problem, previous, state)?.1)
+    }
+
+    /// [`Search::solve_from`], also returning the repaired plan it started
+    /// from (the previous plan changed only where the new state requires,
+    /// with the sinks set free inserted at their cheapest places; the
+    /// greedy's plan if the repair is infeasible), so a caller can keep
+    /// it unless the improvement is worth a change.
+    pub fn repair_and_improve(
+        &self,
+        problem: &Problem,
+        previous: &RoundPlan,
+        state: &PlanState,
+    ) -> Result<(RoundPlan, RoundPlan), SolveError> {
+        self.repair_and_improve_cached(&SearchCache::new(problem), problem, previous, state)
+    }
+
+    /// [`Search::repair_and_improve`] with what the problem alone gives
+    /// from `cache` (made for this problem): what the allocator calls on
+    /// every event.
+    pub fn repair_and_improve_cached(
+        &self,
+        cache: &SearchCache,
+        problem: &Problem,
+        previous: &RoundPlan,
+        state: &PlanState,
+    ) -> Result<(RoundPlan, RoundPlan), SolveError> {
         check_state(problem, state)?;
-        let ctx = Ctx::new(problem, state);
-        let repaired = warm::repair(&ctx, previous);
+        if !cache.fits(problem) {
+            return self.repair_and_improve(problem, previous, state);
+        }
+        let ctx = Ctx::with_cache(problem, state, cache);
+        let mut repaired = warm::repair(&ctx, previous);
+        // Sinks set free (a lost UAV's, a newly open one) go where they
+        // cost least; the routes that kept theirs are otherwise unchanged.
+        let unvisited = repaired.unvisited.clone();
+        insert::recreate(&ctx, &mut repaired, &unvisited, Stray::NONE, &mut ChaCha8Rng::seed_from_u64(self.seed));
         let plan = RoundPlan::evaluate(problem, state, repaired.parts());
         let start = if plan.is_feasible() { plan } else { Cooperative.solve(problem, state)? };
-        Ok(self.run(problem, state, start, false))
+        let improved = self.run_in(ctx, start.clone(), false);
+        Ok((start, improved))
     }
 
     fn run(&self, problem: &Problem, state: &PlanState, start: RoundPlan, construct: bool) -> RoundPlan {
+        self.run_in(Ctx::new(problem, state), start, construct)
+    }
+
+    fn run_in(&self, ctx: Ctx<'_>, start: RoundPlan, construct: bool) -> RoundPlan {
+        let (problem, state) = (ctx.problem, ctx.state);
         let whole = Clock::start(self.budget, self.iterations);
         let clock = whole.share(SEARCH_SHARE);
-        let mut session = Session::new(problem, state, &start, construct, self.seed);
-        improve::improve(&session.ctx, &mut session.cur, &clock, 0, &mut session.rng);
-        session.best = session.cur.clone();
+        let mut session = Session::new(ctx, &start, construct, self.seed);
+        if self.local_search {
+            improve::improve(&session.ctx, &mut session.cur, &clock, 0, &mut session.rng);
+            session.best = session.cur.clone();
+        }
         session.calibrate();
         while !clock.done(session.iteration) {
             session.step(&clock);
         }
         let Session { ctx, mut best, mut rng, .. } = session;
-        improve::improve(&ctx, &mut best, &whole, 0, &mut rng);
+        if self.local_search {
+            improve::improve(&ctx, &mut best, &whole, 0, &mut rng);
+        }
         finish(problem, state, &best, start)
     }
 
@@ -152,7 +201,7 @@ impl Search {
     pub fn session<'a>(&self, problem: &'a Problem, state: &'a PlanState) -> Result<Session<'a>, SolveError> {
         check_state(problem, state)?;
         let start = Cooperative.solve(problem, state)?;
-        let mut session = Session::new(problem, state, &start, true, self.seed);
+        let mut session = Session::new(Ctx::new(problem, state), &start, true, self.seed);
         session.calibrate();
         Ok(session)
     }
@@ -176,8 +225,7 @@ pub struct Session<'a> {
 }
 
 impl<'a> Session<'a> {
-    fn new(problem: &'a Problem, state: &'a PlanState, start: &RoundPlan, construct: bool, seed: u64) -> Self {
-        let ctx = Ctx::new(problem, state);
+    fn new(ctx: Ctx<'a>, start: &RoundPlan, construct: bool, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut cur = Solution::from_plan(&ctx, start);
         if construct && ctx.open.len() <= CONSTRUCT_UP_TO {

@@ -404,11 +404,27 @@ impl Route {
                     bytes += self.bytes[b - 1] - if a == 0 { u.b0 } else { self.bytes[a - 1] };
                 }
                 Piece::New(window) => {
+                    // Written out rather than through `step`: the call here
+                    // made whole searches measurably slower (at 10,000
+                    // sinks, 5 s reached Z 2.31 M instead of 2.04 M).
                     for &s in window {
-                        at = step(ctx, u, &at, s)?;
+                        let v = visit(ctx, u, at.node, at.dep, s);
+                        if !within_bounds(ctx, s, &v) {
+                            return None;
+                        }
+                        let energy = at.energy + u.k * v.flight_m;
+                        if energy + u.k * ctx.nearest_base[s] > u.battery + EPS {
+                            return None;
+                        }
                         bytes += ctx.state.sinks[s].bytes;
+                        at = Point {
+                            node: Node::Sink(s),
+                            dep: v.dep,
+                            energy,
+                            bytes: 0,
+                            cost: at.cost + node_cost(ctx, u, s, &v),
+                        };
                     }
-                    at.bytes = 0;
                 }
             }
         }

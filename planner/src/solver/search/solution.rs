@@ -366,7 +366,7 @@ impl Solution {
     /// Whether every base holds at most its capacity and no sink is an
     /// intermediate of two delivery paths.
     pub fn ends_fit(&self, ctx: &Ctx<'_>) -> bool {
-        self.ends_at.iter().zip(&ctx.capacity).all(|(&n, &c)| n <= c) && self.via_count.iter().all(|&n| n <= 1)
+        self.ends_at.iter().zip(ctx.capacity.iter()).all(|(&n, &c)| n <= c) && self.via_count.iter().all(|&n| n <= 1)
     }
 
     /// Whether route `r`'s present end is still open to it (room at the

@@ -1,32 +1,116 @@
-//! Assignments: one UAV's route for one plan epoch. Must not be lost: the
-//! service does not overwrite unread samples, and the allocator re-sends a
-//! UAV's current assignment while its telemetry shows an older epoch.
+//! Assignments: one UAV's route for one plan epoch, as the node path it
+//! must fly over P (collections, the sinks flown over between them, the
+//! delivery path, the landing), each stop with its planned times, so the
+//! UAV flies exactly what was planned and can tell how far it is off.
+//!
+//! Must not be lost: the service does not overwrite unread samples, and the
+//! allocator re-sends a UAV's current assignment while its telemetry shows
+//! an older epoch.
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::{Header, MAX_ROUTE, MAX_VIA};
+use super::{Header, WireNode, MAX_PATH, NO_NODE};
+
+/// What a UAV does at a stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum StopAction {
+    /// Fly over (an intermediate node of a leg over P).
+    Pass = 0,
+    /// Wait for the data to mature (no longer than allowed), collect, and
+    /// spend the transfer time s_i.
+    Collect = 1,
+    /// Land and deliver: the end of the route.
+    Land = 2,
+}
+
+impl StopAction {
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Pass),
+            1 => Some(Self::Collect),
+            2 => Some(Self::Land),
+            _ => None,
+        }
+    }
+}
+
+/// One node of the path, in order.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v3.Stop")]
+pub struct Stop {
+    pub node: WireNode,
+    /// [`StopAction`] as u32.
+    pub action: u32,
+    /// Metres from the previous node of the path (the first: from where the
+    /// UAV was planned to start, or the rest of the leg it flies).
+    pub leg_m: f64,
+    /// Planned arrival, scenario minutes.
+    pub arrive: f64,
+    /// Collections: when the data is mature (the UAV waits until then, no
+    /// longer than `max_wait`), the transfer time, and the latest allowed
+    /// arrival. Other stops: 0, 0, -1.
+    pub ready_at: f64,
+    pub service: f64,
+    /// W_i in minutes (negative: no bound).
+    pub max_wait: f64,
+    /// ready_at + L_i (negative: no bound).
+    pub latest: f64,
+}
+
+impl Default for Stop {
+    fn default() -> Self {
+        Stop {
+            node: NO_NODE,
+            action: StopAction::Pass as u32,
+            leg_m: 0.0,
+            arrive: 0.0,
+            ready_at: 0.0,
+            service: 0.0,
+            max_wait: -1.0,
+            latest: -1.0,
+        }
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v2.Assignment")]
+#[type_name("datamule.v3.Assignment")]
 pub struct Assignment {
     pub header: Header,
     /// Plan epoch: strictly increasing across allocator restarts.
     pub epoch: u64,
     pub uav: u32,
     pub round: u32,
-    /// Sinks to collect, in order, and when each one's data is mature.
+    /// Stops in `path`; the collections among them.
+    pub n_stops: u32,
     pub n_collect: u32,
-    /// Base to deliver to (-1: stay where it is).
-    pub base: i32,
-    pub collect: [u32; MAX_ROUTE],
-    pub ready_at: [f64; MAX_ROUTE],
-    pub n_via: u32,
-    pub _pad: u32,
-    pub via: [u32; MAX_VIA],
+    /// The plan's cost of this route (its share of Z) and its flight
+    /// energy (collection and delivery), from where it starts.
+    pub planned_cost: f64,
+    pub planned_energy: f64,
     /// Publish time (wall ns) of the readiness that triggered this plan
     /// (0: another event did), so probes can time readiness -> assignment.
     pub trigger_published_ns: u64,
+    pub path: [Stop; MAX_PATH],
+}
+
+impl Assignment {
+    /// The stops in use.
+    pub fn stops(&self) -> &[Stop] {
+        &self.path[..(self.n_stops as usize).min(MAX_PATH)]
+    }
+
+    /// The sinks to collect, in order (wire nodes).
+    pub fn collections(&self) -> impl Iterator<Item = WireNode> + '_ {
+        self.stops().iter().filter(|s| s.action == StopAction::Collect as u32).map(|s| s.node)
+    }
+
+    /// Where it lands (None: it stays where it is).
+    pub fn land(&self) -> Option<WireNode> {
+        self.stops().last().filter(|s| s.action == StopAction::Land as u32).map(|s| s.node)
+    }
 }
 
 impl Default for Assignment {
@@ -36,14 +120,12 @@ impl Default for Assignment {
             epoch: 0,
             uav: 0,
             round: 0,
+            n_stops: 0,
             n_collect: 0,
-            base: -1,
-            collect: [0; MAX_ROUTE],
-            ready_at: [0.0; MAX_ROUTE],
-            n_via: 0,
-            _pad: 0,
-            via: [0; MAX_VIA],
+            planned_cost: 0.0,
+            planned_energy: 0.0,
             trigger_published_ns: 0,
+            path: [Stop::default(); MAX_PATH],
         }
     }
 }

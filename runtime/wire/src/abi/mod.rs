@@ -22,13 +22,13 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 2;
+pub const ABI_VERSION: u32 = 3;
 
-/// Stops in one assignment. Sized for 10,000 sinks over 100 UAVs (about
-/// 100 stops each) with room; a longer route is cut and re-planned.
-pub const MAX_ROUTE: usize = 160;
-/// Sinks flown over on a delivery path (complete graphs need one).
-pub const MAX_VIA: usize = 16;
+/// Nodes in one assignment's path: collections, the nodes flown over
+/// between them and on the delivery path, the landing. Sized for 10,000
+/// sinks over 100 UAVs (about 100 stops each) with room; a longer route is
+/// cut where its path, delivery included, fits, and the rest re-planned.
+pub const MAX_PATH: usize = 256;
 /// Readings in one hand-over or delivery message: 256 * 32 B = 8 KiB.
 pub const MAX_BATCH: usize = 256;
 /// Sinks per watermark message.
@@ -43,7 +43,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v2.Header")]
+#[type_name("datamule.v3.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -60,7 +60,7 @@ pub struct Header {
 /// One reading of a sink, as handed over and delivered.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v2.Reading")]
+#[type_name("datamule.v3.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v2.Telemetry")]
+#[type_name("datamule.v3.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,
@@ -58,4 +58,36 @@ pub struct Telemetry {
     pub last_collected: i32,
     /// When this UAV received the assignment of `epoch` (wall ns; 0: none).
     pub epoch_recv_ns: u64,
+    /// Scenario time of the position and leg above (the agent's flight
+    /// model runs in scenario time; the allocator extrapolates from it).
+    pub at_time: f64,
+    /// Standing at `at` and committed to it (waiting for data, collecting,
+    /// spending the transfer time) until this scenario time; negative: free.
+    pub busy_until: f64,
+    /// Hard bounds it could not keep so far (this incarnation), by kind:
+    /// [`VIOLATION_WAITING`], lateness, battery, memory. A count that rises
+    /// makes the allocator re-plan.
+    pub violations: [u32; 4],
 }
+
+impl Telemetry {
+    /// A UAV standing at node `at` with nothing done yet (tests, benches,
+    /// a picture's first view).
+    pub fn standing(uav: u32, seq: u64, at: WireNode) -> Self {
+        Telemetry {
+            header: Header { seq, ..Header::default() },
+            uav,
+            at,
+            leg_from: super::NO_NODE,
+            leg_to: super::NO_NODE,
+            last_collected: -1,
+            ..Telemetry::default()
+        }
+    }
+}
+
+/// Indices of [`Telemetry::violations`].
+pub const VIOLATION_WAITING: usize = 0;
+pub const VIOLATION_LATENESS: usize = 1;
+pub const VIOLATION_BATTERY: usize = 2;
+pub const VIOLATION_MEMORY: usize = 3;

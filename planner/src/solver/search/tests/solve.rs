@@ -16,7 +16,7 @@ use crate::state::{Location, PlanState};
 use crate::{Cooperative, Exact, Solver};
 
 fn by_iterations(iterations: u64, seed: u64) -> Search {
-    Search { budget: None, iterations: Some(iterations), seed }
+    Search { budget: None, iterations: Some(iterations), seed, local_search: true }
 }
 
 /// Whether `a` is no worse than `b` (fewer unvisited, then Z, with a

@@ -1,0 +1,64 @@
+//! The allocator's own re-plan, without IPC: a picture that flies a plan
+//! gets one event (a sink collected, as its readiness says) and plans again
+//! (`Picture::plan`: the state, the warm-started solver, the assignments'
+//! paths). On the built-in network (30 sinks, 4 UAVs) and the shipped
+//! 1,000-sink, 50-UAV one, with each runtime solver.
+//!
+//! `cargo bench -p datamule-allocator --bench replan`
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use datamule_allocator::Picture;
+use datamule_planner::Scenario;
+use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::abi::Header;
+use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
+
+fn replan(c: &mut Criterion) {
+    let mut group = c.benchmark_group("allocator-replan");
+    group.sample_size(30);
+    let big = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/big-1000x50.toml");
+    for (label, scenario) in [
+        ("30x4", Scenario::default_scenario()),
+        ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
+    ] {
+        let p = &scenario.problem;
+        for solver in [RuntimeSolver::Search, RuntimeSolver::Cooperative] {
+            let cfg = RuntimeConfig { solver, improve_iterations: 0, ..RuntimeConfig::default() };
+            let mut pic = Picture::new(p, 60.0, &cfg);
+            let mut seq = 1;
+            for u in 0..p.uavs.len() {
+                pic.on_telemetry(&Telemetry::standing(u as u32, seq, p.uavs[u].base as i32), 0);
+            }
+            pic.on_tick(0.0, 0);
+            let first = pic.plan(0.0, 1_000_000).expect("a round start plans");
+            for a in &first.sent {
+                seq += 1;
+                let t =
+                    Telemetry { epoch: a.epoch, ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32) };
+                pic.on_telemetry(&t, 0);
+            }
+            // Each sample: a sink reports a new readiness (pending data
+            // changed), and the picture re-plans.
+            let mut k = 0u64;
+            group.bench_function(BenchmarkId::new(solver.name(), label), |b| {
+                b.iter(|| {
+                    k += 1;
+                    let r = Readiness {
+                        header: Header { seq: k, ..Header::default() },
+                        sink: (k % p.sinks.len() as u64) as u32,
+                        pending: k as u32,
+                        last_collected_at: -1.0 - k as f64,
+                        ..Readiness::default()
+                    };
+                    pic.on_readiness(&r, 0);
+                    pic.plan(0.0, 2_000_000)
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, replan);
+criterion_main!(benches);
