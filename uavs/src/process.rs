@@ -40,14 +40,17 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let telemetry_period = Duration::from_secs_f64(1.0 / cfg.telemetry_hz);
     link.send_telemetry(&mut agent);
     child.serve(Duration::from_millis(cfg.tick_ms), |_| -> Result<(), UavRunError> {
-        // The model runs up to now under the plan it had, then takes the
-        // new one: it cannot have acted on a plan before it heard of it.
-        step(&mut agent, &link);
+        // Assignments first, before any hand-over that may block: the
+        // flight model runs up to now under the plan it had (a hand-over
+        // due on the way waits for the step below), then takes the new one:
+        // it cannot have acted on a plan before it heard of it.
         let epoch = agent.epoch;
         while let Ok(Some(sample)) = link.assignments.receive() {
             // Copied out of shared memory before it is checked.
             let a: Assignment = *sample.payload();
-            agent.assign(&a, agent.clock.now());
+            let now = agent.clock.now();
+            let _ = agent.advance(now);
+            agent.assign(&a, now);
         }
         if agent.epoch != epoch {
             // Acknowledged at once: the allocator plans from what it flies.
