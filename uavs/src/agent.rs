@@ -459,7 +459,9 @@ impl<'a> Agent<'a> {
                 return None;
             };
             if self.at != Some(w.node) {
-                if self.at.is_some() && !self.battery_ok() {
+                // (The way home it chose itself is not checked again: it
+                // is the best it can do.)
+                if self.at.is_some() && w.planned && !self.battery_ok() {
                     self.violate(VIOLATION_BATTERY);
                     self.divert_home();
                     continue;
@@ -710,6 +712,24 @@ mod tests {
         let mut ag = agent(p, a.uav as usize, &dir);
         ag.assign(&a, 0.0);
         assert!(ag.waypoints.is_empty() && ag.saved.dropped_messages == 1 && ag.epoch == 0);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_battery_short_of_the_next_collection_flies_home_and_says_so() {
+        let s = sparse_tiny("");
+        let mut p = s.problem.clone();
+        let a = assignments(&p).into_iter().find(|a| a.n_collect > 0).expect("someone collects");
+        let u = a.uav as usize;
+        // Enough to fly home from the base, not to go collecting.
+        p.uavs[u].battery = Some(1.0);
+        let dir = temp_dir("battery");
+        let mut ag = agent(&p, u, &dir);
+        let flown = fly(&mut ag, &a, 0.1);
+        assert_eq!(ag.saved.conformance.violations[VIOLATION_BATTERY], 1);
+        assert!(ag.waypoints.is_empty(), "it ends its way home");
+        assert!(matches!(ag.at, Some(Node::Base(_))), "at a base: {flown:?}");
+        assert_eq!(ag.done, 0, "nothing collected");
         let _ = std::fs::remove_dir_all(dir);
     }
 }
