@@ -31,8 +31,11 @@ pub struct Conformance {
     /// length times the UAV's rate) and as flown.
     pub energy_planned: f64,
     pub energy_flown: f64,
-    /// Flown minus planned arrival at each collection and landing,
-    /// scenario minutes.
+    /// Flown minus planned arrival at each collection and landing this
+    /// incarnation, scenario minutes (in memory; every one is also appended
+    /// to `RUN_DIR/state/uav-U-arrivals.txt`, which the summary reads, so
+    /// the saved state does not grow with the run).
+    #[serde(skip)]
     pub arrival_deviation: Vec<f64>,
     /// Bounds not kept: waiting, lateness, battery, memory.
     pub violations: [u64; 4],
@@ -75,6 +78,14 @@ pub struct Waypoint {
     pub latest: Option<f64>,
     /// From an assignment (false: the UAV's own way home).
     pub planned: bool,
+}
+
+impl Waypoint {
+    /// A node to fly to with nothing to do there but `action` (a pass or a
+    /// landing), `leg_m` from the previous one, reached at `arrive`.
+    fn hop(node: Node, action: StopAction, leg_m: f64, arrive: f64, planned: bool) -> Self {
+        Waypoint { node, action, leg_m, arrive, ready_at: 0.0, service: 0.0, max_wait: None, latest: None, planned }
+    }
 }
 
 /// What the flight model needs from the outside world now.
@@ -130,6 +141,8 @@ pub struct Agent<'a> {
     pub violations: [u32; 4],
     /// Every node reached, in order, when set (tests and debugging).
     pub trace: Option<Vec<Node>>,
+    /// Where arrival deviations are appended.
+    arrivals: Option<std::fs::File>,
     pub last_telemetry: Instant,
 }
 
@@ -172,6 +185,7 @@ impl<'a> Agent<'a> {
             saved: UavSaved { carried: Vec::new(), ..saved },
             violations: [0; 4],
             trace: None,
+            arrivals: None,
             last_telemetry: Instant::now(),
         }
     }
@@ -315,17 +329,7 @@ impl<'a> Agent<'a> {
             if path.front().is_none_or(|w| w.node != to) {
                 let rest = (self.p.pos(to) - self.pos).norm();
                 let arrive = self.t + rest / self.p.uavs[self.u].speed;
-                path.push_front(Waypoint {
-                    node: to,
-                    action: StopAction::Pass,
-                    leg_m: rest,
-                    arrive,
-                    ready_at: 0.0,
-                    service: 0.0,
-                    max_wait: None,
-                    latest: None,
-                    planned: true,
-                });
+                path.push_front(Waypoint::hop(to, StopAction::Pass, rest, arrive, true));
             }
         }
         // Standing at a node: a path that starts there starts here.
@@ -398,17 +402,7 @@ impl<'a> Agent<'a> {
             let leg_m = (self.p.pos(node) - self.p.pos(from)).norm();
             t += leg_m / self.p.uavs[self.u].speed;
             let action = if node == Node::Base(base) { StopAction::Land } else { StopAction::Pass };
-            w.push_back(Waypoint {
-                node,
-                action,
-                leg_m,
-                arrive: t,
-                ready_at: 0.0,
-                service: 0.0,
-                max_wait: None,
-                latest: None,
-                planned: false,
-            });
+            w.push_back(Waypoint::hop(node, action, leg_m, t, false));
             from = node;
         }
         self.waypoints = w;
@@ -428,7 +422,24 @@ impl<'a> Agent<'a> {
         let k = self.p.uavs[self.u].energy_per_m;
         self.saved.conformance.energy_planned += k * std::mem::take(&mut self.leg_planned_m);
         if w.action != StopAction::Pass {
-            self.saved.conformance.arrival_deviation.push(t - w.arrive);
+            let d = t - w.arrive;
+            self.saved.conformance.arrival_deviation.push(d);
+            self.log_arrival(d);
+        }
+    }
+
+    /// Append a deviation to the run directory's record (opened at first
+    /// use; a directory without `state/`, as in unit tests, records none).
+    fn log_arrival(&mut self, d: f64) {
+        use std::io::Write;
+        if self.arrivals.is_none() {
+            let path = self.dir.uav_arrivals(self.u);
+            self.arrivals = std::fs::OpenOptions::new().create(true).append(true).open(path).ok();
+        }
+        if let Some(f) = &mut self.arrivals {
+            if let Err(e) = writeln!(f, "{d}") {
+                tracing::warn!("cannot record an arrival: {e}");
+            }
         }
     }
 

@@ -25,19 +25,19 @@ fn replan(c: &mut Criterion) {
         let p = &scenario.problem;
         for solver in [RuntimeSolver::Search, RuntimeSolver::Cooperative] {
             let cfg = RuntimeConfig { solver, improve_iterations: 0, ..RuntimeConfig::default() };
-            let mut pic = Picture::new(p, 60.0, &cfg);
-            let mut seq = 1;
-            for u in 0..p.uavs.len() {
-                pic.on_telemetry(&Telemetry::standing(u as u32, seq, p.uavs[u].base as i32), 0);
+            if solver == RuntimeSolver::Search {
+                // Idle: the background improvement (default iterations),
+                // what a readiness arriving meanwhile waits behind.
+                let mut pic = fed(p, &RuntimeConfig::default());
+                let mut wall = 1_000_000_000u64;
+                group.bench_function(BenchmarkId::new("search-background", label), |b| {
+                    b.iter(|| {
+                        wall += 1_000_000_000;
+                        pic.plan(0.0, wall)
+                    })
+                });
             }
-            pic.on_tick(0.0, 0);
-            let first = pic.plan(0.0, 1_000_000).expect("a round start plans");
-            for a in &first.sent {
-                seq += 1;
-                let t =
-                    Telemetry { epoch: a.epoch, ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32) };
-                pic.on_telemetry(&t, 0);
-            }
+            let mut pic = fed(p, &cfg);
             // Each sample: a sink reports a new readiness (pending data
             // changed), and the picture re-plans.
             let mut k = 0u64;
@@ -58,6 +58,24 @@ fn replan(c: &mut Criterion) {
         }
     }
     group.finish();
+}
+
+/// A picture that has heard from every UAV, made its round-start plan and
+/// had every assignment acknowledged.
+fn fed<'a>(p: &'a datamule_planner::Problem, cfg: &RuntimeConfig) -> Picture<'a> {
+    let mut pic = Picture::new(p, 60.0, cfg);
+    let mut seq = 1;
+    for u in 0..p.uavs.len() {
+        pic.on_telemetry(&Telemetry::standing(u as u32, seq, p.uavs[u].base as i32), 0);
+    }
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans");
+    for a in &first.sent {
+        seq += 1;
+        let t = Telemetry { epoch: a.epoch, ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32) };
+        pic.on_telemetry(&t, 0);
+    }
+    pic
 }
 
 criterion_group!(benches, replan);

@@ -30,22 +30,24 @@ pub fn route_path(p: &Problem, state: &PlanState, route: &Route) -> Option<Vec<S
             out.push(Stop { action: StopAction::Land as u32, ..pass(p, to, remaining_m, t) });
         }
     }
-    let leg_to = |out: &mut Vec<Stop>, from: Node, to: Node, t: &mut f64| -> Option<f64> {
-        let via = p.metric.path(from, to)?;
+    // Pass over `via` from `from`, at the UAV's speed; the length of the
+    // last hop, from the last node passed to `to`.
+    let hops = |out: &mut Vec<Stop>, from: Node, via: &[Node], to: Node, t: &mut f64| -> f64 {
         let mut prev = from;
-        for n in via {
+        for &n in via {
             let d = (p.pos(n) - p.pos(prev)).norm();
             *t += d / uav.speed;
             out.push(pass(p, n, d, *t));
             prev = n;
         }
-        Some((p.pos(to) - p.pos(prev)).norm())
+        (p.pos(to) - p.pos(prev)).norm()
     };
     for (k, &s) in route.collect.iter().enumerate() {
         let sink = &p.sinks[s];
         let mut leg_m = 0.0;
         if !(k == 0 && from == Node::Sink(s)) {
-            leg_m = leg_to(&mut out, from, Node::Sink(s), &mut t)?;
+            let via = p.metric.path(from, Node::Sink(s))?;
+            leg_m = hops(&mut out, from, &via, Node::Sink(s), &mut t);
             t += leg_m / uav.speed;
         } else if let Location::Flying { remaining_m, .. } = state.uavs[u].at {
             leg_m = remaining_m;
@@ -67,16 +69,9 @@ pub fn route_path(p: &Problem, state: &PlanState, route: &Route) -> Option<Vec<S
         from = Node::Sink(s);
     }
     if let Some(d) = &route.delivery {
-        let mut prev = from;
-        for &v in &d.via {
-            let n = Node::Sink(v);
-            let m = (p.pos(n) - p.pos(prev)).norm();
-            t += m / uav.speed;
-            out.push(pass(p, n, m, t));
-            prev = n;
-        }
+        let via: Vec<Node> = d.via.iter().map(|&v| Node::Sink(v)).collect();
         let base = Node::Base(d.base);
-        let m = (p.pos(base) - p.pos(prev)).norm();
+        let m = hops(&mut out, from, &via, base, &mut t);
         t += m / uav.speed;
         out.push(Stop { action: StopAction::Land as u32, ..pass(p, base, m, t) });
     }

@@ -205,11 +205,12 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
                 p.uavs[u].id.clone(),
                 UavConformance { energy_planned: c.energy_planned, energy_flown: c.energy_flown },
             );
-            deviations.extend_from_slice(&c.arrival_deviation);
             let [waiting, lateness, battery, memory] = c.violations;
             let v = &mut conf.violations;
-            (v.waiting, v.lateness, v.battery, v.memory) =
-                (v.waiting + waiting, v.lateness + lateness, v.battery + battery, v.memory + memory);
+            v.waiting += waiting;
+            v.lateness += lateness;
+            v.battery += battery;
+            v.memory += memory;
             for (&r, &z) in &c.realised {
                 *realised.entry(r).or_default() += z;
             }
@@ -266,6 +267,10 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
     summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    for u in 0..p.uavs.len() {
+        let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
+        deviations.extend(text.lines().filter_map(|l| l.trim().parse::<f64>().ok()));
+    }
     conf.arrival_deviation_min = Spread::of(deviations);
     // The first event plan of each round is what the round was planned to
     // cost (later lines are re-plans and background improvements).

@@ -91,6 +91,12 @@ impl RunDir {
     pub fn uav_state(&self, uav: usize) -> PathBuf {
         self.state().join(format!("uav-{uav}.json"))
     }
+
+    /// A UAV's flown-minus-planned arrivals, one per line, appended by each
+    /// of its incarnations.
+    pub fn uav_arrivals(&self, uav: usize) -> PathBuf {
+        self.state().join(format!("uav-{uav}-arrivals.txt"))
+    }
     /// Malformed or stale messages a child counted and dropped.
     pub fn dropped_counter(&self, child: &str) -> PathBuf {
         self.state().join(format!("dropped-{child}.txt"))
