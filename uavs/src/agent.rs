@@ -78,13 +78,27 @@ pub struct Waypoint {
     pub latest: Option<f64>,
     /// From an assignment (false: the UAV's own way home).
     pub planned: bool,
+    /// Its index in the assignment's path (None: a node the UAV added, the
+    /// rest of a leg or its own way home).
+    pub index: Option<u32>,
 }
 
 impl Waypoint {
     /// A node to fly to with nothing to do there but `action` (a pass or a
     /// landing), `leg_m` from the previous one, reached at `arrive`.
     fn hop(node: Node, action: StopAction, leg_m: f64, arrive: f64, planned: bool) -> Self {
-        Waypoint { node, action, leg_m, arrive, ready_at: 0.0, service: 0.0, max_wait: None, latest: None, planned }
+        Waypoint {
+            node,
+            action,
+            leg_m,
+            arrive,
+            ready_at: 0.0,
+            service: 0.0,
+            max_wait: None,
+            latest: None,
+            planned,
+            index: None,
+        }
     }
 }
 
@@ -128,6 +142,12 @@ pub struct Agent<'a> {
     leg_planned_m: f64,
     pub epoch: u64,
     pub round: u32,
+    /// Stops in the path of `epoch`.
+    path_len: u32,
+    /// Flown on time so far under `epoch`: every arrival the planned one
+    /// (telemetry's `path_index` says so, and the allocator then plans from
+    /// the plan's own timeline).
+    pub on_time: bool,
     /// When the assignment of `epoch` arrived (wall ns).
     pub epoch_recv_ns: u64,
     pub done: u32,
@@ -143,6 +163,10 @@ pub struct Agent<'a> {
     pub trace: Option<Vec<Node>>,
     /// Where arrival deviations are appended.
     arrivals: Option<std::fs::File>,
+    /// Assignments read while a hand-over was being answered, with the
+    /// scenario and wall time they were read: taken in order once it ends
+    /// ([`Agent::take_heard`]).
+    heard: VecDeque<(Box<Assignment>, f64, u64)>,
     pub last_telemetry: Instant,
 }
 
@@ -175,6 +199,8 @@ impl<'a> Agent<'a> {
             leg_planned_m: 0.0,
             epoch: 0,
             round: 0,
+            path_len: 0,
+            on_time: false,
             epoch_recv_ns: 0,
             done: 0,
             last_collected: -1,
@@ -186,6 +212,7 @@ impl<'a> Agent<'a> {
             violations: [0; 4],
             trace: None,
             arrivals: None,
+            heard: VecDeque::new(),
             last_telemetry: Instant::now(),
         }
     }
@@ -230,7 +257,7 @@ impl<'a> Agent<'a> {
             at: self.at.map_or(NO_NODE, |n| node_to_wire(self.p, n)),
             leg_from: from,
             leg_to: to,
-            _pad: 0,
+            path_index: self.path_index(),
             leg_remaining_m: remaining,
             energy_used: self.energy_used,
             carried_readings: self.carried.len() as u32,
@@ -243,6 +270,54 @@ impl<'a> Agent<'a> {
             at_time: self.t,
             busy_until: self.busy_until(),
             violations: self.violations,
+        }
+    }
+
+    /// Where it is on its path, if on time: the index of the stop it is at
+    /// or flies to (the path's length once all are done); -1 otherwise.
+    pub fn path_index(&self) -> i32 {
+        let index = match self.waypoints.front() {
+            Some(w) => w.index,
+            None => Some(self.path_len),
+        };
+        match index {
+            Some(i) if self.on_time && self.epoch > 0 => i as i32,
+            _ => -1,
+        }
+    }
+
+    /// Where it is in a committed prefix (`Assignment::n_prefix`) of the
+    /// path it flies: `Ok(stops passed)` if at one of its stops (or landed
+    /// at its end); `Err(true)` if past it (late: the prefix is done);
+    /// `Err(false)` if the prefix is not of its path, or it is not on the
+    /// path (then it flies the whole new path).
+    fn joined(&self, a: &Assignment, n: usize) -> Result<usize, bool> {
+        if n == 0 {
+            return Err(false);
+        }
+        if a.commit_from != self.epoch {
+            // A prefix of a later epoch it missed (assignments to a UAV busy
+            // too long are dropped, not queued): its stops are copies of
+            // the ones it flies, so the one it is at is found as is.
+            let w = self.waypoints.front().filter(|w| w.index.is_some()).ok_or(false)?;
+            let same = |s: &datamule_wire::abi::allocator_to_uav::Stop| {
+                node_from_wire(self.p, s.node) == Some(w.node)
+                    && s.action == w.action as u32
+                    && s.arrive.to_bits() == w.arrive.to_bits()
+            };
+            return a.stops()[..n].iter().position(same).ok_or(false);
+        }
+        let here = match self.waypoints.front() {
+            Some(w) => w.index.ok_or(false)? as usize,
+            None => self.path_len as usize,
+        };
+        let passed = here.checked_sub(a.prefix_from as usize).ok_or(false)?;
+        // Landed at the end of its path, which the prefix ends with.
+        let to_the_end = a.prefix_from as usize + n >= self.path_len as usize;
+        if passed < n || to_the_end {
+            Ok(passed.min(n))
+        } else {
+            Err(true)
         }
     }
 
@@ -297,14 +372,37 @@ impl<'a> Agent<'a> {
                 max_wait: (s.max_wait >= 0.0).then_some(s.max_wait),
                 latest: (s.latest >= 0.0).then_some(s.latest),
                 planned: true,
+                index: Some(k as u32),
             });
         }
         Some(out)
     }
 
-    /// Take a newer assignment, received at scenario time `now` (the model
-    /// has run up to about then).
+    /// An assignment read while the UAV cannot act on it (waiting for a
+    /// hand-over's answer).
+    pub fn hear(&mut self, a: &Assignment) {
+        self.heard.push_back((Box::new(*a), self.clock.now(), wall_ns()));
+    }
+
+    /// Take the assignments heard, each at the time it was read: the flight
+    /// model runs up to then under the plan it had (stopping at a hand-over
+    /// due on the way), so the outcome is that of taking it at once.
+    pub fn take_heard(&mut self) {
+        while let Some((a, t, wall)) = self.heard.pop_front() {
+            let _ = self.advance(t);
+            self.assign_read(&a, t, wall);
+        }
+    }
+
+    /// Take a newer assignment, received now at scenario time `now` (the
+    /// model has run up to about then).
     pub fn assign(&mut self, a: &Assignment, now: f64) {
+        self.assign_read(a, now, wall_ns());
+    }
+
+    /// Take a newer assignment, read at scenario time `now`, wall time
+    /// `read_ns`.
+    fn assign_read(&mut self, a: &Assignment, now: f64, read_ns: u64) {
         if a.uav as usize != self.u {
             return;
         }
@@ -320,10 +418,35 @@ impl<'a> Agent<'a> {
             self.saved.dropped_messages += 1;
             return;
         };
-        // Standing free, it leaves no earlier than it hears of the plan.
-        if self.at.is_some() && self.busy_until() < 0.0 {
-            self.t = self.t.max(now);
+        // A committed prefix of the path it flies: it goes on from where it
+        // is, exactly as planned (the prefix stops it has passed are done).
+        // Late past the prefix, it skips it (done as well): what follows
+        // was planned from its end, so it is off plan.
+        let n_prefix = (a.n_prefix as usize).min(path.len());
+        let joined = self.joined(a, n_prefix);
+        let late = joined == Err(true);
+        let skip = match joined {
+            Ok(passed) => passed,
+            Err(true) => n_prefix,
+            Err(false) => 0,
+        };
+        let done = path.drain(..skip).filter(|w| w.action == StopAction::Collect).count() as u32;
+        // Joined, it is as much on time as it was.
+        if joined.is_err() {
+            self.on_time = !late;
         }
+        let joined = joined.ok();
+        tracing::debug!(
+            epoch = a.epoch,
+            n_prefix,
+            ?joined,
+            late,
+            was = self.epoch,
+            commit_from = a.commit_from,
+            at = ?self.at,
+            front = ?self.waypoints.front().map(|w| w.index),
+            "assignment"
+        );
         // In flight, the leg is finished first: the plan starts at its end.
         if let (None, Some((_, to))) = (self.at, self.leg) {
             if path.front().is_none_or(|w| w.node != to) {
@@ -332,9 +455,10 @@ impl<'a> Agent<'a> {
                 path.push_front(Waypoint::hop(to, StopAction::Pass, rest, arrive, true));
             }
         }
-        // Standing at a node: a path that starts there starts here.
         if let Some(here) = self.at {
-            if path.front().is_some_and(|w| w.node == here && w.action == StopAction::Pass) {
+            // Standing at a node: a path that starts there starts here (a
+            // joined path's first stop is the one it is at).
+            if joined.is_none() && path.front().is_some_and(|w| w.node == here && w.action == StopAction::Pass) {
                 path.pop_front();
             }
             // The transfer time of a collection is spent whatever comes next.
@@ -342,23 +466,34 @@ impl<'a> Agent<'a> {
                 let service = self.waypoints.front().map_or(0.0, |w| w.service);
                 self.hold_until = self.hold_until.max(start + service);
             }
-            let keeps_stop = path.front().is_some_and(|w| w.node == here);
-            if !keeps_stop {
-                self.stop = None;
-            }
-        }
-        // Standing, it leaves when the plan says (it is planned to leave a
-        // little after the plan is made, so the plan's times hold).
-        if let (Some(_), Some(first)) = (self.at, path.front()) {
-            let leave = first.arrive - first.leg_m / self.p.uavs[self.u].speed;
-            if first.leg_m > 0.0 && leave > self.t {
-                self.hold_until = self.hold_until.max(leave);
+            match path.front() {
+                Some(first) if first.node != here => {
+                    // Leaving, free: no earlier than it hears of the plan
+                    // (a stop it stood at is left at once, the rest of its
+                    // transfer time spent).
+                    if self.busy_until() < 0.0 {
+                        self.t = self.t.max(now);
+                    }
+                    self.stop = None;
+                    // It leaves when the plan says (planned to leave a
+                    // little after the plan is made, so its times hold).
+                    let leave = first.arrive - first.leg_m / self.p.uavs[self.u].speed;
+                    if leave > self.t {
+                        self.hold_until = self.hold_until.max(leave);
+                    } else if leave < self.t - EPS {
+                        // Heard of too late to leave when planned.
+                        self.on_time = false;
+                    }
+                }
+                Some(_) => {}
+                None => self.stop = None,
             }
         }
         self.epoch = a.epoch;
         self.round = a.round;
-        self.epoch_recv_ns = wall_ns();
-        self.done = 0;
+        self.path_len = a.n_stops;
+        self.epoch_recv_ns = read_ns;
+        self.done = done;
         self.waypoints = path;
     }
 
@@ -406,6 +541,7 @@ impl<'a> Agent<'a> {
             from = node;
         }
         self.waypoints = w;
+        self.on_time = false;
     }
 
     fn arrive_at(&mut self, w: &Waypoint, t: f64) {
@@ -421,6 +557,11 @@ impl<'a> Agent<'a> {
         // assignment in flight does not change the leg being flown).
         let k = self.p.uavs[self.u].energy_per_m;
         self.saved.conformance.energy_planned += k * std::mem::take(&mut self.leg_planned_m);
+        // On time: the planned arrival, to rounding.
+        if self.on_time && !(w.planned && (t - w.arrive).abs() <= EPS) {
+            tracing::debug!(node = ?w.node, index = ?w.index, planned = w.planned, late_by = t - w.arrive, t, "off plan");
+        }
+        self.on_time &= w.planned && (t - w.arrive).abs() <= EPS;
         if w.action != StopAction::Pass {
             let d = t - w.arrive;
             self.saved.conformance.arrival_deviation.push(d);
@@ -470,6 +611,13 @@ impl<'a> Agent<'a> {
                 return None;
             };
             if self.at != Some(w.node) {
+                // Standing, it leaves when the plan says (a plan made from
+                // a later time, say, it stands over a base until then).
+                let leave = w.arrive - w.leg_m / self.p.uavs[self.u].speed;
+                if self.at.is_some() && w.planned && leave > self.t + EPS {
+                    self.hold_until = leave;
+                    continue;
+                }
                 // (The way home it chose itself is not checked again: it
                 // is the best it can do.)
                 if self.at.is_some() && w.planned && !self.battery_ok() {
@@ -562,6 +710,7 @@ impl<'a> Agent<'a> {
         let (Some(w), Some(at)) = (self.waypoints.front().copied(), self.stop.as_mut()) else { return };
         if !ok {
             self.t = self.t.max(now);
+            self.on_time = false;
             return;
         }
         at.served_at = Some(self.t);
@@ -591,6 +740,7 @@ impl<'a> Agent<'a> {
     pub fn delivered(&mut self, ok: bool, now: f64) {
         if !ok {
             self.t = self.t.max(now);
+            self.on_time = false;
             return;
         }
         self.waypoints.pop_front();
@@ -741,6 +891,82 @@ mod tests {
         assert!(ag.waypoints.is_empty(), "it ends its way home");
         assert!(matches!(ag.at, Some(Node::Base(_))), "at a base: {flown:?}");
         assert_eq!(ag.done, 0, "nothing collected");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() {
+        // Fresh data weighted heavily: every UAV flies.
+        let s = Scenario::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/paper-random-fresh.toml"
+        )))
+        .expect("the shipped scenario loads");
+        let p = &s.problem;
+        let dir = temp_dir("join");
+        // A long dispatch lead (20 scenario minutes): the prefix runs through
+        // several collections and the landing, and the new route leaves the
+        // base when the plan says.
+        let cfg = RuntimeConfig {
+            uav_silence_ms: 1_000,
+            resend_margin: 1.0,
+            dispatch_lead_ms: 2_000.0,
+            ..RuntimeConfig::default()
+        };
+        let mut pic = Picture::new(p, 60.0, &cfg);
+        let mut agents: Vec<Agent<'_>> = (0..p.uavs.len()).map(|u| agent(p, u, &dir)).collect();
+        for ag in &mut agents {
+            pic.on_telemetry(&ag.telemetry(), 0);
+        }
+        pic.on_tick(0.0, 0);
+        let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+        for a in &first {
+            agents[a.uav as usize].assign(a, 0.0);
+        }
+        // Fly until every route is under way, reporting as a UAV does.
+        let tick = 0.37;
+        let fly_to = |ag: &mut Agent<'_>, now: f64| loop {
+            match ag.advance(now) {
+                None => break,
+                Some(Need::Collect(_)) => ag.collected(true, now),
+                Some(Need::Deliver(_)) => ag.delivered(true, now),
+            }
+        };
+        let mid = first.iter().filter_map(|a| a.stops().first().map(|s| s.arrive)).fold(0.0, f64::max) + 0.5;
+        let mut now = 0.0;
+        while now < mid {
+            now += tick;
+            for ag in &mut agents {
+                fly_to(ag, now);
+            }
+        }
+        let wall = 2_000_000_000;
+        for ag in agents.iter_mut().skip(1) {
+            let t = ag.telemetry();
+            assert!(t.path_index >= 0 || ag.waypoints.is_empty(), "UAV {} flies its plan on time", ag.u);
+            pic.on_telemetry(&t, wall);
+        }
+        // UAV 0 falls silent: its sinks go to the others, whose routes are
+        // repaired from where their plans have them.
+        pic.on_tick(now, wall);
+        let again = pic.plan(now, wall).expect("a lost UAV re-plans").sent;
+        assert!(again.iter().any(|a| a.n_prefix > 0), "a re-plan in flight keeps a committed prefix");
+        for a in &again {
+            agents[a.uav as usize].assign(a, now);
+            assert_eq!(agents[a.uav as usize].epoch, a.epoch, "UAV {} takes it", a.uav);
+        }
+        while agents.iter().skip(1).any(|ag| !ag.waypoints.is_empty()) && now < 10_000.0 {
+            now += tick;
+            for ag in agents.iter_mut().skip(1) {
+                fly_to(ag, now);
+            }
+        }
+        for ag in agents.iter().skip(1) {
+            let c = &ag.saved.conformance;
+            assert!(ag.on_time, "UAV {} kept to the plans it was sent", ag.u);
+            assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
+            assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "UAV {}: {:?}", ag.u, c.arrival_deviation);
+        }
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -92,6 +92,11 @@ impl<'c> Link<'c> {
             if take(&mut out) {
                 return Some(out);
             }
+            // Assignments are read while waiting (and taken once the answer
+            // is in), so a slow answer does not delay a new plan.
+            while let Ok(Some(sample)) = self.assignments.receive() {
+                agent.hear(sample.payload());
+            }
             if self.child.node().wait(Duration::ZERO).is_err() {
                 return None;
             }

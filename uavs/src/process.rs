@@ -78,6 +78,7 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
             agent.save();
             link.send_telemetry(agent);
         }
+        let epoch = agent.epoch;
         let ok = match need {
             None => return,
             Some(Need::Collect(sink)) => {
@@ -91,6 +92,11 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
                 ok
             }
         };
+        // Assignments read during the hand-over, at the times they came.
+        agent.take_heard();
+        if agent.epoch != epoch {
+            link.send_telemetry(agent);
+        }
         agent.save();
         link.send_telemetry(agent);
         if !ok {

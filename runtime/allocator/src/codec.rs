@@ -34,7 +34,7 @@ use crate::state::{PictureState, UavView};
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -189,7 +189,7 @@ fields!(Telemetry {
     at,
     leg_from,
     leg_to,
-    _pad,
+    path_index,
     leg_remaining_m,
     energy_used,
     carried_readings,
@@ -215,6 +215,9 @@ fields!(Assignment {
     planned_cost,
     planned_energy,
     trigger_published_ns,
+    commit_from,
+    prefix_from,
+    n_prefix,
     path
 });
 

@@ -8,6 +8,7 @@
 //!   decisions; no IPC inside, one path for live and replay
 //!   ([`Picture::apply`]);
 //! - [`path`]: a planned route as the node path a UAV flies, with times;
+//! - [`commit`]: the prefix a UAV on plan flies before a new plan reaches it;
 //! - [`record`]: journal entries, the inputs and outputs of decisions;
 //! - [`codec`]: their binary encoding (the only user of bincode);
 //! - [`journal`]: records on the wire, cut into chunks and put together;
@@ -17,6 +18,7 @@
 //! journal through [`codec`] and [`journal`].
 
 pub mod codec;
+pub mod commit;
 pub mod journal;
 pub mod path;
 pub mod picture;

@@ -29,6 +29,7 @@
 use std::time::Duration;
 
 use datamule_planner::model::Node;
+use datamule_planner::plan::Route;
 use datamule_planner::{
     plan_of, Cooperative, Location, PlanState, Problem, RoundPlan, Search, SearchCache, SinkState, Solver, UavState,
 };
@@ -40,6 +41,7 @@ use datamule_wire::abi::MAX_PATH;
 use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
 use datamule_wire::nodes::node_from_wire;
 
+use crate::commit::{commit, Commit};
 use crate::path::route_path;
 use crate::record::Record;
 use crate::state::{PictureState, UavView};
@@ -289,6 +291,13 @@ impl<'a> Picture<'a> {
 
     /// The planner's view of now.
     pub fn state(&self, now: f64) -> PlanState {
+        self.view(now).0
+    }
+
+    /// The planner's view of now, and each UAV's committed prefix
+    /// ([`crate::commit`]): a UAV flying its plan on time is planned from
+    /// where that plan has it once a new one can reach it.
+    fn view(&self, now: f64) -> (PlanState, Vec<Option<Commit>>) {
         let p = self.problem;
         // A UAV standing is planned to leave once the plan can have reached
         // it: the configured lead, or more when assignments have lately
@@ -297,12 +306,28 @@ impl<'a> Picture<'a> {
         let lead_min = lead_ns * self.minutes_per_ns;
         let round = self.st.round.unwrap_or(0);
         let round_start = round as f64 * self.round_minutes;
+        let bytes = |i: usize| self.st.readiness[i].map_or(p.sinks[i].bytes, |r| r.pending_bytes);
+        let commits: Vec<Option<Commit>> = (0..p.uavs.len())
+            .map(|u| {
+                let (Some(cur), Some(t), true) = (&self.st.current[u], &self.st.uavs[u].last, self.st.uavs[u].alive)
+                else {
+                    return None;
+                };
+                commit(p, u, cur, t, now + lead_min, bytes)
+            })
+            .collect();
         let uavs = p
             .uavs
             .iter()
             .zip(&self.st.uavs)
-            .map(|(u, v)| match (&v.last, v.alive) {
-                (Some(t), true) => {
+            .zip(&commits)
+            .map(|((u, v), c)| match (&v.last, v.alive, c) {
+                (Some(_), true, Some(c)) => UavState {
+                    at: c.at,
+                    battery_left: u.battery.map(|b| (b - c.energy_used).max(0.0)),
+                    carried_bytes: c.carried_bytes,
+                },
+                (Some(t), true, None) => {
                     let at = match (node_from_wire(p, t.at), node_from_wire(p, t.leg_from), node_from_wire(p, t.leg_to))
                     {
                         (Some(Node::Base(b)), _, _) => Location::Base(b),
@@ -332,17 +357,21 @@ impl<'a> Picture<'a> {
                 _ => UavState { at: Location::Base(v.base), battery_left: Some(0.0), carried_bytes: 0 },
             })
             .collect();
-        let sinks = p
+        let mut sinks: Vec<SinkState> = p
             .sinks
             .iter()
             .enumerate()
             .map(|(i, s)| SinkState {
                 ready_at: round_start + s.revisit,
                 taken: self.st.phase == Phase::Drain || self.st.collected_round[i] == Some(round),
-                bytes: self.st.readiness[i].map_or(s.bytes, |r| r.pending_bytes),
+                bytes: bytes(i),
             })
             .collect();
-        PlanState { now, uavs, sinks }
+        // What a prefix collects is not for the new plan.
+        for s in commits.iter().flatten().flat_map(|c| &c.sinks) {
+            sinks[*s].taken = true;
+        }
+        (PlanState { now, uavs, sinks }, commits)
     }
 
     /// Plan if something changed (an event's re-plan), or else improve the
@@ -363,7 +392,7 @@ impl<'a> Picture<'a> {
         let trigger = self.st.trigger_wall.take();
         let published = self.st.trigger_published.take().unwrap_or(0);
         let p = self.problem;
-        let state = self.state(now);
+        let (state, commits) = self.view(now);
         let plan = match self.planner.solver {
             RuntimeSolver::Cooperative => Cooperative.solve(p, &state).ok()?,
             RuntimeSolver::Search => match self.flown_plan(&state) {
@@ -382,7 +411,7 @@ impl<'a> Picture<'a> {
                 None => self.planner.replan.solve(p, &state).ok()?,
             },
         };
-        let mut out = self.publish(&state, plan, published, wall, false);
+        let mut out = self.publish(&state, &commits, plan, published, wall, false);
         out.trigger = trigger;
         Some(out)
     }
@@ -397,14 +426,14 @@ impl<'a> Picture<'a> {
             return None;
         }
         self.st.improved_wall = wall;
-        let state = self.state(now);
+        let (state, commits) = self.view(now);
         let prev = self.flown_plan(&state)?;
         let cache = self.cache.get_or_insert_with(|| SearchCache::new(self.problem));
         let (_, better) = self.planner.improve.repair_and_improve_cached(cache, self.problem, &prev, &state).ok()?;
         if !self.worth_it(&prev, &better) {
             return None;
         }
-        Some(self.publish(&state, better, 0, wall, true))
+        Some(self.publish(&state, &commits, better, 0, wall, true))
     }
 
     /// Whether `new` should replace `old`: it visits more sinks, or as many
@@ -427,7 +456,7 @@ impl<'a> Picture<'a> {
                 else {
                     return Vec::new();
                 };
-                let done = if t.epoch == a.epoch { t.done as usize } else { 0 };
+                let done = done_under(a, t);
                 a.collections()
                     .skip(done)
                     .filter_map(|n| match node_from_wire(p, n) {
@@ -446,13 +475,30 @@ impl<'a> Picture<'a> {
     fn publish(
         &mut self,
         state: &PlanState,
+        commits: &[Option<Commit>],
         mut plan: RoundPlan,
         published: u64,
         wall: u64,
         background: bool,
     ) -> Planned {
         let p = self.problem;
-        let mut paths: Vec<Option<Vec<_>>> = plan.routes.iter().map(|r| route_path(p, state, r)).collect();
+        // The prefix, then the route from where it ends.
+        let full = |r: &Route| {
+            let tail = route_path(p, state, r)?;
+            let Some(c) = &commits[r.uav] else { return Some(tail) };
+            let mut path = c.stops.clone();
+            // A prefix that lands, with more to fly: a pass over the base,
+            // where the UAV delivers what it carries and goes on.
+            if let (Some(last), false) = (path.last_mut(), tail.is_empty()) {
+                if last.action == StopAction::Land as u32 {
+                    last.action = StopAction::Pass as u32;
+                }
+            }
+            path.extend(tail);
+            Some(path)
+        };
+        let prefix_collects = |u: usize| commits[u].as_ref().map_or(0, |c| c.sinks.len());
+        let mut paths: Vec<Option<Vec<_>>> = plan.routes.iter().map(full).collect();
         for _ in 0..8 {
             let long: Vec<usize> =
                 (0..paths.len()).filter(|&u| paths[u].as_ref().is_some_and(|x| x.len() > MAX_PATH)).collect();
@@ -465,12 +511,12 @@ impl<'a> Picture<'a> {
                 let stops = paths[u].as_ref().expect("long paths exist");
                 let fits =
                     stops[..MAX_PATH - MAX_PATH / 8].iter().filter(|s| s.action == StopAction::Collect as u32).count();
-                let keep = fits.min(collect[u].len().saturating_sub(1));
+                let keep = fits.saturating_sub(prefix_collects(u)).min(collect[u].len().saturating_sub(1));
                 collect[u].truncate(keep);
             }
             let Ok(cut) = plan_of(p, state, collect) else { break };
             plan = cut;
-            paths = plan.routes.iter().map(|r| route_path(p, state, r)).collect();
+            paths = plan.routes.iter().map(full).collect();
         }
         let round = self.st.round.unwrap_or(0);
         self.st.epoch = (wall / 1_000).max(self.st.epoch + 1);
@@ -489,12 +535,17 @@ impl<'a> Picture<'a> {
                 uav: r.uav as u32,
                 round,
                 n_stops: path.len() as u32,
-                n_collect: r.collect.len() as u32,
+                n_collect: (r.collect.len() + prefix_collects(r.uav)) as u32,
                 planned_cost: r.eval.terms.total,
                 planned_energy: r.eval.terms.travel + r.eval.terms.delivery,
                 trigger_published_ns: published,
                 ..Assignment::default()
             };
+            if let Some(c) = &commits[r.uav] {
+                a.commit_from = c.epoch;
+                a.prefix_from = c.from;
+                a.n_prefix = c.stops.len() as u32;
+            }
             a.path[..path.len()].copy_from_slice(&path);
             if self.flying_it_already(state, r.uav, &a) {
                 continue;
@@ -530,16 +581,19 @@ impl<'a> Picture<'a> {
         if cur.round != a.round || holds_nothing {
             return false;
         }
-        // Not acknowledged yet: nothing done under it (re-sends take care
-        // of a lost one, with its own epoch). A sink whose collection is
-        // known (from the sink, before the UAV says so) is done as well.
-        let t = self.st.uavs[u].last.filter(|t| t.epoch == cur.epoch);
-        let done = t.map_or(0, |t| t.done as usize);
+        // Not acknowledged yet: done is what its prefix has passed (re-sends
+        // take care of a lost one, with its own epoch). A sink whose
+        // collection is known (from the sink, before the UAV says so) is
+        // done as well.
+        let last = self.st.uavs[u].last;
+        let done = last.map_or(0, |t| done_under(cur, &t));
+        let t = last.filter(|t| t.epoch == cur.epoch);
         let open = |n: &i32| match node_from_wire(self.problem, *n) {
             Some(Node::Sink(s)) => !state.sinks[s].taken,
             _ => false,
         };
-        let rest_same = cur.collections().skip(done).filter(open).eq(a.collections());
+        // (A committed prefix's collections are taken: only the rest counts.)
+        let rest_same = cur.collections().skip(done).filter(open).eq(a.collections().filter(open));
         // Landed where it was sent, with nothing more to do: staying is
         // the same route.
         let landed = a.land().is_none() && t.is_some_and(|t| cur.land() == Some(t.at));
@@ -561,6 +615,20 @@ impl<'a> Picture<'a> {
         }
         out
     }
+}
+
+/// Collections of `a` the UAV has done, from its telemetry `t`: those it
+/// says if it flies `a`; if it flies the epoch `a`'s prefix comes from,
+/// those of the prefix it has passed; otherwise none.
+fn done_under(a: &Assignment, t: &Telemetry) -> usize {
+    if t.epoch == a.epoch {
+        return t.done as usize;
+    }
+    if t.epoch != a.commit_from || a.commit_from == 0 || t.path_index < 0 {
+        return 0;
+    }
+    let passed = (t.path_index as usize).saturating_sub(a.prefix_from as usize).min(a.n_prefix as usize);
+    a.stops()[..passed.min(a.stops().len())].iter().filter(|s| s.action == StopAction::Collect as u32).count()
 }
 
 /// What one journal record made the allocator do.

@@ -82,7 +82,9 @@ fn decode_telemetry(t: &Telemetry) -> Value {
     json!({"header": header_json(&t.header), "uav": t.uav, "phase": phase, "pos": t.pos, "at": t.at,
            "leg": [t.leg_from, t.leg_to, t.leg_remaining_m], "energy_used": t.energy_used,
            "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "epoch": t.epoch,
-           "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns})
+           "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns,
+           "path_index": t.path_index, "at_time": t.at_time, "busy_until": t.busy_until,
+           "violations": t.violations})
 }
 
 fn decode_readiness(r: &Readiness) -> Value {
@@ -104,7 +106,8 @@ fn decode_assignment(a: &Assignment) -> Value {
     json!({"header": header_json(&a.header), "epoch": a.epoch, "uav": a.uav, "round": a.round,
            "collect": a.collections().collect::<Vec<_>>(), "land": a.land(), "path": path,
            "planned_cost": a.planned_cost, "planned_energy": a.planned_energy,
-           "trigger_published_ns": a.trigger_published_ns})
+           "trigger_published_ns": a.trigger_published_ns,
+           "commit_from": a.commit_from, "prefix_from": a.prefix_from, "n_prefix": a.n_prefix})
 }
 
 fn decode_watermarks(w: &Watermarks) -> Value {

@@ -38,7 +38,7 @@ impl StopAction {
 /// One node of the path, in order.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Stop")]
+#[type_name("datamule.v4.Stop")]
 pub struct Stop {
     pub node: WireNode,
     /// [`StopAction`] as u32.
@@ -76,7 +76,7 @@ impl Default for Stop {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Assignment")]
+#[type_name("datamule.v4.Assignment")]
 pub struct Assignment {
     pub header: Header,
     /// Plan epoch: strictly increasing across allocator restarts.
@@ -93,6 +93,16 @@ pub struct Assignment {
     /// Publish time (wall ns) of the readiness that triggered this plan
     /// (0: another event did), so probes can time readiness -> assignment.
     pub trigger_published_ns: u64,
+    /// The committed prefix: the first `n_prefix` stops of `path` are
+    /// stops `prefix_from..` of the path of epoch `commit_from`, which the
+    /// UAV was flying on time when this plan was made. They are what it
+    /// will have flown before the plan can reach it, so the new route starts
+    /// where they end. A UAV flying that epoch joins the path at the stop it
+    /// is at (dropping the prefix stops it has passed); any other flies the
+    /// whole path. 0: no prefix.
+    pub commit_from: u64,
+    pub prefix_from: u32,
+    pub n_prefix: u32,
     pub path: [Stop; MAX_PATH],
 }
 
@@ -125,6 +135,9 @@ impl Default for Assignment {
             planned_cost: 0.0,
             planned_energy: 0.0,
             trigger_published_ns: 0,
+            commit_from: 0,
+            prefix_from: 0,
+            n_prefix: 0,
             path: [Stop::default(); MAX_PATH],
         }
     }

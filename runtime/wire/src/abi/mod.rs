@@ -22,7 +22,7 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 3;
+pub const ABI_VERSION: u32 = 4;
 
 /// Nodes in one assignment's path: collections, the nodes flown over
 /// between them and on the delivery path, the landing. Sized for 10,000
@@ -43,7 +43,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Header")]
+#[type_name("datamule.v4.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -60,7 +60,7 @@ pub struct Header {
 /// One reading of a sink, as handed over and delivered.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Reading")]
+#[type_name("datamule.v4.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Telemetry")]
+#[type_name("datamule.v4.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,
@@ -43,7 +43,12 @@ pub struct Telemetry {
     pub at: WireNode,
     pub leg_from: WireNode,
     pub leg_to: WireNode,
-    pub _pad: u32,
+    /// On plan: the index, in the path of the assignment of `epoch`, of the
+    /// stop it stands at or flies to, having flown that path on time so far
+    /// (its arrivals were the planned ones); the number of stops once all
+    /// are done. -1: off plan (late, on its own way home, or no plan), and
+    /// the allocator plans it from the position above.
+    pub path_index: i32,
     pub leg_remaining_m: f64,
     /// Flight energy used this round.
     pub energy_used: f64,
@@ -80,6 +85,7 @@ impl Telemetry {
             at,
             leg_from: super::NO_NODE,
             leg_to: super::NO_NODE,
+            path_index: -1,
             last_collected: -1,
             ..Telemetry::default()
         }

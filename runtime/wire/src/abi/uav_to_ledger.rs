@@ -9,7 +9,7 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.Delivery")]
+#[type_name("datamule.v4.Delivery")]
 pub struct Delivery {
     pub header: Header,
     pub uav: u32,
@@ -34,7 +34,7 @@ impl Default for Delivery {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.DeliveryAck")]
+#[type_name("datamule.v4.DeliveryAck")]
 pub struct DeliveryAck {
     pub header: Header,
     /// Rows newly committed.

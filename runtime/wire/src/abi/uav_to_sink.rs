@@ -8,7 +8,7 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.CollectRequest")]
+#[type_name("datamule.v4.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
@@ -19,7 +19,7 @@ pub struct CollectRequest {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v3.CollectBatch")]
+#[type_name("datamule.v4.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,
