@@ -14,6 +14,10 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::Header;
 use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
 
+/// When the re-plans happen, scenario minutes: the round-start plan is
+/// under way, so every UAV is planned from its committed prefix.
+const NOW: f64 = 2.0;
+
 fn replan(c: &mut Criterion) {
     let mut group = c.benchmark_group("allocator-replan");
     group.sample_size(30);
@@ -33,7 +37,7 @@ fn replan(c: &mut Criterion) {
                 group.bench_function(BenchmarkId::new("search-background", label), |b| {
                     b.iter(|| {
                         wall += 1_000_000_000;
-                        pic.plan(0.0, wall)
+                        pic.plan(NOW, wall)
                     })
                 });
             }
@@ -52,7 +56,7 @@ fn replan(c: &mut Criterion) {
                         ..Readiness::default()
                     };
                     pic.on_readiness(&r, 0);
-                    pic.plan(0.0, 2_000_000)
+                    pic.plan(NOW, 2_000_000)
                 })
             });
         }
@@ -72,7 +76,13 @@ fn fed<'a>(p: &'a datamule_planner::Problem, cfg: &RuntimeConfig) -> Picture<'a>
     let first = pic.plan(0.0, 1_000_000).expect("a round start plans");
     for a in &first.sent {
         seq += 1;
-        let t = Telemetry { epoch: a.epoch, ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32) };
+        // On plan, before its first leg: re-plans start each UAV where its
+        // plan has it (its committed prefix).
+        let t = Telemetry {
+            epoch: a.epoch,
+            path_index: 0,
+            ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32)
+        };
         pic.on_telemetry(&t, 0);
     }
     pic
