@@ -35,6 +35,10 @@ pub struct Commit {
     pub carried_bytes: u64,
     /// The sinks the prefix collects.
     pub sinks: Vec<usize>,
+    /// What flying the prefix from the UAV's report costs (Eq. 1 terms:
+    /// flight energy, waiting, lateness and transfer energy of the
+    /// collections still to do), so a plan's Z can count it.
+    pub cost: f64,
 }
 
 /// When a UAV flying on time leaves stop `s` (a landing: never).
@@ -96,18 +100,24 @@ pub fn commit(
         Some(_) if before => first.leg_m,
         Some(_) => 0.0,
     };
+    let w = &p.weights;
     let mut energy_used = t.energy_used + uav.energy_per_m * to_first;
+    let mut cost = uav.energy_per_m * to_first;
     let mut carried_bytes = t.carried_bytes;
     let mut sinks = Vec::new();
     for (i, s) in stops[j..=k].iter().enumerate() {
         if i > 0 {
             energy_used += uav.energy_per_m * s.leg_m;
+            cost += uav.energy_per_m * s.leg_m;
         }
         match (StopAction::from_wire(s.action), node_from_wire(p, s.node)) {
             (Some(StopAction::Collect), Some(Node::Sink(x))) => {
                 // The stop it stands at may be collected already.
                 if i > 0 || t.last_collected != x as i32 || standing.is_none() {
                     carried_bytes += bytes(x);
+                    let wait = departure(s) - p.sinks[x].service - s.arrive;
+                    let late = (s.arrive - s.ready_at).max(0.0);
+                    cost += w.alpha * wait + w.beta * late + w.gamma * p.sinks[x].energy;
                 }
                 sinks.push(x);
             }
@@ -128,5 +138,6 @@ pub fn commit(
         energy_used,
         carried_bytes,
         sinks,
+        cost,
     })
 }

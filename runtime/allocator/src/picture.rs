@@ -102,7 +102,8 @@ pub struct Planned {
     /// Receipt wall time of the readiness that triggered it.
     pub trigger: Option<u64>,
     pub round: u32,
-    /// Z of the whole plan and its unvisited sinks.
+    /// Z of what the fleet will fly (the plan and the committed prefixes)
+    /// and the plan's unvisited sinks.
     pub z: f64,
     pub unvisited: usize,
     /// A background improvement (not an event's re-plan).
@@ -520,8 +521,9 @@ impl<'a> Picture<'a> {
         }
         let round = self.st.round.unwrap_or(0);
         self.st.epoch = (wall / 1_000).max(self.st.epoch + 1);
-        let mut out =
-            Planned { round, z: plan.cost.total, unvisited: plan.unvisited.len(), background, ..Planned::default() };
+        // Z of what the fleet will fly: the plan and the committed prefixes.
+        let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
+        let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };
         for (r, path) in plan.routes.iter().zip(paths) {
             let Some(path) = path.filter(|x| x.len() <= MAX_PATH) else {
                 tracing::warn!("UAV {}: no path over P fits an assignment; not sent", r.uav);
