@@ -76,13 +76,9 @@ impl Proc {
 
     fn tick(&mut self, marks: &[(u32, u64)], republish: bool) -> Result<(), rusqlite::Error> {
         let now = self.clock.now();
-        for &(sink, upto) in marks {
-            self.store.release(sink, upto)?;
-        }
-        for k in 0..self.sinks.len() {
-            if self.phase == Phase::Run {
-                self.store.produce(self.sinks[k], now, self.rate, self.bytes)?;
-            }
+        self.store.release_all(marks)?;
+        if self.phase == Phase::Run {
+            self.store.produce_all(&self.sinks, now, self.rate, self.bytes)?;
         }
         // Production alone changes only the pending counts, which the
         // allocator uses for memory planning: they go out with the periodic

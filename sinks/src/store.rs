@@ -66,46 +66,84 @@ impl SinkStore {
     /// Produce every reading of `sink` due by `now` (reading n at n / rate).
     /// Returns how many were produced.
     pub fn produce(&mut self, sink: u32, now: f64, rate: f64, bytes: u32) -> Result<u64, rusqlite::Error> {
-        let c = self.counters.get(&sink).copied().unwrap_or_default();
+        self.produce_all(&[sink], now, rate, bytes)
+    }
+
+    /// Produce what is due for each of `sinks`, in one transaction (one
+    /// commit per tick for a process's sinks, not one per sink: a UAV's
+    /// hand-over request waits behind the tick). Returns how many were
+    /// produced.
+    pub fn produce_all(&mut self, sinks: &[u32], now: f64, rate: f64, bytes: u32) -> Result<u64, rusqlite::Error> {
         let due = (now * rate).floor().max(0.0) as u64;
-        if due <= c.produced {
+        let todo: Vec<(u32, Counters)> = sinks
+            .iter()
+            .map(|&s| (s, self.counters.get(&s).copied().unwrap_or_default()))
+            .filter(|(_, c)| due > c.produced)
+            .collect();
+        if todo.is_empty() {
             return Ok(0);
         }
         let tx = self.db.unchecked_transaction()?;
-        let mut dropped = c.dropped;
+        let mut done = Vec::with_capacity(todo.len());
         {
             let mut ins = tx.prepare_cached("INSERT OR IGNORE INTO buffer VALUES (?1, ?2, ?3, ?4, NULL)")?;
-            for seq in c.produced + 1..=due {
-                ins.execute(params![sink, seq as i64, seq as f64 / rate, bytes])?;
-            }
-            let held: i64 = tx.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
-            let over = held - self.capacity as i64;
-            if over > 0 {
+            for &(sink, c) in &todo {
+                let mut dropped = c.dropped;
+                for seq in c.produced + 1..=due {
+                    ins.execute(params![sink, seq as i64, seq as f64 / rate, bytes])?;
+                }
+                let held: i64 =
+                    tx.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
+                let over = held - self.capacity as i64;
+                if over > 0 {
+                    tx.execute(
+                        "INSERT OR IGNORE INTO dropped SELECT sink, seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",
+                        params![sink, over],
+                    )?;
+                    tx.execute(
+                        "DELETE FROM buffer WHERE sink = ?1 AND seq IN (SELECT seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2)",
+                        params![sink, over],
+                    )?;
+                    dropped += over as u64;
+                }
                 tx.execute(
-                    "INSERT OR IGNORE INTO dropped SELECT sink, seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",
-                    params![sink, over],
+                    "UPDATE counters SET produced = ?2, dropped = ?3 WHERE sink = ?1",
+                    params![sink, due as i64, dropped as i64],
                 )?;
-                tx.execute(
-                    "DELETE FROM buffer WHERE sink = ?1 AND seq IN (SELECT seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2)",
-                    params![sink, over],
-                )?;
-                dropped += over as u64;
+                done.push((sink, due - c.produced, dropped));
             }
-            tx.execute(
-                "UPDATE counters SET produced = ?2, dropped = ?3 WHERE sink = ?1",
-                params![sink, due as i64, dropped as i64],
-            )?;
         }
         tx.commit()?;
-        let entry = self.counters.entry(sink).or_default();
-        entry.produced = due;
-        entry.dropped = dropped;
-        Ok(due - c.produced)
+        let mut made = 0;
+        for (sink, n, dropped) in done {
+            let entry = self.counters.entry(sink).or_default();
+            entry.produced = due;
+            entry.dropped = dropped;
+            made += n;
+        }
+        Ok(made)
     }
 
     /// Free readings at or below the ledger's watermark.
     pub fn release(&mut self, sink: u32, upto: u64) -> Result<usize, rusqlite::Error> {
-        self.db.execute("DELETE FROM buffer WHERE sink = ?1 AND seq <= ?2", params![sink, upto as i64])
+        self.release_all(&[(sink, upto)])
+    }
+
+    /// Free readings at or below each (sink, watermark), in one transaction.
+    pub fn release_all(&mut self, marks: &[(u32, u64)]) -> Result<usize, rusqlite::Error> {
+        if marks.is_empty() {
+            return Ok(0);
+        }
+        let tx = self.db.unchecked_transaction()?;
+        let mut freed = 0;
+        {
+            let mut del = tx.prepare_cached("DELETE FROM buffer WHERE sink = ?1 AND seq <= ?2")?;
+            for &(sink, upto) in marks {
+                freed += del.execute(params![sink, upto as i64])?;
+            }
+        }
+        tx.commit()?;
+        Ok(freed)
     }
 
     /// Hand readings to a UAV: those never handed, or handed longer ago
