@@ -252,6 +252,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_tick_produces_and_releases_for_every_sink_in_one_go() {
+        let dir = std::env::temp_dir().join(format!("datamule-sink-tick-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.sqlite");
+        let _ = std::fs::remove_file(&path);
+        let mut st = SinkStore::open(&path, &[1, 2, 3], 5).unwrap();
+        // Sink 2 is ahead (a hand-over produced for it alone).
+        assert_eq!(st.produce(2, 1.0, 2.0, 10).unwrap(), 2);
+        assert_eq!(st.produce_all(&[1, 2, 3], 2.0, 2.0, 10).unwrap(), 4 + 2 + 4);
+        // 4 more each: 8 held > 5, the 3 oldest of each dropped and counted.
+        assert_eq!(st.produce_all(&[1, 2, 3], 4.0, 2.0, 10).unwrap(), 12);
+        for s in [1, 2, 3] {
+            assert_eq!((st.counters[&s].produced, st.counters[&s].dropped), (8, 3), "sink {s}");
+        }
+        // Held are 4..=8: the watermarks free 4, 5 of sink 1 and 4 of sink 3.
+        assert_eq!(st.release_all(&[(1, 5), (3, 4)]).unwrap(), 3);
+        for (s, held) in [(1, 3), (2, 5), (3, 4)] {
+            assert_eq!(st.pending(s, 4.0, 1.0).unwrap().2, held, "sink {s}");
+        }
+        drop(st);
+        let st = SinkStore::open(&path, &[1, 2, 3], 5).unwrap();
+        assert!([1, 2, 3].iter().all(|s| st.counters[s].produced == 8), "durable");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn buffer_produces_hands_over_releases_and_drops_oldest() {
         let dir = std::env::temp_dir().join(format!("datamule-sink-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
