@@ -124,11 +124,6 @@ impl SinkStore {
         Ok(made)
     }
 
-    /// Free readings at or below the ledger's watermark.
-    pub fn release(&mut self, sink: u32, upto: u64) -> Result<usize, rusqlite::Error> {
-        self.release_all(&[(sink, upto)])
-    }
-
     /// Free readings at or below each (sink, watermark), in one transaction.
     pub fn release_all(&mut self, marks: &[(u32, u64)]) -> Result<usize, rusqlite::Error> {
         if marks.is_empty() {
@@ -251,12 +246,18 @@ pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_tick_produces_and_releases_for_every_sink_in_one_go() {
-        let dir = std::env::temp_dir().join(format!("datamule-sink-tick-{}", std::process::id()));
+    /// A directory of its own and the path of a database not there yet.
+    fn fresh_db(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("datamule-sink-{name}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("s.sqlite");
         let _ = std::fs::remove_file(&path);
+        (dir, path)
+    }
+
+    #[test]
+    fn a_tick_produces_and_releases_for_every_sink_in_one_go() {
+        let (dir, path) = fresh_db("tick");
         let mut st = SinkStore::open(&path, &[1, 2, 3], 5).unwrap();
         // Sink 2 is ahead (a hand-over produced for it alone).
         assert_eq!(st.produce(2, 1.0, 2.0, 10).unwrap(), 2);
@@ -279,10 +280,7 @@ mod tests {
 
     #[test]
     fn buffer_produces_hands_over_releases_and_drops_oldest() {
-        let dir = std::env::temp_dir().join(format!("datamule-sink-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("s.sqlite");
-        let _ = std::fs::remove_file(&path);
+        let (dir, path) = fresh_db("test");
         let mut st = SinkStore::open(&path, &[3], 5).unwrap();
         assert_eq!(st.produce(3, 2.0, 2.0, 10).unwrap(), 4);
         let got = st.hand_over(3, 1, 2.0, 1.0, u64::MAX, 100).unwrap();
@@ -291,7 +289,7 @@ mod tests {
         assert!(st.hand_over(3, 2, 2.5, 1.0, u64::MAX, 100).unwrap().is_empty());
         // Past the lease: handed again (the first UAV may be dead).
         assert_eq!(st.hand_over(3, 2, 3.5, 1.0, u64::MAX, 100).unwrap().len(), 4);
-        st.release(3, 2).unwrap();
+        st.release_all(&[(3, 2)]).unwrap();
         // 4 more due: 6 held > 5, the oldest (3) is dropped and counted.
         assert_eq!(st.produce(3, 4.0, 2.0, 10).unwrap(), 4);
         assert_eq!(st.counters[&3].dropped, 1);
@@ -301,5 +299,7 @@ mod tests {
         drop(st);
         let st = SinkStore::open(&path, &[3], 5).unwrap();
         assert_eq!((st.counters[&3].produced, st.counters[&3].dropped), (8, 1));
+        drop(st);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

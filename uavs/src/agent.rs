@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use datamule_planner::model::{Node, Pos, Problem};
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_wire::abi::allocator_to_uav::{Assignment, Stop, StopAction};
 use datamule_wire::abi::uav_to_allocator::{
     Telemetry, UavPhase, VIOLATION_BATTERY, VIOLATION_LATENESS, VIOLATION_MEMORY, VIOLATION_WAITING,
 };
@@ -233,11 +233,22 @@ impl<'a> Agent<'a> {
     /// When the UAV is committed to stay where it is (in its transfer
     /// time), or negative.
     pub fn busy_until(&self) -> f64 {
-        match self.stop.and_then(|s| s.served_at) {
+        let until = match self.stop.and_then(|s| s.served_at) {
             Some(start) => (start + self.waypoints.front().map_or(0.0, |w| w.service)).max(self.hold_until),
             None if self.hold_until > self.t => self.hold_until,
             None => -1.0,
+        };
+        match self.planned_departure() {
+            Some(leave) if leave > self.t => until.max(leave),
+            _ => until,
         }
+    }
+
+    /// Standing, with its next planned leg elsewhere: when the plan has it
+    /// leave (derived from the leg, so a newer plan replaces it).
+    fn planned_departure(&self) -> Option<f64> {
+        let w = self.waypoints.front().filter(|w| w.planned)?;
+        (self.at.is_some() && self.at != Some(w.node)).then(|| w.arrive - w.leg_m / self.p.uavs[self.u].speed)
     }
 
     /// The telemetry message of now (stamped: call it only to send it).
@@ -300,7 +311,7 @@ impl<'a> Agent<'a> {
             // too long are dropped, not queued): its stops are copies of
             // the ones it flies, so the one it is at is found as is.
             let w = self.waypoints.front().filter(|w| w.index.is_some()).ok_or(false)?;
-            let same = |s: &datamule_wire::abi::allocator_to_uav::Stop| {
+            let same = |s: &Stop| {
                 node_from_wire(self.p, s.node) == Some(w.node)
                     && s.action == w.action as u32
                     && s.arrive.to_bits() == w.arrive.to_bits()
@@ -381,7 +392,10 @@ impl<'a> Agent<'a> {
     /// An assignment read while the UAV cannot act on it (waiting for a
     /// hand-over's answer).
     pub fn hear(&mut self, a: &Assignment) {
-        self.heard.push_back((Box::new(*a), self.clock.now(), wall_ns()));
+        // (Every UAV's assignments come on one service: keep only its own.)
+        if a.uav as usize == self.u {
+            self.heard.push_back((Box::new(*a), self.clock.now(), wall_ns()));
+        }
     }
 
     /// Take the assignments heard, each at the time it was read: the flight
@@ -475,13 +489,11 @@ impl<'a> Agent<'a> {
                         self.t = self.t.max(now);
                     }
                     self.stop = None;
-                    // It leaves when the plan says (planned to leave a
-                    // little after the plan is made, so its times hold).
+                    // It leaves when the plan says ([`Agent::advance`]; it
+                    // is planned to leave a little after the plan is made,
+                    // so its times hold), unless it heard of it too late.
                     let leave = first.arrive - first.leg_m / self.p.uavs[self.u].speed;
-                    if leave > self.t {
-                        self.hold_until = self.hold_until.max(leave);
-                    } else if leave < self.t - EPS {
-                        // Heard of too late to leave when planned.
+                    if first.planned && leave < self.t - EPS {
                         self.on_time = false;
                     }
                 }
@@ -558,10 +570,11 @@ impl<'a> Agent<'a> {
         let k = self.p.uavs[self.u].energy_per_m;
         self.saved.conformance.energy_planned += k * std::mem::take(&mut self.leg_planned_m);
         // On time: the planned arrival, to rounding.
-        if self.on_time && !(w.planned && (t - w.arrive).abs() <= EPS) {
-            tracing::debug!(node = ?w.node, index = ?w.index, planned = w.planned, late_by = t - w.arrive, t, "off plan");
+        let as_planned = w.planned && (t - w.arrive).abs() <= EPS;
+        if self.on_time && !as_planned {
+            tracing::debug!(node = ?w.node, index = ?w.index, planned = w.planned, late_by = t - w.arrive, "off plan");
         }
-        self.on_time &= w.planned && (t - w.arrive).abs() <= EPS;
+        self.on_time &= as_planned;
         if w.action != StopAction::Pass {
             let d = t - w.arrive;
             self.saved.conformance.arrival_deviation.push(d);
@@ -613,10 +626,12 @@ impl<'a> Agent<'a> {
             if self.at != Some(w.node) {
                 // Standing, it leaves when the plan says (a plan made from
                 // a later time, say, it stands over a base until then).
-                let leave = w.arrive - w.leg_m / self.p.uavs[self.u].speed;
-                if self.at.is_some() && w.planned && leave > self.t + EPS {
-                    self.hold_until = leave;
-                    continue;
+                if let Some(leave) = self.planned_departure().filter(|&l| l > self.t + EPS) {
+                    if leave > now {
+                        self.t = self.t.max(now);
+                        return None;
+                    }
+                    self.t = leave;
                 }
                 // (The way home it chose itself is not checked again: it
                 // is the best it can do.)
@@ -797,15 +812,20 @@ mod tests {
         let mut now = 0.0;
         while !agent.waypoints.is_empty() && now < 10_000.0 {
             now += tick;
-            loop {
-                match agent.advance(now) {
-                    None => break,
-                    Some(Need::Collect(_)) => agent.collected(true, now),
-                    Some(Need::Deliver(_)) => agent.delivered(true, now),
-                }
-            }
+            run_to(agent, now);
         }
         agent.trace.take().unwrap_or_default()
+    }
+
+    /// Run the flight model up to `now`, every hand-over answered at once.
+    fn run_to(agent: &mut Agent<'_>, now: f64) {
+        loop {
+            match agent.advance(now) {
+                None => break,
+                Some(Need::Collect(_)) => agent.collected(true, now),
+                Some(Need::Deliver(_)) => agent.delivered(true, now),
+            }
+        }
     }
 
     fn temp_dir(name: &str) -> std::path::PathBuf {
@@ -925,19 +945,12 @@ mod tests {
         }
         // Fly until every route is under way, reporting as a UAV does.
         let tick = 0.37;
-        let fly_to = |ag: &mut Agent<'_>, now: f64| loop {
-            match ag.advance(now) {
-                None => break,
-                Some(Need::Collect(_)) => ag.collected(true, now),
-                Some(Need::Deliver(_)) => ag.delivered(true, now),
-            }
-        };
         let mid = first.iter().filter_map(|a| a.stops().first().map(|s| s.arrive)).fold(0.0, f64::max) + 0.5;
         let mut now = 0.0;
         while now < mid {
             now += tick;
             for ag in &mut agents {
-                fly_to(ag, now);
+                run_to(ag, now);
             }
         }
         let wall = 2_000_000_000;
@@ -958,7 +971,7 @@ mod tests {
         while agents.iter().skip(1).any(|ag| !ag.waypoints.is_empty()) && now < 10_000.0 {
             now += tick;
             for ag in agents.iter_mut().skip(1) {
-                fly_to(ag, now);
+                run_to(ag, now);
             }
         }
         for ag in agents.iter().skip(1) {
@@ -967,6 +980,48 @@ mod tests {
             assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
             assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "UAV {}: {:?}", ag.u, c.arrival_deviation);
         }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
+        let s = sparse_tiny("");
+        let p = &s.problem;
+        let dir = temp_dir("missed");
+        let a = assignments(p).into_iter().max_by_key(|a| a.n_stops).expect("some route");
+        let mut ag = agent(p, a.uav as usize, &dir);
+        ag.assign(&a, 0.0);
+        ag.trace = Some(Vec::new());
+        // Fly until two stops are behind it.
+        let mut now = 0.0;
+        while ag.waypoints.front().and_then(|w| w.index).is_some_and(|i| i < 2) {
+            now += 0.05;
+            run_to(&mut ag, now);
+        }
+        let j = ag.waypoints.front().and_then(|w| w.index).expect("on its path") as usize;
+        assert!(ag.on_time && j + 1 < a.n_stops as usize, "under way on time, stop {j}");
+        // The allocator made epoch +1 (never heard) and then +2, whose
+        // prefix is copied from +1: the stops from one it has passed on.
+        let mut c = Assignment { epoch: a.epoch + 2, commit_from: a.epoch + 1, ..a };
+        let rest = &a.stops()[j - 1..];
+        c.path[..rest.len()].copy_from_slice(rest);
+        c.n_stops = rest.len() as u32;
+        c.n_prefix = rest.len() as u32;
+        c.prefix_from = 7;
+        ag.assign(&c, now);
+        assert_eq!(ag.epoch, c.epoch, "it takes the plan");
+        assert_eq!(ag.waypoints.front().and_then(|w| w.index), Some(1), "joined at the stop it flies to");
+        while !ag.waypoints.is_empty() && now < 10_000.0 {
+            now += 0.05;
+            run_to(&mut ag, now);
+        }
+        let flown = ag.trace.take().unwrap_or_default();
+        let planned: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
+        assert_eq!(flown, planned, "the path as first planned, nothing flown twice");
+        let conf = &ag.saved.conformance;
+        assert!(ag.on_time, "on time to the end");
+        assert!((conf.energy_planned - conf.energy_flown).abs() <= 1e-9 * (1.0 + conf.energy_flown));
+        assert!(conf.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "{:?}", conf.arrival_deviation);
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -26,7 +26,7 @@ const TELEMETRY_WHILE_WAITING: Duration = Duration::from_millis(100);
 pub struct Link<'c> {
     child: &'c Child,
     telemetry: Publisher<Telemetry>,
-    pub assignments: Subscriber<Assignment>,
+    assignments: Subscriber<Assignment>,
     deliver: Client<Delivery, DeliveryAck>,
     wake_allocator: Notifier,
     wake_ledger: Notifier,
@@ -55,6 +55,14 @@ impl<'c> Link<'c> {
             collect,
             wake_sinks,
         })
+    }
+
+    /// Read the assignments waiting (copied out of shared memory; the
+    /// agent checks them when it takes them, [`Agent::take_heard`]).
+    pub fn read_assignments(&self, agent: &mut Agent<'_>) {
+        while let Ok(Some(sample)) = self.assignments.receive() {
+            agent.hear(sample.payload());
+        }
     }
 
     /// Publish the agent's telemetry and wake the allocator.
@@ -94,9 +102,7 @@ impl<'c> Link<'c> {
             }
             // Assignments are read while waiting (and taken once the answer
             // is in), so a slow answer does not delay a new plan.
-            while let Ok(Some(sample)) = self.assignments.receive() {
-                agent.hear(sample.payload());
-            }
+            self.read_assignments(agent);
             if self.child.node().wait(Duration::ZERO).is_err() {
                 return None;
             }

@@ -4,7 +4,6 @@
 use std::time::Duration;
 
 use datamule_planner::model::Node;
-use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::Stamper;
 use datamule_wire::ipc::{self, IpcError};
@@ -45,13 +44,8 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         // due on the way waits for the step below), then takes the new one:
         // it cannot have acted on a plan before it heard of it.
         let epoch = agent.epoch;
-        while let Ok(Some(sample)) = link.assignments.receive() {
-            // Copied out of shared memory before it is checked.
-            let a: Assignment = *sample.payload();
-            let now = agent.clock.now();
-            let _ = agent.advance(now);
-            agent.assign(&a, now);
-        }
+        link.read_assignments(&mut agent);
+        agent.take_heard();
         if agent.epoch != epoch {
             // Acknowledged at once: the allocator plans from what it flies.
             link.send_telemetry(&mut agent);
@@ -78,7 +72,6 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
             agent.save();
             link.send_telemetry(agent);
         }
-        let epoch = agent.epoch;
         let ok = match need {
             None => return,
             Some(Need::Collect(sink)) => {
@@ -92,11 +85,9 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
                 ok
             }
         };
-        // Assignments read during the hand-over, at the times they came.
+        // Assignments read during the hand-over, at the times they came
+        // (the telemetry below acknowledges a new one).
         agent.take_heard();
-        if agent.epoch != epoch {
-            link.send_telemetry(agent);
-        }
         agent.save();
         link.send_telemetry(agent);
         if !ok {

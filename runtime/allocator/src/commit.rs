@@ -41,21 +41,6 @@ pub struct Commit {
     pub cost: f64,
 }
 
-/// When a UAV flying on time leaves stop `s` (a landing: never).
-pub fn departure(s: &Stop) -> f64 {
-    match StopAction::from_wire(s.action) {
-        Some(StopAction::Collect) => {
-            let mut start = s.arrive.max(s.ready_at);
-            if s.max_wait >= 0.0 {
-                start = start.min(s.arrive + s.max_wait);
-            }
-            start + s.service
-        }
-        Some(StopAction::Land) => f64::INFINITY,
-        _ => s.arrive,
-    }
-}
-
 /// UAV `u`'s prefix of `cur` past `horizon` (scenario minutes), from its
 /// telemetry `t`; `bytes(s)`: what collecting sink `s` puts on board. None
 /// when it is not flying `cur` on time, or still stands where it is at
@@ -94,7 +79,7 @@ pub fn commit(
     if before && first.arrive - first.leg_m / uav.speed >= horizon {
         return None;
     }
-    let k = (j..stops.len()).find(|&i| departure(&stops[i]) >= horizon)?;
+    let k = (j..stops.len()).find(|&i| stops[i].departure() >= horizon)?;
     let to_first = match standing {
         None => t.leg_remaining_m,
         Some(_) if before => first.leg_m,
@@ -115,7 +100,7 @@ pub fn commit(
                 // The stop it stands at may be collected already.
                 if i > 0 || t.last_collected != x as i32 || standing.is_none() {
                     carried_bytes += bytes(x);
-                    let wait = departure(s) - p.sinks[x].service - s.arrive;
+                    let wait = s.departure() - s.service - s.arrive;
                     let late = (s.arrive - s.ready_at).max(0.0);
                     cost += w.alpha * wait + w.beta * late + w.gamma * p.sinks[x].energy;
                 }
@@ -129,7 +114,7 @@ pub fn commit(
         }
     }
     let end = &stops[k];
-    let until = if end.action == StopAction::Land as u32 { end.arrive.max(horizon) } else { departure(end) };
+    let until = if end.action == StopAction::Land as u32 { end.arrive.max(horizon) } else { end.departure() };
     Some(Commit {
         epoch: cur.epoch,
         from: j as u32,

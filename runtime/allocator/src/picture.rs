@@ -323,7 +323,8 @@ impl<'a> Picture<'a> {
             .zip(&self.st.uavs)
             .zip(&commits)
             .map(|((u, v), c)| match (&v.last, v.alive, c) {
-                (Some(_), true, Some(c)) => UavState {
+                // (A prefix exists only for a live UAV heard from.)
+                (_, _, Some(c)) => UavState {
                     at: c.at,
                     battery_left: u.battery.map(|b| (b - c.energy_used).max(0.0)),
                     carried_bytes: c.carried_bytes,

@@ -59,6 +59,25 @@ pub struct Stop {
     pub latest: f64,
 }
 
+impl Stop {
+    /// When a UAV flying on time leaves this stop: a collection starts when
+    /// the data is mature (waiting no longer than `max_wait`) and lasts the
+    /// transfer time; a pass is left on arrival; a landing, never.
+    pub fn departure(&self) -> f64 {
+        match StopAction::from_wire(self.action) {
+            Some(StopAction::Collect) => {
+                let mut start = self.arrive.max(self.ready_at);
+                if self.max_wait >= 0.0 {
+                    start = start.min(self.arrive + self.max_wait);
+                }
+                start + self.service
+            }
+            Some(StopAction::Land) => f64::INFINITY,
+            _ => self.arrive,
+        }
+    }
+}
+
 impl Default for Stop {
     fn default() -> Self {
         Stop {
