@@ -817,6 +817,14 @@ mod tests {
         agent.trace.take().unwrap_or_default()
     }
 
+    /// On time to the end, the energy and every arrival the planned ones.
+    fn assert_flew_as_planned(ag: &Agent<'_>) {
+        let c = &ag.saved.conformance;
+        assert!(ag.on_time, "UAV {} kept to the plans it was sent", ag.u);
+        assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
+        assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "UAV {}: {:?}", ag.u, c.arrival_deviation);
+    }
+
     /// Run the flight model up to `now`, every hand-over answered at once.
     fn run_to(agent: &mut Agent<'_>, now: f64) {
         loop {
@@ -975,10 +983,7 @@ mod tests {
             }
         }
         for ag in agents.iter().skip(1) {
-            let c = &ag.saved.conformance;
-            assert!(ag.on_time, "UAV {} kept to the plans it was sent", ag.u);
-            assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
-            assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "UAV {}: {:?}", ag.u, c.arrival_deviation);
+            assert_flew_as_planned(ag);
         }
         let _ = std::fs::remove_dir_all(dir);
     }
@@ -1018,10 +1023,7 @@ mod tests {
         let flown = ag.trace.take().unwrap_or_default();
         let planned: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
         assert_eq!(flown, planned, "the path as first planned, nothing flown twice");
-        let conf = &ag.saved.conformance;
-        assert!(ag.on_time, "on time to the end");
-        assert!((conf.energy_planned - conf.energy_flown).abs() <= 1e-9 * (1.0 + conf.energy_flown));
-        assert!(conf.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "{:?}", conf.arrival_deviation);
+        assert_flew_as_planned(&ag);
         let _ = std::fs::remove_dir_all(dir);
     }
 }
