@@ -8,14 +8,14 @@ use datamule_wire::rundir::RunDir;
 
 #[derive(Debug, clap::Args)]
 pub struct ChildArgs {
-    #[arg(long)]
-    pub run_dir: PathBuf,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, hide = true)]
+    pub run_dir: Option<PathBuf>,
+    #[arg(long, default_value_t = 0, hide = true)]
     pub index: usize,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, hide = true)]
     pub incarnation: u32,
     /// (allocator) take inputs from a replayer instead of the run.
-    #[arg(long)]
+    #[arg(long, hide = true)]
     pub replay: bool,
 }
 
@@ -28,9 +28,23 @@ pub enum Role {
     Uav,
 }
 
+impl Role {
+    fn name(self) -> &'static str {
+        match self {
+            Role::Ledger => "ledger",
+            Role::Allocator => "allocator",
+            Role::Sink => "sink",
+            Role::Uav => "uav",
+        }
+    }
+}
+
 /// Run a child until SIGTERM.
 pub fn child(role: Role, a: ChildArgs) -> Result<()> {
-    let dir = RunDir::new(&a.run_dir);
+    let Some(run_dir) = &a.run_dir else {
+        anyhow::bail!("the {} child needs --run-dir DIR (the supervisor gives it)", role.name());
+    };
+    let dir = RunDir::new(run_dir);
     match role {
         Role::Ledger => datamule_ledger::run(&dir, a.incarnation)?,
         Role::Allocator => datamule_allocator::run(&dir, a.incarnation, a.replay)?,

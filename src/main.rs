@@ -6,6 +6,7 @@ mod bench;
 mod child;
 mod duration;
 mod experiment;
+mod ledger;
 mod logging;
 mod model;
 mod plan;
@@ -41,9 +42,8 @@ enum Command {
     Model(model::ModelArgs),
     /// Cost routes planned elsewhere by datamule's model.
     Evaluate(model::EvaluateArgs),
-    /// (child of `run`) the base-station ledger.
-    #[command(hide = true)]
-    Ledger(child::ChildArgs),
+    /// Read a run's ledger: `ledger get RUN_DIR SINK SEQ` writes a reading's payload.
+    Ledger(ledger::LedgerArgs),
     /// (child of `run`) the central allocator.
     #[command(hide = true)]
     Allocator(child::ChildArgs),
@@ -58,8 +58,13 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     datamule_wire::quiet_iceoryx2();
-    let is_child =
-        matches!(cli.command, Command::Ledger(_) | Command::Allocator(_) | Command::Sink(_) | Command::Uav(_));
+    let is_child = matches!(
+        cli.command,
+        Command::Ledger(ledger::LedgerArgs { command: None, .. })
+            | Command::Allocator(_)
+            | Command::Sink(_)
+            | Command::Uav(_)
+    );
     logging::init(is_child);
     let result = match cli.command {
         Command::Plan(args) => plan::plan(args),
@@ -70,7 +75,14 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench::bench(args),
         Command::Model(args) => model::model(args),
         Command::Evaluate(args) => model::evaluate(args),
-        Command::Ledger(a) => child::child(child::Role::Ledger, a),
+        Command::Ledger(ledger::LedgerArgs {
+            command: Some(ledger::LedgerCommand::Get { run_dir, sink, seq, out }),
+            ..
+        }) => ledger::get(run_dir, sink, seq, out),
+        Command::Ledger(a) if a.child.run_dir.is_none() => Err(anyhow::anyhow!(
+            "usage: datamule ledger get RUN_DIR SINK SEQ [--out FILE] (the ledger process itself is started by `datamule run`)"
+        )),
+        Command::Ledger(a) => child::child(child::Role::Ledger, a.child),
         Command::Allocator(a) => child::child(child::Role::Allocator, a),
         Command::Sink(a) => child::child(child::Role::Sink, a),
         Command::Uav(a) => child::child(child::Role::Uav, a),

@@ -34,6 +34,10 @@ pub struct RunArgs {
     /// the scenario's [runtime] solver, else search.
     #[arg(long, value_enum)]
     pub solver: Option<RunSolver>,
+    /// Payload bytes of every reading, 0 to 16 MiB (default: the scenario's
+    /// [runtime] reading_bytes, else 256).
+    #[arg(long)]
+    pub reading_bytes: Option<u32>,
     /// Do not echo the children's output.
     #[arg(long)]
     pub quiet: bool,
@@ -94,6 +98,9 @@ pub struct SoakArgs {
     /// The allocator's solver (default: the scenario's [runtime] solver, else search).
     #[arg(long, value_enum)]
     pub solver: Option<RunSolver>,
+    /// Payload bytes of every reading (default: the scenario's).
+    #[arg(long)]
+    pub reading_bytes: Option<u32>,
 }
 
 /// The terminal as a run's console: children's lines prefixed with their
@@ -135,6 +142,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         time_scale: args.time_scale,
         sinks_per_process: args.sinks_per_process,
         solver: args.solver.map(RunSolver::runtime),
+        reading_bytes: args.reading_bytes,
         console: Some(Arc::new(Terminal { echo: !args.quiet })),
         launch_prefix: args.launch_prefix,
     };
@@ -157,6 +165,7 @@ pub fn soak(args: SoakArgs) -> Result<()> {
         run_dir: args.run_dir,
         time_scale: args.time_scale,
         solver: args.solver.map(RunSolver::runtime),
+        reading_bytes: args.reading_bytes,
         console: Some(Arc::new(Terminal { echo: false })),
     };
     let (report, dir) = soak::soak(&opts)?;

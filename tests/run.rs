@@ -51,6 +51,10 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
         "accounting: {s}"
     );
     assert_eq!(s["accounting_holds"], true);
+    let b = &s["bytes"];
+    assert_eq!(n(b, "lost"), 0, "{s}");
+    assert_eq!(n(b, "produced"), n(b, "delivered") + n(b, "buffered") + n(b, "carried") + n(b, "dropped"), "{s}");
+    assert_eq!(verify_ledger(dir), n(t, "delivered"), "every row's MAC verifies");
     for (id, c) in s["sinks"].as_object().unwrap() {
         assert_eq!(
             n(c, "produced"),
@@ -113,6 +117,40 @@ fn a_run_flies_rounds_and_accounts_for_every_reading() {
         finish(start(&["run", &fixture("small-run.toml"), "--rounds", "1", "--run-dir", dir.to_str().unwrap()]));
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("already used"));
+}
+
+/// Check every ledger row's MAC as an independent script would, from the
+/// documented layout alone (SCENARIO.md, `seal`): BLAKE3 keyed with the 32
+/// bytes of RUN_DIR/key over sink id, a zero byte, seq and produced_at
+/// little-endian, then the payload. Returns how many rows verify; panics on
+/// one that does not.
+fn verify_ledger(dir: &Path) -> u64 {
+    let key: [u8; 32] = std::fs::read(dir.join("key")).unwrap().try_into().expect("a 32-byte key");
+    let db = rusqlite::Connection::open(dir.join("ledger.sqlite")).unwrap();
+    let mut q = db.prepare("SELECT sink, seq, produced_at, payload, mac FROM readings").unwrap();
+    let rows = q
+        .query_map([], |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, i64>(1)?,
+                r.get::<_, f64>(2)?,
+                r.get::<_, Vec<u8>>(3)?,
+                r.get::<_, Vec<u8>>(4)?,
+            ))
+        })
+        .unwrap();
+    let mut n = 0;
+    for row in rows {
+        let (sink, seq, at, payload, mac) = row.unwrap();
+        let mut msg = sink.as_bytes().to_vec();
+        msg.push(0);
+        msg.extend_from_slice(&(seq as u64).to_le_bytes());
+        msg.extend_from_slice(&at.to_le_bytes());
+        msg.extend_from_slice(&payload);
+        assert_eq!(blake3::keyed_hash(&key, &msg).as_bytes()[..], mac[..], "sink {sink} seq {seq}");
+        n += 1;
+    }
+    n
 }
 
 fn pid_of(dir: &Path, name: &str) -> Option<i32> {
@@ -251,6 +289,44 @@ fn malformed_messages_are_counted_and_dropped_and_other_abis_refused() {
         )
         .unwrap();
     assert_eq!(bad, 0);
+}
+
+#[test]
+fn forged_replayed_truncated_and_altered_deliveries_are_refused_and_nothing_is_lost() {
+    let dir = run_dir("forge");
+    let child =
+        start(&["run", &fixture("small-run.toml"), "--duration", "6s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    // The attack needs a delivered reading and a buffered one.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let delivered = || {
+        rusqlite::Connection::open_with_flags(dir.join("ledger.sqlite"), rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .and_then(|db| db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)))
+            .unwrap_or(0)
+    };
+    while delivered() == 0 {
+        assert!(Instant::now() < deadline, "nothing was delivered");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "deliveries"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    for (case, verdict) in [
+        ("forged", "accepted 0, duplicates 0, rejected 0, forged 1"),
+        ("replayed", "accepted 0, duplicates 1, rejected 0, forged 0"),
+        ("truncated", "accepted 0, duplicates 0, rejected 1, forged 0"),
+        ("bit-flipped", "accepted 0, duplicates 0, rejected 0, forged 1"),
+        ("stolen", "accepted 0, duplicates 0, rejected 0, forged 1"),
+    ] {
+        assert!(stdout.contains(&format!("{case}: {verdict}")), "{case}: {stdout}");
+    }
+    // Nothing lost (the stolen reading stayed at its sink, and was flown
+    // in later or is still buffered), and every row is genuine.
+    let s = check_run(&dir, &finish(child));
+    assert_eq!(s["ledger_forged_refused"], 3, "{s}");
+    assert_eq!(s["ledger_rejected"], 1, "{s}");
 }
 
 #[test]

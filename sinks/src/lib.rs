@@ -13,5 +13,5 @@
 pub mod process;
 pub mod store;
 
-pub use process::{run, SinkRunError};
-pub use store::{Counters, SinkStore};
+pub use process::{run, send_batch, SinkRunError, LIMITS};
+pub use store::{BatchLimits, Counters, Handed, Hosted, SinkStore};

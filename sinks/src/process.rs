@@ -7,14 +7,19 @@ use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Phase;
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Header, Reading, MAX_BATCH};
+use datamule_wire::abi::{Header, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
-use datamule_wire::ipc::{self, IpcError, Notifier, Publisher, Server, UavWakes, MAX_COLLECT_BATCHES};
+use datamule_wire::ipc::{self, CollectServer, IpcError, Notifier, Publisher, UavWakes, MAX_COLLECT_BATCHES};
 use datamule_wire::rundir::RunDir;
+use datamule_wire::seal::Key;
 use thiserror::Error;
 
-use crate::store::SinkStore;
+use crate::store::{BatchLimits, Handed, Hosted, SinkStore};
+
+/// How a hand-over is cut into messages.
+pub const LIMITS: BatchLimits =
+    BatchLimits { readings: MAX_BATCH, bytes: MAX_BATCH_BYTES as u64, batches: MAX_COLLECT_BATCHES };
 
 /// Production, watermarks and periodic readiness run at this tick.
 const TICK: Duration = Duration::from_millis(100);
@@ -38,7 +43,6 @@ struct Proc {
     clock: SimClock,
     lease: f64,
     rate: f64,
-    bytes: u32,
     stamp: Stamper,
     phase: Phase,
     readiness: Publisher<Readiness>,
@@ -78,7 +82,7 @@ impl Proc {
         let now = self.clock.now();
         self.store.release_all(marks)?;
         if self.phase == Phase::Run {
-            self.store.produce_all(&self.sinks, now, self.rate, self.bytes)?;
+            self.store.produce_all(&self.sinks, now, self.rate)?;
         }
         // Production alone changes only the pending counts, which the
         // allocator uses for memory planning: they go out with the periodic
@@ -96,36 +100,38 @@ impl Proc {
         Ok(())
     }
 
-    fn serve(&mut self, child: &Child, server: &Server<CollectRequest, CollectBatch>) -> Result<(), rusqlite::Error> {
+    fn serve(&mut self, child: &Child, server: &CollectServer) -> Result<(), rusqlite::Error> {
         while let Ok(Some(req)) = server.receive() {
             let r: CollectRequest = *req.payload();
             let header = self.header();
             if !self.sinks.contains(&r.sink) {
                 self.dropped_messages += 1;
-                let _ = req.send_copy(CollectBatch { header, sink: r.sink, status: 1, ..CollectBatch::default() });
+                let no = CollectBatch { header, sink: r.sink, status: 1, ..CollectBatch::default() };
+                if let Err(e) = send_batch(&self.store, &req, no, &[]) {
+                    tracing::warn!("{e}");
+                }
                 continue;
             }
             let now = self.clock.now();
             // Produce what came due since the last tick, so the UAV gets
             // every reading made before it asked.
             if self.phase == Phase::Run {
-                self.store.produce(r.sink, now, self.rate, self.bytes)?;
+                self.store.produce(r.sink, now, self.rate)?;
             }
-            let readings =
-                self.store.hand_over(r.sink, r.uav, now, self.lease, r.max_bytes, MAX_BATCH * MAX_COLLECT_BATCHES)?;
-            let chunks: Vec<&[Reading]> =
-                if readings.is_empty() { vec![&[]] } else { readings.chunks(MAX_BATCH).collect() };
-            let last = chunks.len() - 1;
-            for (i, chunk) in chunks.into_iter().enumerate() {
-                let mut b = CollectBatch {
+            let batches = self.store.hand_over(r.sink, r.uav, now, self.lease, r.max_bytes, LIMITS)?;
+            let last = batches.len().saturating_sub(1);
+            for i in 0..batches.len().max(1) {
+                let part = batches.get(i).map_or(&[][..], Vec::as_slice);
+                let b = CollectBatch {
                     header: self.header(),
                     sink: r.sink,
-                    count: chunk.len() as u32,
+                    count: part.len() as u32,
                     more: u32::from(i < last),
                     ..CollectBatch::default()
                 };
-                b.readings[..chunk.len()].copy_from_slice(chunk);
-                let _ = req.send_copy(b);
+                if let Err(e) = send_batch(&self.store, &req, b, part) {
+                    tracing::warn!("{e}");
+                }
             }
             drop(req);
             if let Err(e) = self.uav_wakes.notify(child.node(), r.uav as usize) {
@@ -139,6 +145,44 @@ impl Proc {
     }
 }
 
+/// Answer with one batch: a slice loaned from the sink's segment, each
+/// payload read into it straight from the buffer, the readings' metadata
+/// (with their offsets) as its header. A batch that cannot be loaned, read
+/// or sent is not sent: its readings stay buffered and go out again after
+/// the lease (the caller logs why).
+pub fn send_batch(
+    store: &SinkStore,
+    req: &iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>,
+    mut b: CollectBatch,
+    part: &[Handed],
+) -> Result<(), String> {
+    let total: usize = part.iter().map(|h| h.reading.bytes as usize).sum();
+    // A slice of at least one byte: an empty answer still has a body.
+    let mut msg = req
+        .loan_slice_uninit(total.max(1))
+        .map_err(|e| format!("cannot loan {total} bytes for a hand-over of sink {}: {e:?}", b.sink))?;
+    let buf = msg.payload_mut();
+    let mut at = 0usize;
+    for (k, h) in part.iter().enumerate() {
+        let n = h.reading.bytes as usize;
+        store.read_payload(h, &mut buf[at..at + n]).map_err(|e| {
+            format!("hand-over of sink {}: payload of reading {} unreadable: {e}", b.sink, h.reading.seq)
+        })?;
+        b.readings[k] = datamule_wire::abi::Reading { offset: at as u64, ..h.reading };
+        at += n;
+    }
+    for byte in &mut buf[at..] {
+        byte.write(0);
+    }
+    *msg.user_header_mut() = b;
+    // SAFETY: every byte of the payload was written above: each reading's
+    // range by `read_payload` (which fails unless it fills its range
+    // exactly), and the rest (the one byte of an empty answer) with 0.
+    #[allow(unsafe_code)]
+    let msg = unsafe { msg.assume_init() };
+    msg.send().map(|_| ()).map_err(|e| format!("hand-over of sink {} not sent: {e:?}", b.sink))
+}
+
 /// Run sink process `index` until SIGTERM.
 pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunError> {
     let child = Child::open(dir, &format!("sinks-{index}-{incarnation}"), &ipc::wake_sinks(index), incarnation)?;
@@ -146,11 +190,19 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let cfg = &child.cfg;
     let per = cfg.sinks_per_process;
     let sinks: Vec<u32> = (index * per..((index + 1) * per).min(p.sinks.len())).map(|s| s as u32).collect();
+    let hosted: Vec<Hosted> = sinks
+        .iter()
+        .map(|&s| {
+            let id = p.sinks[s as usize].id.clone();
+            Hosted { index: s, reading_bytes: cfg.reading_bytes_of(&id), id }
+        })
+        .collect();
+    let key = Key::from_stdin().map_err(ChildSetupError::from)?;
     let path = dir.sink_db(index);
     let db_err = |source| SinkRunError::Db { path: path.display().to_string(), source };
-    let store = SinkStore::open(&path, &sinks, cfg.buffer_capacity).map_err(db_err)?;
+    let store = SinkStore::open(&path, &hosted, cfg.buffer_capacity, key).map_err(db_err)?;
     let node = child.node();
-    let server = ipc::server::<CollectRequest, CollectBatch>(node, &ipc::collect_service(index))?;
+    let server = ipc::collect_server(node, index)?;
     let watermarks = ipc::subscriber(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
     let readiness = ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?;
     let wake_allocator = ipc::notifier(node, ipc::WAKE_ALLOCATOR)?;
@@ -161,7 +213,6 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         clock: start.clock,
         lease: child.info.handover_lease_min,
         rate: cfg.readings_per_min,
-        bytes: cfg.reading_bytes,
         stamp: Stamper::new(index as u32, incarnation, start.clock),
         phase: start.phase,
         readiness,

@@ -1,16 +1,49 @@
 //! The durable buffer of one sink process (SQLite in the run directory):
-//! every reading a hosted sink produced and the ledger's watermark has not
-//! passed yet, the overflow record, and each sink's counters. Production is
-//! a function of scenario time (reading n of a sink is produced at n / rate
-//! minutes), so a restarted process first produces what came due while it
-//! was down. Readers for the summary and the soak are here too, so the
-//! schema is written down once.
+//! every reading a hosted sink produced and has not both handed over and
+//! seen passed by the ledger's watermark, payload and MAC included; the
+//! overflow record; and each sink's counters. Production is a function of
+//! scenario time (reading n of a sink is produced at n / rate minutes,
+//! its payload by [`seal::generate_payload`], sealed with the run's key),
+//! so a restarted process first produces what came due while it was down.
+//! Readers for the summary and the soak are here too, so the schema is
+//! written down once.
 
 use std::collections::{HashMap, HashSet};
+use std::mem::MaybeUninit;
 use std::path::Path;
 
-use datamule_wire::abi::Reading;
-use rusqlite::{params, Connection, OpenFlags};
+use datamule_wire::abi::{Reading, MAC_LEN};
+use datamule_wire::seal::{self, Key};
+use rusqlite::{params, Connection, OpenFlags, MAIN_DB};
+
+/// A hosted sink: its scenario id (sealed into each MAC) and the payload
+/// size of its readings.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Hosted {
+    pub index: u32,
+    pub id: String,
+    pub reading_bytes: u32,
+}
+
+/// How a hand-over is cut into messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchLimits {
+    /// Readings per message.
+    pub readings: usize,
+    /// Payload bytes per message (a reading larger than this gets one of
+    /// its own; the configuration keeps readings within it).
+    pub bytes: u64,
+    /// Messages per hand-over.
+    pub batches: usize,
+}
+
+/// A reading handed over: its metadata (offset still 0) and where its
+/// payload is in the buffer (its row in `payloads`) ([`SinkStore::read_payload`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Handed {
+    pub reading: Reading,
+    rowid: i64,
+}
 
 /// One hosted sink's counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -19,35 +52,53 @@ pub struct Counters {
     pub dropped: u64,
     pub last_collected_at: f64,
     pub last_collected_by: i32,
+    /// Payload bytes produced and dropped.
+    pub produced_bytes: u64,
+    pub dropped_bytes: u64,
 }
 
 /// The durable buffer of one sink process.
 #[derive(Debug)]
 pub struct SinkStore {
     db: Connection,
+    key: Key,
+    hosted: HashMap<u32, Hosted>,
     pub capacity: usize,
     pub counters: HashMap<u32, Counters>,
 }
 
 impl SinkStore {
-    /// Open the store and load the counters of `sinks`.
-    pub fn open(path: &Path, sinks: &[u32], capacity: usize) -> Result<Self, rusqlite::Error> {
+    /// Open the store and load the counters of the `hosted` sinks; `key`
+    /// seals what they produce.
+    pub fn open(path: &Path, hosted: &[Hosted], capacity: usize, key: Key) -> Result<Self, rusqlite::Error> {
         let db = Connection::open(path)?;
+        // Large pages: a payload is read and written in 64 KiB pages, not
+        // 4 KiB ones (takes effect in a new database only).
+        db.pragma_update(None, "page_size", 65_536)?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "NORMAL")?;
         db.execute_batch(
             "CREATE TABLE IF NOT EXISTS buffer (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
                  produced_at REAL NOT NULL, bytes INTEGER NOT NULL, handed_at REAL,
-                 PRIMARY KEY (sink, seq));
+                 mac BLOB NOT NULL, PRIMARY KEY (sink, seq));
+             -- Payloads apart: marking a reading handed must not rewrite it.
+             CREATE TABLE IF NOT EXISTS payloads (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
+                 payload BLOB NOT NULL, PRIMARY KEY (sink, seq));
+             CREATE TRIGGER IF NOT EXISTS free_payload AFTER DELETE ON buffer BEGIN
+                 DELETE FROM payloads WHERE sink = old.sink AND seq = old.seq; END;
              CREATE TABLE IF NOT EXISTS counters (sink INTEGER PRIMARY KEY, produced INTEGER NOT NULL,
-                 dropped INTEGER NOT NULL, last_collected_at REAL NOT NULL, last_collected_by INTEGER NOT NULL);
-             CREATE TABLE IF NOT EXISTS dropped (sink INTEGER NOT NULL, seq INTEGER NOT NULL, PRIMARY KEY (sink, seq));",
+                 dropped INTEGER NOT NULL, last_collected_at REAL NOT NULL, last_collected_by INTEGER NOT NULL,
+                 produced_bytes INTEGER NOT NULL, dropped_bytes INTEGER NOT NULL);
+             CREATE TABLE IF NOT EXISTS dropped (sink INTEGER NOT NULL, seq INTEGER NOT NULL, bytes INTEGER NOT NULL,
+                 PRIMARY KEY (sink, seq));",
         )?;
         let mut counters = HashMap::new();
-        for &s in sinks {
-            db.execute("INSERT OR IGNORE INTO counters VALUES (?1, 0, 0, -1.0, -1)", params![s])?;
+        for h in hosted {
+            let s = h.index;
+            db.execute("INSERT OR IGNORE INTO counters VALUES (?1, 0, 0, -1.0, -1, 0, 0)", params![s])?;
             let c = db.query_row(
-                "SELECT produced, dropped, last_collected_at, last_collected_by FROM counters WHERE sink = ?1",
+                "SELECT produced, dropped, last_collected_at, last_collected_by, produced_bytes, dropped_bytes
+                 FROM counters WHERE sink = ?1",
                 params![s],
                 |r| {
                     Ok(Counters {
@@ -55,25 +106,28 @@ impl SinkStore {
                         dropped: r.get(1)?,
                         last_collected_at: r.get(2)?,
                         last_collected_by: r.get(3)?,
+                        produced_bytes: r.get(4)?,
+                        dropped_bytes: r.get(5)?,
                     })
                 },
             )?;
             counters.insert(s, c);
         }
-        Ok(SinkStore { db, capacity, counters })
+        let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
+        Ok(SinkStore { db, key, hosted, capacity, counters })
     }
 
     /// Produce every reading of `sink` due by `now` (reading n at n / rate).
     /// Returns how many were produced.
-    pub fn produce(&mut self, sink: u32, now: f64, rate: f64, bytes: u32) -> Result<u64, rusqlite::Error> {
-        self.produce_all(&[sink], now, rate, bytes)
+    pub fn produce(&mut self, sink: u32, now: f64, rate: f64) -> Result<u64, rusqlite::Error> {
+        self.produce_all(&[sink], now, rate)
     }
 
     /// Produce what is due for each of `sinks`, in one transaction (one
     /// commit per tick for a process's sinks, not one per sink: a UAV's
     /// hand-over request waits behind the tick). Returns how many were
     /// produced.
-    pub fn produce_all(&mut self, sinks: &[u32], now: f64, rate: f64, bytes: u32) -> Result<u64, rusqlite::Error> {
+    pub fn produce_all(&mut self, sinks: &[u32], now: f64, rate: f64) -> Result<u64, rusqlite::Error> {
         let due = (now * rate).floor().max(0.0) as u64;
         let todo: Vec<(u32, Counters)> = sinks
             .iter()
@@ -85,46 +139,63 @@ impl SinkStore {
         }
         let tx = self.db.unchecked_transaction()?;
         let mut done = Vec::with_capacity(todo.len());
+        let mut payload = Vec::new();
         {
-            let mut ins = tx.prepare_cached("INSERT OR IGNORE INTO buffer VALUES (?1, ?2, ?3, ?4, NULL)")?;
-            for &(sink, c) in &todo {
-                let mut dropped = c.dropped;
+            let mut ins = tx.prepare_cached("INSERT OR IGNORE INTO buffer VALUES (?1, ?2, ?3, ?4, NULL, ?5)")?;
+            let mut put = tx.prepare_cached("INSERT OR IGNORE INTO payloads VALUES (?1, ?2, ?3)")?;
+            for &(sink, mut c) in &todo {
+                let Some(h) = self.hosted.get(&sink) else { continue };
                 for seq in c.produced + 1..=due {
-                    ins.execute(params![sink, seq as i64, seq as f64 / rate, bytes])?;
+                    let at = seq as f64 / rate;
+                    payload.resize(h.reading_bytes as usize, 0);
+                    seal::generate_payload(&h.id, seq, &mut payload);
+                    let mac = self.key.mac(&h.id, seq, at, &payload);
+                    ins.execute(params![sink, seq as i64, at, payload.len() as i64, &mac[..]])?;
+                    put.execute(params![sink, seq as i64, &payload[..]])?;
+                    c.produced_bytes += payload.len() as u64;
                 }
                 let held: i64 =
                     tx.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
                 let over = held - self.capacity as i64;
                 if over > 0 {
+                    let bytes: i64 = tx.query_row(
+                        "SELECT COALESCE(SUM(bytes), 0) FROM (SELECT bytes FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2)",
+                        params![sink, over],
+                        |r| r.get(0),
+                    )?;
                     tx.execute(
-                        "INSERT OR IGNORE INTO dropped SELECT sink, seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",
+                        "INSERT OR IGNORE INTO dropped SELECT sink, seq, bytes FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",
                         params![sink, over],
                     )?;
                     tx.execute(
                         "DELETE FROM buffer WHERE sink = ?1 AND seq IN (SELECT seq FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2)",
                         params![sink, over],
                     )?;
-                    dropped += over as u64;
+                    c.dropped += over as u64;
+                    c.dropped_bytes += bytes as u64;
                 }
+                let made = due - c.produced;
+                c.produced = due;
                 tx.execute(
-                    "UPDATE counters SET produced = ?2, dropped = ?3 WHERE sink = ?1",
-                    params![sink, due as i64, dropped as i64],
+                    "UPDATE counters SET produced = ?2, dropped = ?3, produced_bytes = ?4, dropped_bytes = ?5 WHERE sink = ?1",
+                    params![sink, due as i64, c.dropped as i64, c.produced_bytes as i64, c.dropped_bytes as i64],
                 )?;
-                done.push((sink, due - c.produced, dropped));
+                done.push((sink, made, c));
             }
         }
         tx.commit()?;
         let mut made = 0;
-        for (sink, n, dropped) in done {
-            let entry = self.counters.entry(sink).or_default();
-            entry.produced = due;
-            entry.dropped = dropped;
+        for (sink, n, c) in done {
+            self.counters.insert(sink, c);
             made += n;
         }
         Ok(made)
     }
 
-    /// Free readings at or below each (sink, watermark), in one transaction.
+    /// Free the readings at or below each (sink, watermark) that were
+    /// handed over, in one transaction. A reading never handed over stays,
+    /// whatever the watermark says: only a UAV that had it can have
+    /// delivered it.
     pub fn release_all(&mut self, marks: &[(u32, u64)]) -> Result<usize, rusqlite::Error> {
         if marks.is_empty() {
             return Ok(0);
@@ -132,7 +203,8 @@ impl SinkStore {
         let tx = self.db.unchecked_transaction()?;
         let mut freed = 0;
         {
-            let mut del = tx.prepare_cached("DELETE FROM buffer WHERE sink = ?1 AND seq <= ?2")?;
+            let mut del =
+                tx.prepare_cached("DELETE FROM buffer WHERE sink = ?1 AND seq <= ?2 AND handed_at IS NOT NULL")?;
             for &(sink, upto) in marks {
                 freed += del.execute(params![sink, upto as i64])?;
             }
@@ -142,7 +214,9 @@ impl SinkStore {
     }
 
     /// Hand readings to a UAV: those never handed, or handed longer ago
-    /// than the lease; at most `max_bytes` and `limit` of them.
+    /// than the lease, oldest first, at most `max_bytes` of payload, packed
+    /// into batches within `limits`. Their payloads are read afterwards,
+    /// straight into each batch's message ([`SinkStore::read_payload`]).
     pub fn hand_over(
         &mut self,
         sink: u32,
@@ -150,36 +224,55 @@ impl SinkStore {
         now: f64,
         lease: f64,
         max_bytes: u64,
-        limit: usize,
-    ) -> Result<Vec<Reading>, rusqlite::Error> {
+        limits: BatchLimits,
+    ) -> Result<Vec<Vec<Handed>>, rusqlite::Error> {
+        let limit = limits.readings * limits.batches;
         let tx = self.db.unchecked_transaction()?;
         let mut out = Vec::new();
         {
             let mut q = tx.prepare_cached(
-                "SELECT seq, produced_at, bytes FROM buffer WHERE sink = ?1 AND (handed_at IS NULL OR handed_at < ?2)
-                 ORDER BY seq LIMIT ?3",
+                "SELECT p.rowid, b.seq, b.produced_at, b.bytes, b.mac FROM buffer b
+                 JOIN payloads p ON p.sink = b.sink AND p.seq = b.seq
+                 WHERE b.sink = ?1 AND (b.handed_at IS NULL OR b.handed_at < ?2) ORDER BY b.seq LIMIT ?3",
             )?;
             let rows = q.query_map(params![sink, now - lease, limit as i64], |r| {
-                Ok(Reading {
+                let mac: Vec<u8> = r.get(4)?;
+                let mut reading = Reading {
                     sink,
-                    seq: r.get::<_, i64>(0)? as u64,
-                    produced_at: r.get(1)?,
-                    bytes: r.get(2)?,
-                    _reserved: 0,
-                })
+                    seq: r.get::<_, i64>(1)? as u64,
+                    produced_at: r.get(2)?,
+                    bytes: r.get(3)?,
+                    ..Reading::default()
+                };
+                if mac.len() == MAC_LEN {
+                    reading.mac.copy_from_slice(&mac);
+                }
+                Ok(Handed { reading, rowid: r.get(0)? })
             })?;
-            let mut total = 0u64;
-            for r in rows {
-                let r = r?;
-                if total + r.bytes as u64 > max_bytes {
+            let (mut total, mut batch_bytes) = (0u64, 0u64);
+            for h in rows {
+                let h = h?;
+                let b = h.reading.bytes as u64;
+                if total + b > max_bytes {
                     break;
                 }
-                total += r.bytes as u64;
-                out.push(r);
+                let full = out
+                    .last()
+                    .is_none_or(|last: &Vec<Handed>| last.len() >= limits.readings || batch_bytes + b > limits.bytes);
+                if full {
+                    if out.len() >= limits.batches {
+                        break;
+                    }
+                    out.push(Vec::new());
+                    batch_bytes = 0;
+                }
+                total += b;
+                batch_bytes += b;
+                out.last_mut().expect("a batch was just opened").push(h);
             }
             let mut upd = tx.prepare_cached("UPDATE buffer SET handed_at = ?3 WHERE sink = ?1 AND seq = ?2")?;
-            for r in &out {
-                upd.execute(params![sink, r.seq as i64, now])?;
+            for h in out.iter().flatten() {
+                upd.execute(params![sink, h.reading.seq as i64, now])?;
             }
             tx.execute(
                 "UPDATE counters SET last_collected_at = ?2, last_collected_by = ?3 WHERE sink = ?1",
@@ -193,8 +286,24 @@ impl SinkStore {
         Ok(out)
     }
 
+    /// Read a handed reading's payload from the buffer straight into `out`
+    /// (a message's loaned slice): SQLite copies it from its pages, nothing
+    /// in between. `out` must be exactly the payload's length.
+    pub fn read_payload<'o>(
+        &self,
+        h: &Handed,
+        out: &'o mut [MaybeUninit<u8>],
+    ) -> Result<&'o mut [u8], rusqlite::Error> {
+        let blob = self.db.blob_open(MAIN_DB, c"payloads", c"payload", h.rowid, true)?;
+        if blob.len() != out.len() {
+            return Err(rusqlite::Error::InvalidColumnType(6, "payload".into(), rusqlite::types::Type::Blob));
+        }
+        blob.raw_read_at_exact(out, 0)
+    }
+
     /// (pending not yet handed out, their bytes, held in all, oldest pending time).
     pub fn pending(&self, sink: u32, now: f64, lease: f64) -> Result<(u32, u64, u64, f64), rusqlite::Error> {
+        // (`bytes` is each payload's length, kept beside it.)
         let (n, bytes, oldest): (i64, i64, Option<f64>) = self.db.query_row(
             "SELECT COUNT(*), COALESCE(SUM(bytes), 0), MIN(produced_at) FROM buffer
              WHERE sink = ?1 AND (handed_at IS NULL OR handed_at < ?2)",
@@ -214,6 +323,10 @@ pub struct Held {
     pub produced: u64,
     pub buffered: HashSet<u64>,
     pub dropped: HashSet<u64>,
+    /// Payload bytes produced, and of each reading buffered and dropped.
+    pub produced_bytes: u64,
+    pub buffered_bytes: HashMap<u64, u64>,
+    pub dropped_bytes: HashMap<u64, u64>,
 }
 
 /// Read a store without writing to it: every sink's counters and the
@@ -224,18 +337,25 @@ pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
     let tx = db.unchecked_transaction()?;
     let mut out: HashMap<u32, Held> = HashMap::new();
     {
-        let mut q = tx.prepare("SELECT sink, produced FROM counters")?;
-        for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?)))? {
-            let (s, n) = row?;
-            out.entry(s as u32).or_default().produced = n as u64;
+        let mut q = tx.prepare("SELECT sink, produced, produced_bytes FROM counters")?;
+        for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))? {
+            let (s, n, b) = row?;
+            let held = out.entry(s as u32).or_default();
+            held.produced = n as u64;
+            held.produced_bytes = b as u64;
         }
         for table in ["buffer", "dropped"] {
-            let mut q = tx.prepare(&format!("SELECT sink, seq FROM {table}"))?;
-            for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?)))? {
-                let (s, seq) = row?;
+            let mut q = tx.prepare(&format!("SELECT sink, seq, bytes FROM {table}"))?;
+            for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))? {
+                let (s, seq, bytes) = row?;
                 let held = out.entry(s as u32).or_default();
-                let set = if table == "buffer" { &mut held.buffered } else { &mut held.dropped };
+                let (set, sizes) = if table == "buffer" {
+                    (&mut held.buffered, &mut held.buffered_bytes)
+                } else {
+                    (&mut held.dropped, &mut held.dropped_bytes)
+                };
                 set.insert(seq as u64);
+                sizes.insert(seq as u64, bytes as u64);
             }
         }
     }
@@ -245,6 +365,17 @@ pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn hosted(sinks: &[u32], bytes: u32) -> Vec<Hosted> {
+        sinks.iter().map(|&index| Hosted { index, id: format!("S{index}"), reading_bytes: bytes }).collect()
+    }
+
+    const LIMITS: BatchLimits = BatchLimits { readings: 2, bytes: 7000, batches: 1 };
+    const ALL: BatchLimits = BatchLimits { readings: 100, bytes: u64::MAX, batches: 1 };
+
+    fn key() -> Key {
+        Key::from_bytes([7; MAC_LEN])
+    }
 
     /// A directory of its own and the path of a database not there yet.
     fn fresh_db(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
@@ -258,22 +389,27 @@ mod tests {
     #[test]
     fn a_tick_produces_and_releases_for_every_sink_in_one_go() {
         let (dir, path) = fresh_db("tick");
-        let mut st = SinkStore::open(&path, &[1, 2, 3], 5).unwrap();
+        let mut st = SinkStore::open(&path, &hosted(&[1, 2, 3], 10), 5, key()).unwrap();
         // Sink 2 is ahead (a hand-over produced for it alone).
-        assert_eq!(st.produce(2, 1.0, 2.0, 10).unwrap(), 2);
-        assert_eq!(st.produce_all(&[1, 2, 3], 2.0, 2.0, 10).unwrap(), 4 + 2 + 4);
+        assert_eq!(st.produce(2, 1.0, 2.0).unwrap(), 2);
+        assert_eq!(st.produce_all(&[1, 2, 3], 2.0, 2.0).unwrap(), 4 + 2 + 4);
         // 4 more each: 8 held > 5, the 3 oldest of each dropped and counted.
-        assert_eq!(st.produce_all(&[1, 2, 3], 4.0, 2.0, 10).unwrap(), 12);
+        assert_eq!(st.produce_all(&[1, 2, 3], 4.0, 2.0).unwrap(), 12);
         for s in [1, 2, 3] {
             assert_eq!((st.counters[&s].produced, st.counters[&s].dropped), (8, 3), "sink {s}");
         }
-        // Held are 4..=8: the watermarks free 4, 5 of sink 1 and 4 of sink 3.
+        // Held are 4..=8. Nothing was handed over: no watermark frees any.
+        assert_eq!(st.release_all(&[(1, 5), (3, 4)]).unwrap(), 0);
+        for s in [1, 3] {
+            assert_eq!(st.hand_over(s, 0, 4.0, 1.0, u64::MAX, LIMITS).unwrap().concat().len(), 2);
+        }
+        // 4, 5 handed: the watermarks free 4, 5 of sink 1 and 4 of sink 3.
         assert_eq!(st.release_all(&[(1, 5), (3, 4)]).unwrap(), 3);
         for (s, held) in [(1, 3), (2, 5), (3, 4)] {
             assert_eq!(st.pending(s, 4.0, 1.0).unwrap().2, held, "sink {s}");
         }
         drop(st);
-        let st = SinkStore::open(&path, &[1, 2, 3], 5).unwrap();
+        let st = SinkStore::open(&path, &hosted(&[1, 2, 3], 10), 5, key()).unwrap();
         assert!([1, 2, 3].iter().all(|s| st.counters[s].produced == 8), "durable");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -281,25 +417,60 @@ mod tests {
     #[test]
     fn buffer_produces_hands_over_releases_and_drops_oldest() {
         let (dir, path) = fresh_db("test");
-        let mut st = SinkStore::open(&path, &[3], 5).unwrap();
-        assert_eq!(st.produce(3, 2.0, 2.0, 10).unwrap(), 4);
-        let got = st.hand_over(3, 1, 2.0, 1.0, u64::MAX, 100).unwrap();
-        assert_eq!(got.iter().map(|r| r.seq).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+        let mut st = SinkStore::open(&path, &hosted(&[3], 10), 5, key()).unwrap();
+        assert_eq!(st.produce(3, 2.0, 2.0).unwrap(), 4);
+        let got = st.hand_over(3, 1, 2.0, 1.0, u64::MAX, ALL).unwrap().concat();
+        assert_eq!(got.iter().map(|h| h.reading.seq).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
         // Handed and within the lease: not handed again.
-        assert!(st.hand_over(3, 2, 2.5, 1.0, u64::MAX, 100).unwrap().is_empty());
+        assert!(st.hand_over(3, 2, 2.5, 1.0, u64::MAX, ALL).unwrap().is_empty());
         // Past the lease: handed again (the first UAV may be dead).
-        assert_eq!(st.hand_over(3, 2, 3.5, 1.0, u64::MAX, 100).unwrap().len(), 4);
+        assert_eq!(st.hand_over(3, 2, 3.5, 1.0, u64::MAX, ALL).unwrap().concat().len(), 4);
         st.release_all(&[(3, 2)]).unwrap();
+        // 1 and 2 handed and passed: freed.
+        assert_eq!(st.pending(3, 3.5, 1.0).unwrap().2, 2);
         // 4 more due: 6 held > 5, the oldest (3) is dropped and counted.
-        assert_eq!(st.produce(3, 4.0, 2.0, 10).unwrap(), 4);
+        assert_eq!(st.produce(3, 4.0, 2.0).unwrap(), 4);
         assert_eq!(st.counters[&3].dropped, 1);
         let (_, _, held, _) = st.pending(3, 4.0, 1.0).unwrap();
         assert_eq!(held, 5);
         // Durable: a reopened store has the same counters.
         drop(st);
-        let st = SinkStore::open(&path, &[3], 5).unwrap();
+        let st = SinkStore::open(&path, &hosted(&[3], 10), 5, key()).unwrap();
         assert_eq!((st.counters[&3].produced, st.counters[&3].dropped), (8, 1));
         drop(st);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_handed_reading_carries_its_sealed_payload() {
+        let (dir, path) = fresh_db("seal");
+        let mut st = SinkStore::open(&path, &hosted(&[4], 3000), 100, key()).unwrap();
+        st.produce(4, 1.5, 2.0).unwrap();
+        assert_eq!(st.counters[&4].produced_bytes, 3 * 3000);
+        // Memory for two readings and a bit: two are handed.
+        let got = st.hand_over(4, 0, 1.5, 1.0, 7000, ALL).unwrap().concat();
+        assert_eq!(got.len(), 2);
+        // Batches of at most 2 readings and 7000 bytes: 3 readings of 3000
+        // bytes (all that is left after a lease) go in 2 messages.
+        let cut = st.hand_over(4, 0, 9.0, 1.0, u64::MAX, BatchLimits { batches: 5, ..LIMITS }).unwrap();
+        assert_eq!(cut.iter().map(Vec::len).collect::<Vec<_>>(), vec![2, 1]);
+        // Room for one message only: the rest is not handed (nor marked).
+        st.produce(4, 3.0, 2.0).unwrap();
+        let one = st.hand_over(4, 0, 9.0, 1.0, u64::MAX, BatchLimits { batches: 1, ..LIMITS }).unwrap();
+        assert_eq!(one.concat().iter().map(|h| h.reading.seq).collect::<Vec<_>>(), vec![4, 5]);
+        assert_eq!(st.pending(4, 9.0, 1.0).unwrap().0, 1, "reading 6 is still pending");
+        for h in &got {
+            let r = h.reading;
+            let mut out = vec![MaybeUninit::uninit(); r.bytes as usize];
+            let bytes = st.read_payload(h, &mut out).unwrap().to_vec();
+            let mut expected = vec![0; 3000];
+            seal::generate_payload("S4", r.seq, &mut expected);
+            assert_eq!(bytes, expected, "reading {}", r.seq);
+            assert!(key().verify("S4", r.seq, r.produced_at, &bytes, &r.mac));
+            assert!(!Key::from_bytes([8; MAC_LEN]).verify("S4", r.seq, r.produced_at, &bytes, &r.mac));
+            // A wrong-sized destination is refused, not half-filled.
+            assert!(st.read_payload(h, &mut [MaybeUninit::uninit(); 10]).is_err());
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

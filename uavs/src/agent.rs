@@ -44,14 +44,23 @@ pub struct Conformance {
     pub realised: BTreeMap<u32, f64>,
 }
 
+/// A reading on board: its metadata (as the sink sealed it) and its
+/// payload, copied out of the sink's message into the UAV's own memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carried {
+    pub reading: Reading,
+    pub payload: Box<[u8]>,
+}
+
 /// What a UAV leaves in the run directory.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct UavSaved {
     /// Last node it stood at (wire encoding).
     pub at: i32,
     pub energy_used: f64,
-    /// Readings on board when it stopped (written on SIGTERM).
-    pub carried: Vec<(u32, u64)>,
+    /// Readings on board when it stopped (written on SIGTERM): sink, seq,
+    /// payload bytes.
+    pub carried: Vec<(u32, u64, u64)>,
     pub delivered: u64,
     pub duplicates: u64,
     /// Assignments refused (a past epoch, unknown nodes, non-finite times,
@@ -153,7 +162,7 @@ pub struct Agent<'a> {
     pub done: u32,
     pub last_collected: i32,
     pub energy_used: f64,
-    pub carried: Vec<Reading>,
+    pub carried: Vec<Carried>,
     pub phase: UavPhase,
     pub stamp: Stamper,
     pub saved: UavSaved,
@@ -221,8 +230,9 @@ impl<'a> Agent<'a> {
         self.stamp.stamp()
     }
 
+    /// Payload bytes on board: what its memory limit counts.
     pub fn carried_bytes(&self) -> u64 {
-        self.carried.iter().map(|r| r.bytes as u64).sum()
+        self.carried.iter().map(|c| c.payload.len() as u64).sum()
     }
 
     fn violate(&mut self, kind: usize) {
@@ -335,7 +345,8 @@ impl<'a> Agent<'a> {
     pub fn save(&mut self) {
         self.saved.at = self.at.map_or(self.saved.at, |n| node_to_wire(self.p, n));
         self.saved.energy_used = self.energy_used;
-        self.saved.carried = self.carried.iter().map(|r| (r.sink, r.seq)).collect();
+        self.saved.carried =
+            self.carried.iter().map(|c| (c.reading.sink, c.reading.seq, c.payload.len() as u64)).collect();
         if let Err(e) = write_json(&self.dir.uav_state(self.u), &self.saved) {
             tracing::warn!("cannot save state: {e}");
         }
@@ -618,7 +629,14 @@ impl<'a> Agent<'a> {
             }
             let Some(w) = self.waypoints.front().copied() else {
                 self.t = self.t.max(now);
-                if matches!(self.at, Some(Node::Base(_))) {
+                if let Some(Node::Base(base)) = self.at {
+                    // Standing at a base with readings on board and no
+                    // plan (a delivery failed, then a plan without it came):
+                    // it delivers them here rather than keep them forever.
+                    if !self.carried.is_empty() {
+                        self.phase = UavPhase::Delivering;
+                        return Some(Need::Deliver(base));
+                    }
                     self.phase = UavPhase::Idle;
                 }
                 return None;
@@ -840,6 +858,29 @@ mod tests {
         let d = std::env::temp_dir().join(format!("datamule-agent-{name}-{}", std::process::id()));
         std::fs::create_dir_all(&d).expect("a temporary directory");
         d
+    }
+
+    #[test]
+    fn readings_on_board_at_a_base_without_a_plan_are_delivered_there() {
+        let s = sparse_tiny("");
+        let p = &s.problem;
+        let dir = temp_dir("idle");
+        let mut ag = agent(p, 0, &dir);
+        assert_eq!(ag.advance(0.5), None, "nothing on board: it stands idle");
+        assert_eq!(ag.phase, UavPhase::Idle);
+        ag.carried
+            .push(Carried { reading: Reading { sink: 0, seq: 1, ..Reading::default() }, payload: vec![7; 8].into() });
+        let base = p.uavs[0].base;
+        assert_eq!(ag.advance(1.0), Some(Need::Deliver(base)));
+        assert_eq!(ag.phase, UavPhase::Delivering, "not idle while it carries readings");
+        // A failed delivery is tried again; a done one leaves it idle.
+        ag.delivered(false, 1.0);
+        assert_eq!(ag.advance(1.5), Some(Need::Deliver(base)));
+        ag.carried.clear();
+        ag.delivered(true, 1.5);
+        assert_eq!(ag.advance(2.0), None);
+        assert_eq!(ag.phase, UavPhase::Idle);
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

@@ -25,5 +25,6 @@ pub mod agent;
 pub mod link;
 pub mod process;
 
-pub use agent::UavSaved;
+pub use agent::{Carried, UavSaved};
+pub use link::take_batch;
 pub use process::{run, UavRunError};

@@ -2,19 +2,26 @@
 //! each answered by request-response, and its telemetry. Waiting for an
 //! answer spins briefly, then blocks on the UAV's wake-up while telemetry
 //! keeps going.
+//!
+//! Payloads move without serialization: a sink writes a hand-over's
+//! payloads in place in its loaned message; the UAV copies the message's
+//! header out, checks it, and copies each payload into its own memory
+//! (what it carries, what its memory limit counts); a delivery is loaned
+//! from the UAV's segment and written in place, and the ledger reads it
+//! there. The UAV keeps its copy until the ledger's ack, so a lost
+//! delivery is sent again.
 
 use std::time::{Duration, Instant};
 
 use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_wire::abi::uav_to_ledger::Delivery;
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::MAX_BATCH;
+use datamule_wire::abi::{Reading, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::child::Child;
-use datamule_wire::ipc::{self, Client, Ipc, IpcError, Notifier, Publisher, Subscriber};
-use iceoryx2::prelude::ZeroCopySend;
+use datamule_wire::ipc::{self, CollectClient, DeliverClient, IpcError, Notifier, Publisher, Subscriber};
 
-use crate::agent::Agent;
+use crate::agent::{Agent, Carried};
 
 /// How long to wait for a sink's or the ledger's answer before retrying.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
@@ -27,33 +34,37 @@ pub struct Link<'c> {
     child: &'c Child,
     telemetry: Publisher<Telemetry>,
     assignments: Subscriber<Assignment>,
-    deliver: Client<Delivery, DeliveryAck>,
+    deliver: DeliverClient,
     wake_allocator: Notifier,
     wake_ledger: Notifier,
     /// One collection client and wake-up per sink process, opened at start
     /// so memory does not grow as the UAV meets new sinks.
-    collect: Vec<Client<CollectRequest, CollectBatch>>,
+    collect: Vec<CollectClient>,
     wake_sinks: Vec<Notifier>,
+    /// Buffers of delivered payloads, reused by the next collections.
+    pool: std::cell::RefCell<Pool>,
 }
 
 impl<'c> Link<'c> {
-    pub fn open(child: &'c Child) -> Result<Self, IpcError> {
+    /// The ports of UAV `u`.
+    pub fn open(child: &'c Child, u: usize) -> Result<Self, IpcError> {
         let node = child.node();
         let mut collect = Vec::new();
         let mut wake_sinks = Vec::new();
         for k in 0..child.info.sink_procs {
-            collect.push(ipc::client::<CollectRequest, CollectBatch>(node, &ipc::collect_service(k))?);
+            collect.push(ipc::collect_client(node, k)?);
             wake_sinks.push(ipc::notifier(node, &ipc::wake_sinks(k))?);
         }
         Ok(Link {
             child,
             telemetry: ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
             assignments: ipc::subscriber(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
-            deliver: ipc::client::<Delivery, DeliveryAck>(node, ipc::DELIVER)?,
+            deliver: ipc::deliver_client(node)?,
             wake_allocator: ipc::notifier(node, ipc::WAKE_ALLOCATOR)?,
             wake_ledger: ipc::notifier(node, ipc::WAKE_LEDGER)?,
             collect,
             wake_sinks,
+            pool: std::cell::RefCell::new(Pool::new(child.scenario.problem.uavs.get(u).and_then(|v| v.memory))),
         })
     }
 
@@ -71,47 +82,32 @@ impl<'c> Link<'c> {
         let _ = self.wake_allocator.notify();
     }
 
-    /// Wait for answers to one request, keeping telemetry going; None on
-    /// timeout or termination.
-    fn await_answers<Q: std::fmt::Debug + ZeroCopySend, R: std::fmt::Debug + ZeroCopySend + Copy>(
-        &self,
-        agent: &mut Agent<'_>,
-        pending: &iceoryx2::pending_response::PendingResponse<Ipc, Q, (), R, ()>,
-        done: impl Fn(&R) -> bool,
-    ) -> Option<Vec<R>> {
+    /// Wait for the answers to one request, keeping telemetry going:
+    /// `take` reads what has come and says whether the last answer is in.
+    /// Whether it came before the timeout (or termination).
+    fn await_answers(&self, agent: &mut Agent<'_>, mut take: impl FnMut() -> bool) -> bool {
         let start = Instant::now();
-        let mut out = Vec::new();
-        let take = |out: &mut Vec<R>| {
-            while let Ok(Some(r)) = pending.receive() {
-                let r = *r.payload();
-                out.push(r);
-                if done(&r) {
-                    return true;
-                }
-            }
-            false
-        };
         // A server that answers at once is caught spinning, without a wake-up
         // on either side (`datamule bench --only answer`).
-        if ipc::spin_for(ipc::ANSWER_SPIN, || take(&mut out)) {
-            return Some(out);
+        if ipc::spin_for(ipc::ANSWER_SPIN, &mut take) {
+            return true;
         }
         while start.elapsed() < ANSWER_TIMEOUT {
-            if take(&mut out) {
-                return Some(out);
+            if take() {
+                return true;
             }
             // Assignments are read while waiting (and taken once the answer
             // is in), so a slow answer does not delay a new plan.
             self.read_assignments(agent);
             if self.child.node().wait(Duration::ZERO).is_err() {
-                return None;
+                return false;
             }
             let _ = self.child.wake().timed_wait(|_| {}, Duration::from_millis(5));
             if agent.last_telemetry.elapsed() >= TELEMETRY_WHILE_WAITING {
                 self.send_telemetry(agent);
             }
         }
-        None
+        false
     }
 
     /// Collect `sink`'s pending readings (as many as the memory left
@@ -119,26 +115,43 @@ impl<'c> Link<'c> {
     pub fn collect(&self, agent: &mut Agent<'_>, sink: usize) -> bool {
         let k = sink / agent.per_proc;
         let (Some(client), Some(wake)) = (self.collect.get(k), self.wake_sinks.get(k)) else { return false };
-        let max_bytes = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
-        let req = CollectRequest { header: agent.header(), uav: agent.u as u32, sink: sink as u32, max_bytes };
+        let room = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
+        let req = CollectRequest { header: agent.header(), uav: agent.u as u32, sink: sink as u32, max_bytes: room };
         let Ok(pending) = client.send_copy(req) else { return false };
         let _ = wake.notify();
-        let Some(batches) = self.await_answers(agent, &pending, |b: &CollectBatch| b.more == 0) else { return false };
-        for b in batches {
-            if b.status != 0 || b.sink as usize != sink {
-                continue;
+        let mut got: Vec<Carried> = Vec::new();
+        let mut refused = 0u64;
+        let answered = self.await_answers(agent, || {
+            while let Ok(Some(answer)) = pending.receive() {
+                // The header is copied out of shared memory before it is
+                // checked; each payload is checked against the slice it is in.
+                let b: CollectBatch = *answer.user_header();
+                let room_left = room.saturating_sub(got.iter().map(|c| c.payload.len() as u64).sum());
+                refused += take_batch(&b, answer.payload(), sink, room_left, &mut self.pool.borrow_mut(), &mut got);
+                if b.more == 0 {
+                    return true;
+                }
             }
-            let n = (b.count as usize).min(MAX_BATCH);
-            agent.carried.extend(b.readings[..n].iter().filter(|r| r.sink as usize == sink && r.seq > 0));
-        }
-        true
+            false
+        });
+        agent.saved.dropped_messages += refused;
+        agent.carried.extend(got);
+        answered
     }
 
     /// Deliver everything carried to the ledger at `base`, batch by batch;
     /// a batch is dropped only after its ack. Whether all were acked.
     pub fn deliver(&self, agent: &mut Agent<'_>, base: usize) -> bool {
         while !agent.carried.is_empty() {
-            let n = agent.carried.len().min(MAX_BATCH);
+            let n = batch_len(&agent.carried);
+            let bytes: usize = agent.carried[..n].iter().map(|c| c.payload.len()).sum();
+            let mut msg = match self.deliver.loan_slice_uninit(bytes.max(1)) {
+                Ok(m) => m,
+                Err(e) => {
+                    tracing::warn!("cannot loan {bytes} bytes for a delivery: {e:?}");
+                    return false;
+                }
+            };
             let mut d = Delivery {
                 header: agent.header(),
                 uav: agent.u as u32,
@@ -146,8 +159,23 @@ impl<'c> Link<'c> {
                 count: n as u32,
                 ..Delivery::default()
             };
-            d.readings[..n].copy_from_slice(&agent.carried[..n]);
-            let pending = match self.deliver.send_copy(d) {
+            let buf = msg.payload_mut();
+            let mut at = 0;
+            for (k, c) in agent.carried[..n].iter().enumerate() {
+                write_bytes(&mut buf[at..at + c.payload.len()], &c.payload);
+                d.readings[k] = Reading { offset: at as u64, bytes: c.payload.len() as u32, ..c.reading };
+                at += c.payload.len();
+            }
+            for byte in &mut buf[at..] {
+                byte.write(0);
+            }
+            *msg.user_header_mut() = d;
+            // SAFETY: every byte of the payload was written just above: the
+            // readings' payloads back to back, then zeros to the end (the
+            // one byte of an empty delivery).
+            #[allow(unsafe_code)]
+            let msg = unsafe { msg.assume_init() };
+            let pending = match msg.send() {
                 Ok(p) => p,
                 Err(e) => {
                     tracing::warn!("delivery not sent: {e:?}");
@@ -155,19 +183,227 @@ impl<'c> Link<'c> {
                 }
             };
             let _ = self.wake_ledger.notify();
-            let Some(acks) = self.await_answers(agent, &pending, |_| true) else {
-                tracing::warn!("no delivery ack within {ANSWER_TIMEOUT:?}");
-                return false;
-            };
-            match acks.first() {
-                Some(a) if a.status == 0 => {
+            let mut ack = None;
+            let answered = self.await_answers(agent, || {
+                if let Ok(Some(a)) = pending.receive() {
+                    ack = Some(*a.payload());
+                }
+                ack.is_some()
+            });
+            match ack {
+                Some(a) if answered && a.status == 0 => {
                     agent.saved.delivered += a.accepted as u64;
                     agent.saved.duplicates += a.duplicates as u64;
-                    agent.carried.drain(..n);
+                    if a.forged + a.rejected > 0 {
+                        tracing::warn!("the ledger refused {} readings (MAC) and {} (malformed)", a.forged, a.rejected);
+                    }
+                    let delivered: Vec<Carried> = agent.carried.drain(..n).collect();
+                    let mut pool = self.pool.borrow_mut();
+                    for c in delivered {
+                        pool.give(c.payload, agent.carried_bytes());
+                    }
+                }
+                None => {
+                    tracing::warn!("no delivery ack within {ANSWER_TIMEOUT:?}");
+                    return false;
                 }
                 _ => return false,
             }
         }
         true
+    }
+}
+
+/// Payload buffers the UAV has delivered, kept for its next collections
+/// (readings of a sink have one size): a fresh buffer costs a page fault
+/// per 4 KiB and its release gives the pages back, which made a 4 MiB
+/// hand-over 3x slower (`datamule bench --only handover`). Spare and
+/// carried bytes together stay within the most the UAV has carried at
+/// once (and its memory): the pool never takes it beyond a peak it had.
+#[derive(Debug, Default)]
+pub struct Pool {
+    spare: std::collections::HashMap<usize, Vec<Box<[u8]>>>,
+    bytes: u64,
+    memory: Option<u64>,
+    /// The most payload bytes carried at once so far.
+    peak: u64,
+}
+
+impl Pool {
+    pub fn new(memory: Option<u64>) -> Pool {
+        Pool { memory, ..Pool::default() }
+    }
+
+    /// What spare and carried bytes stay within.
+    fn cap(&self) -> u64 {
+        self.memory.map_or(self.peak, |m| m.min(self.peak))
+    }
+
+    /// A copy of `src` in a spare buffer of its length if there is one;
+    /// `carried`: payload bytes on board now.
+    pub fn copy_of(&mut self, src: &[u8], carried: u64) -> Box<[u8]> {
+        let len = src.len();
+        self.peak = self.peak.max(carried + len as u64);
+        if let Some(mut b) = self.spare.get_mut(&len).and_then(Vec::pop) {
+            self.bytes -= len as u64;
+            b.copy_from_slice(src);
+            return b;
+        }
+        // A fresh one: spares of other sizes go first if it would not fit.
+        while self.bytes + carried + len as u64 > self.cap() {
+            let Some(k) = self.spare.iter().find(|(_, v)| !v.is_empty()).map(|(&k, _)| k) else { break };
+            if self.spare.get_mut(&k).and_then(Vec::pop).is_some() {
+                self.bytes -= k as u64;
+            }
+        }
+        src.into()
+    }
+
+    /// Keep a delivered payload's buffer if it fits beside `carried`.
+    pub fn give(&mut self, b: Box<[u8]>, carried: u64) {
+        if self.bytes + carried + b.len() as u64 <= self.cap() {
+            self.bytes += b.len() as u64;
+            self.spare.entry(b.len()).or_default().push(b);
+        }
+    }
+
+    /// Bytes held spare.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+}
+
+/// Copy `src` into the uninitialised `dst` of the same length (a loop the
+/// compiler turns into a memory copy; `write_copy_of_slice` is newer than
+/// the workspace's minimum Rust).
+fn write_bytes(dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]) {
+    debug_assert_eq!(dst.len(), src.len());
+    for (d, s) in dst.iter_mut().zip(src) {
+        d.write(*s);
+    }
+}
+
+/// Readings at the front of `carried` that go in one delivery: at most
+/// [`MAX_BATCH`], and at most [`MAX_BATCH_BYTES`] of payload (one at least).
+fn batch_len(carried: &[Carried]) -> usize {
+    let mut bytes = 0;
+    let mut n = 0;
+    for c in carried.iter().take(MAX_BATCH) {
+        bytes += c.payload.len();
+        if n > 0 && bytes > MAX_BATCH_BYTES {
+            break;
+        }
+        n += 1;
+    }
+    n
+}
+
+/// Take the readings of one hand-over batch of `sink` (its header `b`,
+/// copied out; its payload slice `slice`) into `got`, copying each payload
+/// out; `room`: payload bytes the UAV can still carry. Returns how many
+/// readings were refused as malformed (not this sink's, seq 0, a time
+/// that is not finite, a payload outside the slice).
+pub fn take_batch(
+    b: &CollectBatch,
+    slice: &[u8],
+    sink: usize,
+    mut room: u64,
+    pool: &mut Pool,
+    got: &mut Vec<Carried>,
+) -> u64 {
+    if b.status != 0 || b.sink as usize != sink {
+        return u64::from(b.status == 0);
+    }
+    let n = (b.count as usize).min(MAX_BATCH);
+    let mut refused = (b.count as usize).saturating_sub(MAX_BATCH) as u64;
+    for r in &b.readings[..n] {
+        let payload = r.payload_in(slice);
+        let ok = r.sink as usize == sink && r.seq > 0 && r.produced_at.is_finite();
+        let Some(payload) = payload.filter(|_| ok) else {
+            refused += 1;
+            continue;
+        };
+        if payload.len() as u64 > room {
+            // More than asked for: left at the sink, which hands it again.
+            continue;
+        }
+        // What the UAV's memory holds besides: its memory less the room
+        // (none for a UAV without a limit, whose room is unbounded).
+        let on_board = pool.memory.map_or(0, |m| m.saturating_sub(room));
+        room -= payload.len() as u64;
+        got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: pool.copy_of(payload, on_board) });
+    }
+    refused
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(seq: u64, offset: u64, bytes: u32) -> Reading {
+        Reading { sink: 3, seq, produced_at: 1.0, offset, bytes, ..Reading::default() }
+    }
+
+    #[test]
+    fn a_batch_is_taken_only_where_it_is_well_formed_and_fits() {
+        let slice: Vec<u8> = (0..100).collect();
+        let mut b = CollectBatch { sink: 3, count: 5, ..CollectBatch::default() };
+        b.readings[0] = reading(1, 0, 10);
+        b.readings[1] = reading(2, 95, 10); // past the slice's end
+        b.readings[2] = Reading { sink: 4, ..reading(3, 10, 10) }; // another sink's
+        b.readings[3] = reading(4, 10, 30);
+        b.readings[4] = reading(5, 40, 30); // does not fit the room left
+        let mut got = Vec::new();
+        let mut pool = Pool::new(Some(45));
+        assert_eq!(take_batch(&b, &slice, 3, 45, &mut pool, &mut got), 2);
+        assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 4]);
+        assert_eq!(&got[1].payload[..], &slice[10..40]);
+        // A count beyond the batch's capacity: the excess is refused.
+        b.count = u32::MAX;
+        assert!(take_batch(&b, &slice, 3, u64::MAX, &mut pool, &mut Vec::new()) >= u32::MAX as u64 - MAX_BATCH as u64);
+        // Another sink's answer is not ours.
+        assert_eq!(take_batch(&CollectBatch { sink: 9, ..b }, &slice, 3, u64::MAX, &mut pool, &mut got), 1);
+    }
+
+    #[test]
+    fn the_pool_reuses_buffers_and_keeps_within_its_peak_and_the_memory() {
+        let mut pool = Pool::new(Some(100));
+        let a = pool.copy_of(&[1; 30], 0);
+        let ptr = a.as_ptr();
+        pool.give(a, 0);
+        assert_eq!(pool.bytes(), 30);
+        // The same size again: the same buffer, with the new bytes.
+        let b = pool.copy_of(&[2; 30], 0);
+        assert_eq!((b.as_ptr(), &b[..]), (ptr, &[2u8; 30][..]));
+        assert_eq!(pool.bytes(), 0);
+        // Kept only while spare + carried stay within the peak (30 so far).
+        pool.give(b, 10);
+        assert_eq!(pool.bytes(), 0, "30 spare beside 10 carried is over the peak of 30");
+        // A peak of 150 carried (beyond the memory: the cap is 100).
+        let big = [pool.copy_of(&[0; 40], 0), pool.copy_of(&[0; 50], 40), pool.copy_of(&[0; 60], 90)];
+        let [x, y, z] = big;
+        pool.give(x, 110);
+        assert_eq!(pool.bytes(), 0, "40 beside 110 carried is over the memory");
+        pool.give(y, 0);
+        pool.give(z, 0);
+        assert_eq!(pool.bytes(), 50, "60 more beside 50 spare is over the memory");
+        // A fresh 70 beside 0 carried: spares go until it fits.
+        let _ = pool.copy_of(&[3; 70], 0);
+        assert!(pool.bytes() + 70 <= 100, "spare {}", pool.bytes());
+        // Without a memory limit, the peak alone bounds it.
+        let mut free = Pool::new(None);
+        let one = free.copy_of(&[0; 10], 0);
+        free.give(one, 0);
+        free.give(vec![0; 10].into(), 0);
+        assert_eq!(free.bytes(), 10);
+    }
+
+    #[test]
+    fn deliveries_are_cut_by_count_and_bytes() {
+        let c = |bytes: usize| Carried { reading: Reading::default(), payload: vec![0; bytes].into() };
+        assert_eq!(batch_len(&vec![c(1); 300]), MAX_BATCH);
+        assert_eq!(batch_len(&[c(MAX_BATCH_BYTES / 2), c(MAX_BATCH_BYTES / 2), c(1)]), 2);
+        assert_eq!(batch_len(&[c(MAX_BATCH_BYTES + 5), c(1)]), 1, "one at least");
+        assert_eq!(batch_len(&[]), 0);
     }
 }

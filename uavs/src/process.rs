@@ -28,7 +28,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let child = Child::open(dir, &format!("uav-{u}-{incarnation}"), &ipc::wake_uav(u), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
-    let link = Link::open(&child)?;
+    let link = Link::open(&child, u)?;
     let Some(start) = child.start() else { return Ok(()) };
     let saved: UavSaved =
         read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });

@@ -6,14 +6,15 @@
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
+use datamule_sinks::{Hosted, SinkStore};
 use datamule_supervisor::domain;
 use datamule_supervisor::Spread;
 use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Header, Reading, MAX_BATCH};
+use datamule_wire::abi::{Header, Reading, MAC_LEN, MAX_BATCH};
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError};
-use iceoryx2::prelude::*;
+use datamule_wire::seal::Key;
 use serde::Serialize;
 
 use crate::cpu::{pin, thread_cpu_ns};
@@ -21,7 +22,7 @@ use crate::stats::{combine, median, spread_us, TRIALS};
 
 /// How a request-response client waits for its answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum AnswerWait {
+pub(crate) enum AnswerWait {
     /// Block on the wake-up event at once (the runtime before #4).
     Event,
     /// Spin up to [`ipc::ANSWER_SPIN`], then block (the runtime now).
@@ -43,8 +44,8 @@ impl AnswerWait {
 /// One answer-wait case on a runtime request-response path.
 #[derive(Debug, Clone, Serialize)]
 pub struct AnswerCase {
-    /// `collect` (CollectRequest -> 8 KiB CollectBatch) or `deliver`
-    /// (8 KiB Delivery -> DeliveryAck).
+    /// `collect` (CollectRequest -> 256 readings, 8 KiB of payload) or
+    /// `deliver` (the same -> DeliveryAck).
     pub path: &'static str,
     /// `cross-core` or `same-core`: where client and server threads run.
     pub placement: &'static str,
@@ -55,55 +56,117 @@ pub struct AnswerCase {
     pub cpu_us_per_round_trip: f64,
 }
 
-/// Round trips on one of the runtime's request-response services, between
-/// two threads with their own nodes, over the services and wake-ups a run
-/// creates. Returns the round trips (ns) and the CPU ns per round trip.
-fn answer_pingpong<Q, R>(
-    service: &'static str,
-    server_wake: &'static str,
-    request: fn(usize) -> Q,
-    answer: fn(usize) -> R,
+/// What a round trip carries.
+#[derive(Debug, Clone)]
+pub(crate) enum Load {
+    /// A hand-over of `readings` readings' metadata and `bytes` of payload
+    /// (zeros), or a delivery of the same.
+    Synthetic { readings: usize, bytes: usize },
+    /// A hand-over from a real sink buffer (SQLite at this path, sink 0
+    /// hosted with readings produced, [`make_store`]), through the sink's
+    /// own answer ([`datamule_sinks::send_batch`]) and the UAV's own take
+    /// ([`datamule_uavs::take_batch`]): the run's path.
+    Store(std::path::PathBuf),
+}
+
+/// Round trips on one of the runtime's request-response services
+/// (`collect` or `deliver`), between two threads with their own nodes,
+/// over the services and wake-ups a run creates. Returns the round trips
+/// (ns) and the CPU ns per round trip.
+pub(crate) fn answer_pingpong(
+    path: &'static str,
+    load: Load,
     wait: AnswerWait,
     cores: (usize, usize),
-) -> Result<(Vec<f64>, f64), IpcError>
-where
-    Q: std::fmt::Debug + ZeroCopySend + Copy + 'static,
-    R: std::fmt::Debug + ZeroCopySend + Copy + 'static,
-{
+    iters: usize,
+) -> Result<(Vec<f64>, f64), IpcError> {
+    let (service, server_wake) = match path {
+        "collect" => ("datamule/collect/0", "datamule/wake/sinks/0"),
+        _ => (ipc::DELIVER, ipc::WAKE_LEDGER),
+    };
     let prefix = format!("dmbench{:x}_", wall_ns() & 0xffff_ffff);
     let config = ipc::run_config(&prefix)?;
     let owner = ipc::node(&config, "bench")?;
     let services = ipc::create_all(&owner, &ipc::Limits { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
-    let iters = 1_000;
     let warm = iters / 10 + 5;
     let barrier = Arc::new(Barrier::new(2));
     let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::new(action, service, e);
-    let (c2, b2) = (config.clone(), barrier.clone());
+    let (c2, b2, l2) = (config.clone(), barrier.clone(), load.clone());
     let server = std::thread::spawn(move || -> Result<f64, IpcError> {
         pin(cores.1);
         let node = ipc::node(&c2, "server")?;
-        let port = ipc::open_rr::<Q, R>(&node, service)?.server_builder().create().map_err(|e| fail("serve")(&e))?;
         let listener = ipc::listener(&node, server_wake)?;
         let notifier = ipc::notifier(&node, &ipc::wake_uav(0))?;
+        let mut store = match &l2 {
+            Load::Store(p) => Some(open_store(p).map_err(|e| fail("open the sink buffer")(&e))?),
+            Load::Synthetic { .. } => None,
+        };
+        let collect = if path == "collect" { Some(ipc::collect_server(&node, 0)?) } else { None };
+        let deliver = if path == "deliver" { Some(ipc::deliver_server(&node)?) } else { None };
         b2.wait();
         let mut cpu = 0.0;
         for i in 0..iters + warm {
-            let req = loop {
-                if let Ok(Some(r)) = port.receive() {
-                    break r;
+            if i == warm {
+                cpu = thread_cpu_ns();
+            }
+            loop {
+                let served = match (&collect, &deliver) {
+                    (Some(port), _) => match port.receive() {
+                        Ok(Some(req)) => {
+                            match (&mut store, &l2) {
+                                (Some(st), _) => {
+                                    // The sink's hand-over: rows chosen and
+                                    // marked (an infinitely negative lease
+                                    // hands them every time), payloads read
+                                    // into the message.
+                                    let batches = st
+                                        .hand_over(0, 0, i as f64, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS)
+                                        .map_err(|e| fail("hand over")(&e))?;
+                                    if batches.is_empty() {
+                                        return Err(fail("hand over")(&"nothing to hand over"));
+                                    }
+                                    let last = batches.len().saturating_sub(1);
+                                    for (k, part) in batches.iter().enumerate() {
+                                        let b = CollectBatch {
+                                            count: part.len() as u32,
+                                            more: u32::from(k < last),
+                                            ..CollectBatch::default()
+                                        };
+                                        datamule_sinks::send_batch(st, &req, b, part)
+                                            .map_err(|e| fail("hand over")(&e))?;
+                                    }
+                                }
+                                (None, Load::Synthetic { readings, bytes }) => {
+                                    synthetic_answer(&req, *readings, *bytes).map_err(|e| fail("answer")(&e))?
+                                }
+                                (None, Load::Store(_)) => unreachable!("a store load has a store"),
+                            }
+                            true
+                        }
+                        _ => false,
+                    },
+                    (None, Some(port)) => match port.receive() {
+                        Ok(Some(req)) => {
+                            // As the ledger does: copied out first.
+                            let d: Delivery = *req.user_header();
+                            let body = req.payload().to_vec();
+                            std::hint::black_box((&d, &body));
+                            let _ = req.send_copy(DeliveryAck { accepted: d.count, ..DeliveryAck::default() });
+                            true
+                        }
+                        _ => false,
+                    },
+                    (None, None) => unreachable!("one path is served"),
+                };
+                if served {
+                    break;
                 }
                 if wait == AnswerWait::BusyPoll {
                     std::hint::spin_loop();
                 } else {
                     let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
                 }
-            };
-            if i == warm {
-                cpu = thread_cpu_ns();
             }
-            std::hint::black_box(req.payload());
-            let _ = req.send_copy(answer(i));
-            drop(req);
             if wait != AnswerWait::BusyPoll {
                 let _ = notifier.notify();
             }
@@ -113,43 +176,70 @@ where
     let client = std::thread::spawn(move || -> Result<(Vec<f64>, f64), IpcError> {
         pin(cores.0);
         let node = ipc::node(&config, "client")?;
-        let client =
-            ipc::open_rr::<Q, R>(&node, service)?.client_builder().create().map_err(|e| fail("request")(&e))?;
         let listener = ipc::listener(&node, &ipc::wake_uav(0))?;
         let notifier = ipc::notifier(&node, server_wake)?;
+        let collect = if path == "collect" { Some(ipc::collect_client(&node, 0)?) } else { None };
+        let deliver = if path == "deliver" { Some(ipc::deliver_client(&node)?) } else { None };
         barrier.wait();
         std::thread::sleep(Duration::from_millis(10));
         let mut rtts = Vec::with_capacity(iters);
         let mut cpu = 0.0;
+        let mut carried = Vec::new();
+        let mut pool = datamule_uavs::link::Pool::new(None);
         for i in 0..iters + warm {
             if i == warm {
                 cpu = thread_cpu_ns();
             }
             let start = Instant::now();
-            let pending = client.send_copy(request(i)).map_err(|e| fail("send")(&e))?;
-            if wait != AnswerWait::BusyPoll {
-                let _ = notifier.notify();
-            }
-            let mut got = None;
-            let mut poll = || {
-                if got.is_none() {
-                    if let Ok(Some(r)) = pending.receive() {
-                        got = Some(*r.payload());
+            let mut done = false;
+            match (&collect, &deliver) {
+                (Some(port), _) => {
+                    let req = CollectRequest {
+                        uav: 0,
+                        sink: 0,
+                        max_bytes: u64::MAX,
+                        header: Header { seq: i as u64, ..Header::default() },
+                    };
+                    let pending = port.send_copy(req).map_err(|e| fail("send")(&e))?;
+                    if wait != AnswerWait::BusyPoll {
+                        let _ = notifier.notify();
+                    }
+                    // As the UAV does: the header copied out, each payload
+                    // checked and copied into its own memory.
+                    let mut poll = || {
+                        while let Ok(Some(r)) = pending.receive() {
+                            let b: CollectBatch = *r.user_header();
+                            datamule_uavs::take_batch(&b, r.payload(), 0, u64::MAX, &mut pool, &mut carried);
+                            if b.more == 0 {
+                                done = true;
+                            }
+                        }
+                        done
+                    };
+                    wait_for(wait, &mut poll, &listener);
+                    std::hint::black_box(&carried);
+                    // Delivered at once: the buffers go back to the pool.
+                    for c in carried.drain(..) {
+                        pool.give(c.payload, 0);
                     }
                 }
-                got.is_some()
-            };
-            let answered = match wait {
-                AnswerWait::Event => poll(),
-                AnswerWait::Adaptive => ipc::spin_for(ipc::ANSWER_SPIN, &mut poll),
-                AnswerWait::BusyPoll => ipc::spin_for(Duration::from_secs(10), &mut poll),
-            };
-            if !answered {
-                while !poll() {
-                    let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+                (None, Some(port)) => {
+                    let Load::Synthetic { readings, bytes } = load else { unreachable!("deliveries are synthetic") };
+                    let pending = synthetic_delivery(port, readings, bytes).map_err(|e| fail("send")(&e))?;
+                    if wait != AnswerWait::BusyPoll {
+                        let _ = notifier.notify();
+                    }
+                    let mut poll = || {
+                        if let Ok(Some(a)) = pending.receive() {
+                            std::hint::black_box(*a.payload());
+                            done = true;
+                        }
+                        done
+                    };
+                    wait_for(wait, &mut poll, &listener);
                 }
+                (None, None) => unreachable!("one path is asked"),
             }
-            std::hint::black_box(got);
             if i >= warm {
                 rtts.push(start.elapsed().as_nanos() as f64);
             }
@@ -165,23 +255,76 @@ where
     Ok((rtts, (client_cpu + server_cpu) / iters as f64))
 }
 
-fn collect_request(i: usize) -> CollectRequest {
-    CollectRequest { uav: 0, sink: 0, max_bytes: u64::MAX, header: Header { seq: i as u64, ..Header::default() } }
+/// Wait for an answer as `wait` says.
+fn wait_for(wait: AnswerWait, poll: &mut impl FnMut() -> bool, listener: &ipc::Listener) {
+    let answered = match wait {
+        AnswerWait::Event => poll(),
+        AnswerWait::Adaptive => ipc::spin_for(ipc::ANSWER_SPIN, &mut *poll),
+        AnswerWait::BusyPoll => ipc::spin_for(Duration::from_secs(10), &mut *poll),
+    };
+    if !answered {
+        while !poll() {
+            let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+        }
+    }
 }
 
-fn collect_answer(i: usize) -> CollectBatch {
-    let r = Reading { sink: 0, bytes: 1024, seq: i as u64 + 1, produced_at: 0.0, _reserved: 0 };
-    CollectBatch { count: MAX_BATCH as u32, readings: [r; MAX_BATCH], ..CollectBatch::default() }
+/// The metadata of `readings` readings over `bytes` of payload.
+fn synthetic_readings(readings: usize, bytes: usize) -> [Reading; MAX_BATCH] {
+    let mut out = [Reading::default(); MAX_BATCH];
+    let each = bytes / readings.max(1);
+    for (k, r) in out.iter_mut().enumerate().take(readings.min(MAX_BATCH)) {
+        *r =
+            Reading { sink: 0, seq: k as u64 + 1, bytes: each as u32, offset: (k * each) as u64, ..Reading::default() };
+    }
+    out
 }
 
-fn delivery(i: usize) -> Delivery {
-    let r = Reading { sink: 0, bytes: 1024, seq: i as u64 + 1, produced_at: 0.0, _reserved: 0 };
-    Delivery { count: MAX_BATCH as u32, readings: [r; MAX_BATCH], ..Delivery::default() }
+fn synthetic_answer(
+    req: &iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>,
+    readings: usize,
+    bytes: usize,
+) -> Result<(), String> {
+    let msg = req.loan_slice_uninit(bytes.max(1)).map_err(|e| format!("{e:?}"))?;
+    let mut msg = msg.write_from_fn(|_| 0u8);
+    *msg.user_header_mut() = CollectBatch {
+        count: readings as u32,
+        readings: synthetic_readings(readings, bytes),
+        ..CollectBatch::default()
+    };
+    msg.send().map_err(|e| format!("{e:?}"))
 }
 
-fn delivery_ack(_: usize) -> DeliveryAck {
-    DeliveryAck { accepted: MAX_BATCH as u32, ..DeliveryAck::default() }
+fn synthetic_delivery(
+    port: &ipc::DeliverClient,
+    readings: usize,
+    bytes: usize,
+) -> Result<iceoryx2::pending_response::PendingResponse<ipc::Ipc, [u8], Delivery, DeliveryAck, ()>, String> {
+    let msg = port.loan_slice_uninit(bytes.max(1)).map_err(|e| format!("{e:?}"))?;
+    let mut msg = msg.write_from_fn(|_| 0u8);
+    *msg.user_header_mut() =
+        Delivery { count: readings as u32, readings: synthetic_readings(readings, bytes), ..Delivery::default() };
+    msg.send().map_err(|e| format!("{e:?}"))
 }
+
+/// A sink buffer made for a hand-over bench at `path`: sink 0 hosted,
+/// holding `readings` readings of `bytes` each.
+pub(crate) fn make_store(path: &std::path::Path, readings: u64, bytes: u32) -> Result<(), rusqlite::Error> {
+    let _ = std::fs::remove_file(path);
+    let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: bytes }];
+    let mut st = SinkStore::open(path, &hosted, readings as usize + 1, Key::from_bytes([1; MAC_LEN]))?;
+    // One reading a minute: `readings` are due at minute `readings`.
+    st.produce(0, readings as f64, 1.0)?;
+    Ok(())
+}
+
+pub(crate) fn open_store(path: &std::path::Path) -> Result<SinkStore, rusqlite::Error> {
+    let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: 0 }];
+    SinkStore::open(path, &hosted, usize::MAX, Key::from_bytes([1; MAC_LEN]))
+}
+
+/// Payload of an answer-wait round trip: 256 readings of 32 bytes.
+const ANSWER_BYTES: usize = MAX_BATCH * 32;
 
 /// Where the two threads of an answer-wait case run.
 pub(crate) const PLACEMENTS: [(&str, (usize, usize)); 2] = [("cross-core", (0, 1)), ("same-core", (0, 0))];
@@ -205,17 +348,8 @@ pub(crate) fn answer_waits(progress: &mut impl FnMut(&str)) -> Result<Vec<Answer
             let mut trials: Vec<(Vec<Spread>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); waits.len()];
             for _ in 0..TRIALS {
                 for (k, &w) in waits.iter().enumerate() {
-                    let (rtts, cpu) = match path {
-                        "collect" => answer_pingpong(
-                            "datamule/collect/0",
-                            "datamule/wake/sinks/0",
-                            collect_request,
-                            collect_answer,
-                            w,
-                            pair,
-                        )?,
-                        _ => answer_pingpong(ipc::DELIVER, ipc::WAKE_LEDGER, delivery, delivery_ack, w, pair)?,
-                    };
+                    let load = Load::Synthetic { readings: MAX_BATCH, bytes: ANSWER_BYTES };
+                    let (rtts, cpu) = answer_pingpong(path, load, w, pair, 1_000)?;
                     trials[k].0.push(spread_us(rtts, false));
                     trials[k].1.push(cpu / 1e3);
                 }

@@ -21,11 +21,16 @@
 //!    a run creates: event-driven, adaptive (the client spins up to
 //!    [`ipc::ANSWER_SPIN`] before it blocks; what the UAVs do) and both sides
 //!    busy-polling; round trip and CPU time of both threads per round trip.
-//! 4. Live re-plan latency: `datamule run` of the built-in network and of a
+//! 4. The run's hand-over path with real payloads: four 1 MiB readings
+//!    from a real sink buffer through the sink's and the UAV's own code,
+//!    against the same work through a Unix socket ([`handover`]).
+//! 5. A whole run with 1 MiB readings: bytes delivered per wall second and
+//!    CPU seconds (all processes) per GiB ([`live::payload_run`]).
+//! 6. Live re-plan latency: `datamule run` of the built-in network and of a
 //!    1,000-sink, 50-UAV network with `probe latency` attached: readiness
 //!    received -> assignments sent (the allocator's own figure) and
 //!    readiness published -> assignment received by the UAV.
-//! 5. Idle CPU: a `datamule run` of the built-in network at a time scale
+//! 7. Idle CPU: a `datamule run` of the built-in network at a time scale
 //!    so slow that nothing happens (0.001 scenario minutes per second); each
 //!    process kind's CPU share over 10 s, from /proc.
 //!
@@ -34,6 +39,7 @@
 
 mod answer;
 mod cpu;
+mod handover;
 mod hop;
 mod live;
 mod render;
@@ -45,13 +51,14 @@ use datamule_wire::ipc::IpcError;
 use thiserror::Error;
 
 pub use answer::AnswerCase;
-pub use live::ReplanCase;
+pub use handover::HandoverCase;
+pub use live::{PayloadRun, ReplanCase};
 pub use render::render;
 pub use stats::Case;
 
 use answer::{answer_waits, PLACEMENTS};
 use hop::{data_work, iox_pingpong, unix_pingpong};
-use live::{big_network, idle_cpu, replan_live};
+use live::{big_network, idle_cpu, payload_run, replan_live};
 use stats::{combine, spread_us, TRIALS};
 
 /// Why a benchmark could not be run.
@@ -74,6 +81,10 @@ pub struct BenchReport {
     pub floor: Vec<Case>,
     /// Answer waits on the request-response paths.
     pub answer: Vec<AnswerCase>,
+    /// The run's hand-over path with real payloads, against a Unix socket.
+    pub handover: Vec<HandoverCase>,
+    /// A whole run with 1 MiB readings.
+    pub payload: Option<PayloadRun>,
     /// Live re-plan latency.
     pub replan: Vec<ReplanCase>,
     pub ratios: std::collections::BTreeMap<String, f64>,
@@ -101,10 +112,13 @@ pub enum Part {
     Answer,
     Replan,
     Idle,
+    Handover,
+    Payload,
 }
 
 impl Part {
-    pub const ALL: [Part; 6] = [Part::Hop, Part::Bulk, Part::Floor, Part::Answer, Part::Replan, Part::Idle];
+    pub const ALL: [Part; 8] =
+        [Part::Hop, Part::Bulk, Part::Floor, Part::Answer, Part::Handover, Part::Payload, Part::Replan, Part::Idle];
     pub fn name(self) -> &'static str {
         match self {
             Part::Hop => "hop",
@@ -113,6 +127,8 @@ impl Part {
             Part::Answer => "answer",
             Part::Replan => "replan",
             Part::Idle => "idle",
+            Part::Handover => "handover",
+            Part::Payload => "payload",
         }
     }
     pub fn parse(s: &str) -> Option<Part> {
@@ -201,6 +217,15 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
             }
         }
     }
+    let handover = if has(Part::Handover) { handover::handover(&mut progress)? } else { Vec::new() };
+    let find = |t: &str| handover.iter().find(|c| c.transport == t).map_or(f64::NAN, |c| c.round_trip_us.p50);
+    ratios.insert("unix_socket_over_runtime_handover_4mib".into(), find("unix socket") / find("runtime"));
+    let payload = if has(Part::Payload) {
+        progress("a run with 1 MiB readings (scenarios/payload-1mib.toml, 3 rounds)");
+        Some(payload_run(3).map_err(io)?)
+    } else {
+        None
+    };
     let mut replan = Vec::new();
     if has(Part::Replan) {
         progress("live re-plan, built-in network (15 s)");
@@ -215,5 +240,16 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         Default::default()
     };
     ratios.retain(|_, v| v.is_finite());
-    Ok(BenchReport { machine: machine(), hop, bulk, floor, answer, replan, ratios, idle_cpu_percent })
+    Ok(BenchReport {
+        machine: machine(),
+        hop,
+        bulk,
+        floor,
+        answer,
+        handover,
+        payload,
+        replan,
+        ratios,
+        idle_cpu_percent,
+    })
 }

@@ -135,3 +135,72 @@ pub(crate) fn idle_cpu() -> std::io::Result<std::collections::BTreeMap<String, f
     let _ = std::fs::remove_dir_all(&dir);
     Ok(by_kind.into_iter().map(|(k, (sum, n))| (k, sum / n)).collect())
 }
+
+/// A whole run with real payloads (`scenarios/payload-1mib.toml`: 1 MiB
+/// readings on the built-in network).
+#[derive(Debug, Clone, Serialize)]
+pub struct PayloadRun {
+    pub scenario: String,
+    pub rounds: u32,
+    pub wall_seconds: f64,
+    pub bytes_delivered: u64,
+    /// Payload bytes delivered per wall second.
+    pub bytes_per_s: f64,
+    /// CPU seconds of every process of the run (user + system, from
+    /// `getrusage(RUSAGE_CHILDREN)` once the run has exited) per GiB
+    /// delivered.
+    pub cpu_s_per_gib: f64,
+    pub accounting_holds: bool,
+    pub lost: u64,
+    pub forged_refused: u64,
+}
+
+/// The 1 MiB scenario of the payload run.
+pub(crate) fn payload_network() -> String {
+    include_str!("../../../scenarios/payload-1mib.toml").to_owned()
+}
+
+/// Fly the 1 MiB scenario for `rounds` rounds as a child process and
+/// measure what it delivered and the CPU all its processes used.
+pub(crate) fn payload_run(rounds: u32) -> std::io::Result<PayloadRun> {
+    use nix::sys::resource::{getrusage, UsageWho};
+    let root = std::env::temp_dir().join(format!("datamule-bench-payload-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root)?;
+    let scenario = root.join("payload-1mib.toml");
+    std::fs::write(&scenario, payload_network())?;
+    let cpu = || -> std::io::Result<f64> {
+        let u = getrusage(UsageWho::RUSAGE_CHILDREN).map_err(std::io::Error::from)?;
+        let t = |tv: nix::sys::time::TimeVal| tv.tv_sec() as f64 + tv.tv_usec() as f64 * 1e-6;
+        Ok(t(u.user_time()) + t(u.system_time()))
+    };
+    let before = cpu()?;
+    let status = std::process::Command::new(std::env::current_exe()?)
+        .arg("run")
+        .arg(&scenario)
+        .args(["--rounds", &rounds.to_string(), "--quiet", "--run-dir"])
+        .arg(root.join("run"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()?;
+    // The supervisor waited for its children, so their CPU is in its own
+    // children's count, which is in ours now.
+    let cpu_s = cpu()? - before;
+    if !status.success() {
+        return Err(std::io::Error::other(format!("the payload run failed ({status}); see {}", root.display())));
+    }
+    let s: Summary = read_json(&RunDir::new(root.join("run")).summary()).map_err(std::io::Error::other)?;
+    let _ = std::fs::remove_dir_all(&root);
+    let gib = s.bytes.delivered as f64 / (1u64 << 30) as f64;
+    Ok(PayloadRun {
+        scenario: s.scenario.clone(),
+        rounds: s.rounds,
+        wall_seconds: s.wall_seconds,
+        bytes_delivered: s.bytes.delivered,
+        bytes_per_s: s.throughput_bytes_per_s,
+        cpu_s_per_gib: cpu_s / gib.max(1e-12),
+        accounting_holds: s.accounting_holds,
+        lost: s.totals.lost,
+        forged_refused: s.ledger_forged_refused,
+    })
+}

@@ -40,6 +40,38 @@ pub fn render(r: &BenchReport) -> String {
             ));
         }
     }
+    if !r.handover.is_empty() {
+        s.push_str(&format!(
+            "\nhand-over from a sink buffer into the UAV's memory, the run's code (us, round trip)\n\
+             {:<12} {:>9} {:>9} {:>9} {:>9}\n",
+            "transport", "readings", "p50", "p99", "max"
+        ));
+        for c in &r.handover {
+            s.push_str(&format!(
+                "{:<12} {:>9} {:>9.1} {:>9.1} {:>9.1}\n",
+                c.transport,
+                format!("{} x {} KiB", c.readings, c.bytes_per_reading >> 10),
+                c.round_trip_us.p50,
+                c.round_trip_us.p99,
+                c.round_trip_us.max
+            ));
+        }
+    }
+    if let Some(p) = &r.payload {
+        s.push_str(&format!(
+            "\na run with 1 MiB readings ({}, {} rounds, {:.1} s): {} delivered, {}/s, {:.2} CPU s per GiB \
+             (all processes); accounting {}, lost {}, MAC refused {}\n",
+            p.scenario,
+            p.rounds,
+            p.wall_seconds,
+            datamule_supervisor::summary::human_bytes(p.bytes_delivered as f64),
+            datamule_supervisor::summary::human_bytes(p.bytes_per_s),
+            p.cpu_s_per_gib,
+            if p.accounting_holds { "holds" } else { "BROKEN" },
+            p.lost,
+            p.forged_refused
+        ));
+    }
     if !r.replan.is_empty() {
         s.push_str(&format!(
             "\nlive re-plan latency (us)\n{:<16} {:>6} {:>5} {:>6}  {:<36} {:>6} {:>8} {:>8} {:>8}\n",

@@ -1,5 +1,7 @@
 //! The ledger's database: the `readings` table (one row per delivered
-//! reading, keyed by (sink, seq)) and its counters, and the contiguous
+//! reading, keyed by (sink, seq), with its payload and the MAC it was
+//! sealed with at its sink, verified before the row is written) and its
+//! counters, and the contiguous
 //! delivered prefix per sink that the watermarks publish. Readers for the
 //! summary and the soak are here too, so the schema is written down once.
 //!
@@ -11,18 +13,21 @@ use std::path::Path;
 
 use datamule_planner::Problem;
 use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use rusqlite::{params, Connection, OpenFlags};
+use datamule_wire::seal::Key;
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 
 /// Open (or create) the ledger database with its schema.
 pub fn open_db(path: &std::path::Path) -> Result<Connection, rusqlite::Error> {
     let db = Connection::open(path)?;
+    // Large pages for payloads (a new database only; see the sinks' store).
+    db.pragma_update(None, "page_size", 65_536)?;
     db.pragma_update(None, "journal_mode", "WAL")?;
     db.pragma_update(None, "synchronous", "NORMAL")?;
     db.execute_batch(
         "CREATE TABLE IF NOT EXISTS readings (
              sink TEXT NOT NULL, seq INTEGER NOT NULL, produced_at REAL NOT NULL,
              delivered_at REAL NOT NULL, uav TEXT NOT NULL, base TEXT NOT NULL,
-             PRIMARY KEY (sink, seq));
+             payload BLOB, mac BLOB, PRIMARY KEY (sink, seq));
          CREATE TABLE IF NOT EXISTS counters (name TEXT PRIMARY KEY, value INTEGER NOT NULL);",
     )?;
     Ok(db)
@@ -47,11 +52,15 @@ impl Mark {
     }
 }
 
-/// Commit one delivery; returns the ack and the (sink, seq) newly stored.
+/// Commit one delivery (its header `d` and payload slice `slice`, both
+/// copied out of shared memory); returns the ack and the (sink, seq)
+/// newly stored. A reading is stored only if its MAC verifies under `key`.
 pub fn commit(
     db: &Connection,
     p: &Problem,
+    key: &Key,
     d: &Delivery,
+    slice: &[u8],
     now: f64,
 ) -> Result<(DeliveryAck, Vec<(usize, u64)>), rusqlite::Error> {
     let uav = p.uavs.get(d.uav as usize).map_or("?", |u| u.id.as_str());
@@ -61,7 +70,8 @@ pub fn commit(
     let tx = db.unchecked_transaction()?;
     {
         let mut ins = tx.prepare_cached(
-            "INSERT OR IGNORE INTO readings (sink, seq, produced_at, delivered_at, uav, base) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            "INSERT OR IGNORE INTO readings (sink, seq, produced_at, delivered_at, uav, base, payload, mac)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
         )?;
         let n = (d.count as usize).min(d.readings.len());
         for r in &d.readings[..n] {
@@ -72,18 +82,29 @@ pub fn commit(
             // Nothing is produced in the future: sinks and ledger share the
             // run's clock.
             let from_the_future = r.produced_at > now + 1e-6;
+            let payload = r.payload_in(slice);
             if r.seq == 0 || !r.produced_at.is_finite() || from_the_future || d.uav as usize >= p.uavs.len() {
                 ack.rejected += 1;
                 continue;
             }
-            if ins.execute(params![sink.id, r.seq as i64, r.produced_at, now, uav, base])? == 1 {
+            // A payload outside the message (truncated) is malformed.
+            let Some(payload) = payload else {
+                ack.rejected += 1;
+                continue;
+            };
+            if !key.verify(&sink.id, r.seq, r.produced_at, payload, &r.mac) {
+                ack.forged += 1;
+                continue;
+            }
+            let row = params![sink.id, r.seq as i64, r.produced_at, now, uav, base, payload, &r.mac[..]];
+            if ins.execute(row)? == 1 {
                 ack.accepted += 1;
                 stored.push((r.sink as usize, r.seq));
             } else {
                 ack.duplicates += 1;
             }
         }
-        for (name, v) in [("duplicates", ack.duplicates), ("rejected", ack.rejected)] {
+        for (name, v) in [("duplicates", ack.duplicates), ("rejected", ack.rejected), ("forged", ack.forged)] {
             if v > 0 {
                 tx.execute(
                     "INSERT INTO counters (name, value) VALUES (?1, ?2) ON CONFLICT(name) DO UPDATE SET value = value + ?2",
@@ -113,13 +134,49 @@ pub fn marks(db: &Connection, p: &Problem) -> Result<Vec<Mark>, rusqlite::Error>
     Ok(marks)
 }
 
-/// One row of the `readings` table.
+/// One row of the `readings` table (its payload's length, not the payload).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
     pub sink: String,
     pub seq: u64,
     pub produced_at: f64,
     pub delivered_at: f64,
+    pub bytes: u64,
+}
+
+/// One reading as the ledger holds it, payload included.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stored {
+    pub row: Row,
+    pub uav: String,
+    pub base: String,
+    pub payload: Vec<u8>,
+    pub mac: Vec<u8>,
+}
+
+/// Reading `seq` of sink `sink` (its scenario id), if delivered.
+pub fn get(db: &Connection, sink: &str, seq: u64) -> Result<Option<Stored>, rusqlite::Error> {
+    db.query_row(
+        "SELECT produced_at, delivered_at, uav, base, payload, mac FROM readings WHERE sink = ?1 AND seq = ?2",
+        params![sink, seq as i64],
+        |r| {
+            let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(4)?.unwrap_or_default();
+            Ok(Stored {
+                row: Row {
+                    sink: sink.to_owned(),
+                    seq,
+                    produced_at: r.get(0)?,
+                    delivered_at: r.get(1)?,
+                    bytes: payload.len() as u64,
+                },
+                uav: r.get(2)?,
+                base: r.get(3)?,
+                payload,
+                mac: r.get::<_, Option<Vec<u8>>>(5)?.unwrap_or_default(),
+            })
+        },
+    )
+    .optional()
 }
 
 /// Open a ledger for reading only (the summary, the soak's checks, the
@@ -130,9 +187,16 @@ pub fn open_read_only(path: &Path) -> Result<Connection, rusqlite::Error> {
 
 /// Every row of the ledger.
 pub fn rows(db: &Connection) -> Result<Vec<Row>, rusqlite::Error> {
-    let mut q = db.prepare("SELECT sink, seq, produced_at, delivered_at FROM readings")?;
+    let mut q =
+        db.prepare("SELECT sink, seq, produced_at, delivered_at, COALESCE(length(payload), 0) FROM readings")?;
     let it = q.query_map([], |r| {
-        Ok(Row { sink: r.get(0)?, seq: r.get::<_, i64>(1)? as u64, produced_at: r.get(2)?, delivered_at: r.get(3)? })
+        Ok(Row {
+            sink: r.get(0)?,
+            seq: r.get::<_, i64>(1)? as u64,
+            produced_at: r.get(2)?,
+            delivered_at: r.get(3)?,
+            bytes: r.get::<_, i64>(4)? as u64,
+        })
     })?;
     it.collect()
 }
@@ -150,7 +214,8 @@ pub fn delivered_after(db: &Connection, sink: &str, after: f64) -> Result<u64, r
     .map(|n| n as u64)
 }
 
-/// A counter of refused readings: `duplicates` or `rejected` (0 if none).
+/// A counter of refused readings: `duplicates`, `rejected` or `forged`
+/// (0 if none).
 pub fn counter(db: &Connection, name: &str) -> u64 {
     db.query_row("SELECT value FROM counters WHERE name = ?1", [name], |r| r.get::<_, i64>(0)).unwrap_or(0) as u64
 }

@@ -9,8 +9,9 @@ use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_wire::abi::{Header, WATERMARK_CHUNK};
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
-use datamule_wire::ipc::{self, IpcError, Publisher, Server, UavWakes};
+use datamule_wire::ipc::{self, DeliverServer, IpcError, Publisher, UavWakes};
 use datamule_wire::rundir::RunDir;
+use datamule_wire::seal::Key;
 use rusqlite::Connection;
 use thiserror::Error;
 
@@ -33,17 +34,19 @@ pub enum LedgerRunError {
 /// Run the ledger until SIGTERM.
 pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
     let child = Child::open(dir, &format!("ledger-{incarnation}"), ipc::WAKE_LEDGER, incarnation)?;
+    let key = Key::from_stdin().map_err(ChildSetupError::from)?;
     let p = &child.scenario.problem;
     let path = dir.ledger_db();
     let db_err = |source| LedgerRunError::Db { path: path.display().to_string(), source };
     let db = db::open_db(&path).map_err(db_err)?;
     let marks = db::marks(&db, p).map_err(db_err)?;
     let node = child.node();
-    let server = ipc::server::<Delivery, DeliveryAck>(node, ipc::DELIVER)?;
+    let server = ipc::deliver_server(node)?;
     let wm_pub = ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
     let Some(start) = child.start() else { return Ok(()) };
     let mut ledger = Ledger {
         db,
+        key,
         problem: p,
         marks,
         stamp: Stamper::new(0, incarnation, start.clock),
@@ -63,6 +66,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
 
 struct Ledger<'a> {
     db: Connection,
+    key: Key,
     problem: &'a Problem,
     marks: Vec<Mark>,
     stamp: Stamper,
@@ -89,11 +93,14 @@ impl Ledger<'_> {
         }
     }
 
-    fn serve(&mut self, child: &Child, server: &Server<Delivery, DeliveryAck>) {
+    fn serve(&mut self, child: &Child, server: &DeliverServer) {
         let mut committed_any = false;
         while let Ok(Some(req)) = server.receive() {
-            let d: &Delivery = req.payload();
-            let ack = match db::commit(&self.db, self.problem, d, self.clock.now()) {
+            // Copied out of shared memory before anything is checked: the
+            // MAC verified is over the bytes that are stored.
+            let d: Delivery = *req.user_header();
+            let slice = req.payload().to_vec();
+            let ack = match db::commit(&self.db, self.problem, &self.key, &d, &slice, self.clock.now()) {
                 Ok((ack, stored)) => {
                     for (sink, s) in stored {
                         self.marks[sink].add(s);

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+use datamule_supervisor::summary::human_bytes;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::rundir::RunDir;
@@ -34,8 +35,8 @@ pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
     let mut out = format!("run {} at t = {now:.1} min\n", dir.root.display());
     let _ = writeln!(
         out,
-        "{:<10} {:<11} {:>17} {:>9} {:>8} {:>6}",
-        "UAV", "state", "position (m)", "battery", "carried", "epoch"
+        "{:<10} {:<11} {:>17} {:>9} {:>8} {:>23} {:>6}",
+        "UAV", "state", "position (m)", "battery", "carried", "payload / memory", "epoch"
     );
     for (u, t) in &uavs {
         let id = p.uavs.get(*u as usize).map_or("?", |x| x.id.as_str());
@@ -44,9 +45,11 @@ pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
             .get(*u as usize)
             .and_then(|x| x.battery)
             .map_or("-".to_owned(), |b| format!("{:.0}", b - t.energy_used));
+        let memory = p.uavs.get(*u as usize).and_then(|x| x.memory).map_or("-".to_owned(), |m| human_bytes(m as f64));
+        let payload = format!("{} / {memory}", human_bytes(t.carried_bytes as f64));
         let _ = writeln!(
             out,
-            "{id:<10} {:<11} {:>8.0},{:>8.0} {battery:>9} {:>8} {:>6}",
+            "{id:<10} {:<11} {:>8.0},{:>8.0} {battery:>9} {:>8} {payload:>23} {:>6}",
             phase_name(t.phase),
             t.pos[0],
             t.pos[1],
@@ -54,12 +57,17 @@ pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
             t.epoch % 1_000_000
         );
     }
-    let _ = writeln!(out, "{:<10} {:>8} {:>9} {:>12}", "sink", "pending", "buffered", "oldest (min)");
+    let _ = writeln!(
+        out,
+        "{:<10} {:>8} {:>12} {:>9} {:>12}",
+        "sink", "pending", "pending data", "buffered", "oldest (min)"
+    );
     for (s, r) in &sinks {
         let id = p.sinks.get(*s as usize).map_or("?", |x| x.id.as_str());
         let age =
             if r.oldest_pending_at.is_finite() { format!("{:.1}", now - r.oldest_pending_at) } else { "-".into() };
-        let _ = writeln!(out, "{id:<10} {:>8} {:>9} {age:>12}", r.pending, r.buffered);
+        let data = human_bytes(r.pending_bytes as f64);
+        let _ = writeln!(out, "{id:<10} {:>8} {data:>12} {:>9} {age:>12}", r.pending, r.buffered);
     }
     Ok(out)
 }

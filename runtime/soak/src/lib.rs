@@ -50,6 +50,8 @@ pub struct SoakOptions {
     pub time_scale: Option<f64>,
     /// The allocator's solver (None: the scenario's).
     pub solver: Option<datamule_wire::config::RuntimeSolver>,
+    /// Payload bytes of every reading (None: the scenario's).
+    pub reading_bytes: Option<u32>,
     /// Where the run's progress goes (the children's output is not shown).
     pub console: Option<Arc<dyn Console>>,
 }
@@ -84,6 +86,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         None => datamule_planner::Scenario::default_scenario(),
     };
     let cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
+    cfg.check_sinks(&scenario.problem, &scenario.source)?;
     let sink_ids: Vec<String> = scenario.problem.sinks.iter().map(|s| s.id.clone()).collect();
     let sink_procs = sink_ids.len().div_ceil(cfg.sinks_per_process);
     let mut monitor = Monitor::new(o, cfg.uav_silence_ms, sink_procs, sink_ids);
@@ -95,6 +98,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         run_dir: Some(run_dir.clone()),
         time_scale: o.time_scale,
         sinks_per_process: None,
+        reading_bytes: o.reading_bytes,
         console: o.console.clone(),
         launch_prefix: Vec::new(),
     };
@@ -106,6 +110,14 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     m.check(&dir);
     if !summary.accounting_holds {
         m.violation(format!("accounting: {} readings lost (summary.json)", summary.totals.lost));
+    }
+    // Every delivery in a soak comes from a real UAV carrying what a sink
+    // sealed: a refused MAC is a corruption somewhere on the path.
+    if summary.ledger_forged_refused > 0 {
+        m.violation(format!("{} readings failed their MAC on honest traffic", summary.ledger_forged_refused));
+    }
+    if summary.bytes.lost > 0 {
+        m.violation(format!("accounting: {} payload bytes lost (summary.json)", summary.bytes.lost));
     }
     if summary.totals.dropped > 0 && cfg.buffer_capacity >= 100_000 {
         m.violation(format!("{} readings dropped by overflow with the default buffer", summary.totals.dropped));

@@ -21,6 +21,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::Sender;
+use datamule_wire::seal::Key;
 use datamule_wire::READY_LINE;
 
 use crate::console::Console;
@@ -73,6 +74,9 @@ pub struct Supervised {
     pub launch_prefix: Vec<String>,
     /// Arguments after the usual ones (`--replay` for a replay's allocator).
     pub extra_args: Vec<String>,
+    /// Written to the child's standard input at each start (the run's key,
+    /// for sinks and the ledger only); None: stdin is /dev/null.
+    pub key: Option<Key>,
 }
 
 impl Supervised {
@@ -94,6 +98,7 @@ impl Supervised {
             streak: 0,
             launch_prefix: Vec::new(),
             extra_args: Vec::new(),
+            key: None,
         }
     }
 
@@ -145,11 +150,16 @@ impl Supervised {
             .arg("--incarnation")
             .arg(self.incarnation.to_string())
             .args(&self.extra_args)
-            .stdin(Stdio::null())
+            .stdin(if self.key.is_some() { Stdio::piped() } else { Stdio::null() })
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         isolate(&mut cmd);
         let mut child = cmd.spawn()?;
+        if let (Some(key), Some(mut stdin)) = (&self.key, child.stdin.take()) {
+            // 32 bytes fit a pipe's buffer: this never blocks; a child
+            // that died at once makes it fail, and the restart follows.
+            let _ = stdin.write_all(key.as_bytes());
+        }
         let log_path = run_dir.join("logs").join(format!("{}.log", self.name));
         let log = Arc::new(open_log(&log_path)?);
         let out = child.stdout.take().expect("stdout is piped");

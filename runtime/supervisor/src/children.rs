@@ -3,6 +3,7 @@
 //! within the restart intensity, stopping them all, and `children.json`
 //! (their pids, for tests and tools).
 
+use datamule_wire::seal::Key;
 use std::path::PathBuf;
 use std::process::Child;
 use std::sync::Arc;
@@ -73,6 +74,12 @@ impl Children {
         let mut list = vec![Supervised::new(Role::Ledger, 0), Supervised::new(Role::Allocator, 0)];
         list.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
         list.extend((0..uavs).map(|u| Supervised::new(Role::Uav, u)));
+        // Only the sinks (which seal readings) and the ledger (which
+        // verifies them) are given the run's key.
+        let key = Key::load(&dir.key())?;
+        for c in list.iter_mut().filter(|c| matches!(c.role, Role::Sink | Role::Ledger)) {
+            c.key = Some(key.clone());
+        }
         for (name, prefix) in launch_prefix {
             let mut matched = false;
             for c in list.iter_mut().filter(|c| &c.name == name || c.role.name() == name) {

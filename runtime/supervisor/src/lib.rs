@@ -63,6 +63,9 @@ pub struct RunOptions {
     pub sinks_per_process: Option<usize>,
     /// The allocator's solver (overrides `[runtime] solver`).
     pub solver: Option<RuntimeSolver>,
+    /// Payload bytes of every reading (overrides `[runtime] reading_bytes`
+    /// and `sink_reading_bytes`).
+    pub reading_bytes: Option<u32>,
     /// Where children's output, progress and notes go (None: nowhere; the
     /// children's logs are written either way).
     pub console: Option<Arc<dyn Console>>,
@@ -81,6 +84,7 @@ impl std::fmt::Debug for RunOptions {
             .field("time_scale", &self.time_scale)
             .field("sinks_per_process", &self.sinks_per_process)
             .field("solver", &self.solver)
+            .field("reading_bytes", &self.reading_bytes)
             .field("console", &self.console.is_some())
             .field("launch_prefix", &self.launch_prefix)
             .finish()
@@ -100,6 +104,8 @@ pub enum SupervisorError {
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Summary(#[from] summary::SummaryError),
+    #[error("the run's key: {0}")]
+    Key(#[from] datamule_wire::seal::KeyError),
     #[error("run directory {0} is already used by another run (it has a run.json); give a new --run-dir")]
     RunDirInUse(PathBuf),
     #[error("--launch-prefix names `{name}`, which is neither a child nor a role of this run (children: {children})")]

@@ -87,6 +87,7 @@ pub fn run_watched<'w>(
     summary.rounds = rounds;
     summary.drained = drained;
     summary.wall_seconds = started.elapsed().as_secs_f64();
+    summary.throughput_bytes_per_s = summary.bytes.delivered as f64 / summary.wall_seconds.max(1e-9);
     summary.restarts = restarts_by_role(&children);
     summary.conformance.solver = cfg.solver.name().to_owned();
     // The drain round is planned but not flown.
@@ -129,10 +130,16 @@ impl Setup {
             None => (Scenario::default_scenario(), DEFAULT_SCENARIO.to_owned(), Format::Toml),
         };
         let mut cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
-        if opts.time_scale.is_some() || opts.sinks_per_process.is_some() || opts.solver.is_some() {
+        cfg.check_sinks(&scenario.problem, &scenario.source)?;
+        let overrides = [opts.time_scale.is_some(), opts.sinks_per_process.is_some(), opts.solver.is_some()];
+        if overrides.contains(&true) || opts.reading_bytes.is_some() {
             cfg.time_scale = opts.time_scale.unwrap_or(cfg.time_scale);
             cfg.sinks_per_process = opts.sinks_per_process.unwrap_or(cfg.sinks_per_process);
             cfg.solver = opts.solver.unwrap_or(cfg.solver);
+            if let Some(b) = opts.reading_bytes {
+                cfg.reading_bytes = b;
+                cfg.sink_reading_bytes.clear();
+            }
             let table = serde_json::to_value(&cfg).expect("the runtime table serialises");
             cfg = RuntimeConfig::from_table(Some(&table), "command line")?;
         }
@@ -148,6 +155,9 @@ impl Setup {
             return Err(SupervisorError::RunDirInUse(root));
         }
         dir.create()?;
+        // The MAC key of the run's readings (sinks and ledger get it on
+        // their standard input, `Children`).
+        datamule_wire::seal::Key::create(&dir.key())?;
         let scenario_file = dir.write_scenario(&text, format)?;
         let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
         let info = RunInfo {

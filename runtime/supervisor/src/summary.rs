@@ -157,8 +157,19 @@ pub struct Summary {
     pub ledger_duplicates_refused: u64,
     /// Malformed readings the ledger refused.
     pub ledger_rejected: u64,
-    /// `produced = delivered + buffered + carried + dropped` for every sink.
+    /// Readings the ledger refused because their MAC did not verify.
+    #[serde(default)]
+    pub ledger_forged_refused: u64,
+    /// `produced = delivered + buffered + carried + dropped` for every
+    /// sink, in readings and in payload bytes.
     pub accounting_holds: bool,
+    /// Payload bytes of the readings in each place (as `totals` counts
+    /// them; `lost`: produced bytes in none of them).
+    #[serde(default)]
+    pub bytes: Counts,
+    /// Payload bytes delivered per wall second of the run.
+    #[serde(default)]
+    pub throughput_bytes_per_s: f64,
     pub rounds: u32,
     pub wall_seconds: f64,
     /// Whether every UAV was back at a base with nothing on board at the end.
@@ -176,7 +187,8 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let ns = p.sinks.len();
     let mut delivered: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
     let mut ages = Vec::new();
-    let (mut rows, mut duplicates, mut rejected) = (0u64, 0u64, 0u64);
+    let mut delivered_bytes: Vec<HashMap<u64, u64>> = vec![HashMap::new(); ns];
+    let (mut rows, mut duplicates, mut rejected, mut forged) = (0u64, 0u64, 0u64, 0u64);
     let ledger_path = dir.ledger_db();
     if ledger_path.exists() {
         let e = db_error(&ledger_path);
@@ -186,13 +198,15 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             rows += 1;
             if let Some(&i) = index.get(row.sink.as_str()) {
                 delivered[i].insert(row.seq);
+                delivered_bytes[i].insert(row.seq, row.bytes);
             }
             ages.push(row.delivered_at - row.produced_at);
         }
         duplicates = ledger::counter(&db, "duplicates");
         rejected = ledger::counter(&db, "rejected");
+        forged = ledger::counter(&db, "forged");
     }
-    let mut carried: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
+    let mut carried: Vec<HashMap<u64, u64>> = vec![HashMap::new(); ns];
     let mut conf = Conformance::default();
     let mut deviations = Vec::new();
     let mut realised: BTreeMap<u32, f64> = BTreeMap::new();
@@ -214,9 +228,9 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             for (&r, &z) in &c.realised {
                 *realised.entry(r).or_default() += z;
             }
-            for (s, q) in saved.carried {
-                if let Some(set) = carried.get_mut(s as usize) {
-                    set.insert(q);
+            for (s, q, bytes) in saved.carried {
+                if let Some(on_board) = carried.get_mut(s as usize) {
+                    on_board.insert(q, bytes);
                 }
             }
         }
@@ -238,29 +252,41 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
         ledger_rows: rows,
         ledger_duplicates_refused: duplicates,
         ledger_rejected: rejected,
+        ledger_forged_refused: forged,
         ..Summary::default()
     };
     let mut holds = true;
     for (i, sink) in p.sinks.iter().enumerate() {
         let h = &held[i];
         let mut c = Counts { produced: h.produced, ..Counts::default() };
+        let mut b = Counts { produced: h.produced_bytes, ..Counts::default() };
+        let size = |m: &HashMap<u64, u64>, seq| m.get(&seq).copied().unwrap_or(0);
         for seq in 1..=h.produced {
             if delivered[i].contains(&seq) {
                 c.delivered += 1;
-            } else if carried[i].contains(&seq) {
+                b.delivered += size(&delivered_bytes[i], seq);
+            } else if let Some(&bytes) = carried[i].get(&seq) {
                 c.carried += 1;
+                b.carried += bytes;
             } else if h.buffered.contains(&seq) {
                 c.buffered += 1;
+                b.buffered += size(&h.buffered_bytes, seq);
             } else if h.dropped.contains(&seq) {
                 c.dropped += 1;
+                b.dropped += size(&h.dropped_bytes, seq);
             } else {
                 c.lost += 1;
             }
         }
+        // Bytes in no place (or more in places than were produced) break
+        // the accounting as a lost reading does.
+        let placed = b.delivered + b.carried + b.buffered + b.dropped;
+        b.lost = b.produced.saturating_sub(placed);
         // A ledger row outside 1..=produced would be a reading nobody made.
         let phantom = delivered[i].iter().filter(|&&s| s == 0 || s > h.produced).count() as u64;
-        holds &= c.lost == 0 && phantom == 0;
+        holds &= c.lost == 0 && phantom == 0 && placed == b.produced;
         summary.totals.add(&c);
+        summary.bytes.add(&b);
         summary.sinks.insert(sink.id.clone(), c);
     }
     summary.accounting_holds = holds && rows == summary.totals.delivered;
@@ -293,14 +319,31 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     Ok(summary)
 }
 
+/// `1.50 MiB`, `312 B`.
+pub fn human_bytes(b: f64) -> String {
+    const UNITS: [&str; 4] = ["B", "KiB", "MiB", "GiB"];
+    let mut v = b;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{v:.0} {}", UNITS[u])
+    } else {
+        format!("{v:.2} {}", UNITS[u])
+    }
+}
+
 /// The printed summary.
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
     format!(
         "summary of {scenario}: {rounds} rounds in {wall:.1} s\n\
          readings: {totals}\n\
+         payload bytes: {bytes} ({throughput} delivered per wall second)\n\
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
-         ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused\n\
+         ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
          re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans\n\
          restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru})\n\
@@ -312,6 +355,9 @@ pub fn render(s: &Summary) -> String {
         rounds = s.rounds,
         wall = s.wall_seconds,
         totals = s.totals,
+        bytes = s.bytes,
+        throughput = human_bytes(s.throughput_bytes_per_s),
+        forged = s.ledger_forged_refused,
         holds = if s.accounting_holds { "holds" } else { "BROKEN" },
         rows = s.ledger_rows,
         dup = s.ledger_duplicates_refused,

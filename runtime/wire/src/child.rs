@@ -27,6 +27,8 @@ pub enum ChildSetupError {
     RunDir(#[from] RunDirError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Key(#[from] crate::seal::KeyError),
 }
 
 /// What the supervisor's start tells a child.

@@ -2,8 +2,13 @@
 //! leaves its fields to the runtime). Every field has a default; unknown
 //! fields are refused like the rest of a scenario.
 
+use std::collections::BTreeMap;
+
+use datamule_planner::Problem;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+
+use crate::abi::MAX_READING_BYTES;
 
 /// How a child is restarted (policy as data).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,8 +62,11 @@ pub struct RuntimeConfig {
     pub sinks_per_process: usize,
     /// Readings each sink produces per scenario minute.
     pub readings_per_min: f64,
-    /// Size of one reading, bytes.
+    /// Payload of one reading, bytes (0 up to 16 MiB).
     pub reading_bytes: u32,
+    /// Per-sink payload sizes by sink id, where they differ from
+    /// `reading_bytes`: `sink_reading_bytes = { "7" = 1048576 }`.
+    pub sink_reading_bytes: BTreeMap<String, u32>,
     /// Readings a sink holds at most; beyond, the oldest is dropped (counted).
     pub buffer_capacity: usize,
     /// Length of a round, scenario minutes (default: 1.5 x the first
@@ -105,6 +113,7 @@ impl Default for RuntimeConfig {
             sinks_per_process: 1,
             readings_per_min: 2.0,
             reading_bytes: 256,
+            sink_reading_bytes: BTreeMap::new(),
             buffer_capacity: 100_000,
             round_minutes: None,
             handover_lease_min: None,
@@ -175,6 +184,35 @@ impl RuntimeConfig {
         if cfg.buffer_capacity == 0 {
             return Err(bad("buffer_capacity", "must be at least 1".into()));
         }
+        let sizes = std::iter::once(("reading_bytes".to_owned(), cfg.reading_bytes))
+            .chain(cfg.sink_reading_bytes.iter().map(|(id, &b)| (format!("sink_reading_bytes.{id}"), b)));
+        for (what, b) in sizes {
+            if b as usize > MAX_READING_BYTES {
+                return Err(bad(
+                    "reading_bytes",
+                    format!("{what} = {b}: a reading is at most {MAX_READING_BYTES} bytes (16 MiB)"),
+                ));
+            }
+        }
         Ok(cfg)
+    }
+
+    /// Check the fields that name sinks against the scenario's.
+    pub fn check_sinks(&self, p: &Problem, file: &str) -> Result<(), RuntimeConfigError> {
+        for id in self.sink_reading_bytes.keys() {
+            if !p.sinks.iter().any(|s| &s.id == id) {
+                return Err(RuntimeConfigError::Invalid {
+                    file: file.to_owned(),
+                    field: "sink_reading_bytes",
+                    rule: format!("no sink has id `{id}`"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The payload size of each reading of sink `sink_id`.
+    pub fn reading_bytes_of(&self, sink_id: &str) -> u32 {
+        self.sink_reading_bytes.get(sink_id).copied().unwrap_or(self.reading_bytes)
     }
 }

@@ -17,6 +17,7 @@ pub mod config;
 pub mod ipc;
 pub mod nodes;
 pub mod rundir;
+pub mod seal;
 
 /// The line a child prints on stdout once it is ready; the supervisor
 /// counts a child as started only when it has seen it.

@@ -4,6 +4,7 @@
 //! ```text
 //! RUN_DIR/run.json          run facts for children (prefix, clock, sizes)
 //! RUN_DIR/scenario.(toml|json)  the scenario being run
+//! RUN_DIR/key               the run's MAC key (32 raw bytes, 0600; see `seal`)
 //! RUN_DIR/ledger.sqlite     delivered readings (the ledger)
 //! RUN_DIR/state/            sink buffers (sqlite), UAV states, allocator stats
 //! RUN_DIR/logs/             one log per child
@@ -68,6 +69,10 @@ impl RunDir {
     }
     pub fn info_path(&self) -> PathBuf {
         self.root.join("run.json")
+    }
+    /// The run's MAC key ([`crate::seal`]).
+    pub fn key(&self) -> PathBuf {
+        self.root.join("key")
     }
     pub fn ledger_db(&self) -> PathBuf {
         self.root.join("ledger.sqlite")

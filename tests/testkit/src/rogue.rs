@@ -12,6 +12,17 @@
 //! - a delivery with an unknown sink, seq 0, NaN and future production
 //!   times, and one from an unknown UAV;
 //! - a watermark beyond anything produced.
+//!
+//! Deliveries sent by `deliveries` (well-formed requests, from a process
+//! that is not the run's UAV and has no key), built from a real reading the
+//! ledger already holds (`ledger.sqlite`) and one a sink still buffers:
+//! - `forged`: a reading of a real sink, far ahead of its production, with
+//!   a made-up payload and MAC;
+//! - `replayed`: the delivered reading, sent again byte for byte;
+//! - `truncated`: the delivered reading with its payload cut short;
+//! - `bit-flipped`: the delivered reading with one payload bit flipped;
+//! - `stolen`: a reading still in its sink's buffer, with the wrong MAC
+//!   (a delivery the ledger would let free the sink's copy).
 
 use std::time::{Duration, Instant};
 
@@ -23,7 +34,7 @@ use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use datamule_wire::abi::{Header, Reading, NO_NODE};
+use datamule_wire::abi::{Header, Reading, MAC_LEN, NO_NODE};
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError, Publisher};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
@@ -43,6 +54,8 @@ pub struct RogueReport {
     pub sent: u32,
     /// The ledger's answer to the bad deliveries: (accepted, rejected).
     pub ledger_ack: Option<(u32, u32)>,
+    /// `deliveries`: each case and the ledger's ack.
+    pub acks: Vec<(&'static str, DeliveryAck)>,
 }
 
 /// Why a rogue could not do its work.
@@ -52,8 +65,10 @@ pub enum RogueError {
     RunDir(#[from] RunDirError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("unknown attack `{0}` (messages or abi)")]
+    #[error("unknown attack `{0}` (messages, deliveries or abi)")]
     Unknown(String),
+    #[error("{0}")]
+    Db(String),
 }
 
 /// A publisher connected to the subscribers that exist now, so that what
@@ -78,6 +93,7 @@ pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
             Ok(RogueReport::default())
         }
         "messages" => messages(&node, &info),
+        "deliveries" => deliveries(&node, dir),
         other => Err(RogueError::Unknown(other.to_owned())),
     }
 }
@@ -122,31 +138,19 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
         }
     }
     // Bad deliveries, and the ledger's verdict.
-    let client = ipc::client::<Delivery, DeliveryAck>(node, ipc::DELIVER)?;
+    let client = ipc::deliver_client(node)?;
     let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
     let bad = [
-        Reading { sink: 9_999, seq: 1, produced_at: 0.0, bytes: 1, _reserved: 0 },
-        Reading { sink: 0, seq: 0, produced_at: 0.0, bytes: 1, _reserved: 0 },
-        Reading { sink: 0, seq: big, produced_at: f64::NAN, bytes: 1, _reserved: 0 },
-        Reading { sink: 0, seq: big, produced_at: 1e12, bytes: 1, _reserved: 0 },
+        Reading { sink: 9_999, seq: 1, bytes: 1, ..Reading::default() },
+        Reading { sink: 0, seq: 0, bytes: 1, ..Reading::default() },
+        Reading { sink: 0, seq: big, produced_at: f64::NAN, bytes: 1, ..Reading::default() },
+        Reading { sink: 0, seq: big, produced_at: 1e12, bytes: 1, ..Reading::default() },
     ];
-    let mut d = Delivery { header: header(1, 0), uav: 0, base: 0, count: bad.len() as u32, ..Delivery::default() };
-    d.readings[..bad.len()].copy_from_slice(&bad);
     let mut totals = (0, 0);
     for (uav, n) in [(0u32, bad.len()), (99, 1)] {
-        d.uav = uav;
-        d.count = n as u32;
-        if let Ok(pending) = client.send_copy(d) {
-            let _ = wake_ledger.notify();
-            let start = Instant::now();
-            while start.elapsed() < Duration::from_secs(5) {
-                if let Ok(Some(ack)) = pending.receive() {
-                    totals.0 += ack.accepted;
-                    totals.1 += ack.rejected;
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
+        if let Some(ack) = deliver(&client, &wake_ledger, uav, &bad[..n], &[0]) {
+            totals.0 += ack.accepted;
+            totals.1 += ack.rejected;
         }
         report.sent += 1;
     }
@@ -154,5 +158,94 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     // Stay a moment: receivers that read on their next tick (the sinks read
     // watermarks every 100 ms) find the samples while the publisher lives.
     std::thread::sleep(Duration::from_millis(500));
+    Ok(report)
+}
+
+/// Send one delivery (`readings` over `slice`) as UAV `uav`; the ack, if
+/// one comes within 5 s.
+fn deliver(
+    client: &ipc::DeliverClient,
+    wake: &ipc::Notifier,
+    uav: u32,
+    readings: &[Reading],
+    slice: &[u8],
+) -> Option<DeliveryAck> {
+    let mut d = Delivery { header: header(1, 0), uav, base: 0, count: readings.len() as u32, ..Delivery::default() };
+    d.readings[..readings.len()].copy_from_slice(readings);
+    let mut msg = client.loan_slice(slice.len().max(1)).ok()?;
+    msg.payload_mut()[..slice.len()].copy_from_slice(slice);
+    *msg.user_header_mut() = d;
+    let pending = msg.send().ok()?;
+    let _ = wake.notify();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(5) {
+        if let Ok(Some(ack)) = pending.receive() {
+            return Some(*ack.payload());
+        }
+        // A rogue has no wake-up of its own to wait on.
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn deliveries(node: &Node<ipc::Ipc>, dir: &RunDir) -> Result<RogueReport, RogueError> {
+    let db_err = |e: rusqlite::Error| RogueError::Db(e.to_string());
+    let info = dir.read_info()?;
+    let (scenario, _) = dir.scenario(&info)?;
+    let sinks = &scenario.problem.sinks;
+    let index = |id: &str| sinks.iter().position(|s| s.id == id).map(|i| i as u32);
+    // A real reading the ledger holds.
+    let ledger = rusqlite::Connection::open_with_flags(dir.ledger_db(), rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .map_err(db_err)?;
+    let (sink_id, seq, produced_at, payload, mac): (String, i64, f64, Vec<u8>, Vec<u8>) = ledger
+        .query_row("SELECT sink, seq, produced_at, payload, mac FROM readings ORDER BY seq LIMIT 1", [], |r| {
+            Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+        })
+        .map_err(db_err)?;
+    let sink = index(&sink_id).ok_or_else(|| RogueError::Db(format!("no sink {sink_id}")))?;
+    let mut real = Reading { sink, seq: seq as u64, produced_at, bytes: payload.len() as u32, ..Reading::default() };
+    real.mac.copy_from_slice(&mac[..MAC_LEN.min(mac.len())]);
+    // A reading still in a sink's buffer, not in the ledger.
+    let (b_sink, b_seq, b_at, b_bytes) = (0..info.sink_procs)
+        .find_map(|k| {
+            let db = rusqlite::Connection::open_with_flags(dir.sink_db(k), rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+                .ok()?;
+            db.query_row("SELECT sink, seq, produced_at, bytes FROM buffer ORDER BY seq DESC LIMIT 1", [], |r| {
+                Ok((r.get::<_, u32>(0)?, r.get::<_, i64>(1)?, r.get::<_, f64>(2)?, r.get::<_, u32>(3)?))
+            })
+            .ok()
+        })
+        .ok_or_else(|| RogueError::Db("no buffered reading".into()))?;
+    let client = ipc::deliver_client(node)?;
+    let wake = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let mut flipped = payload.clone();
+    if let Some(b) = flipped.first_mut() {
+        *b ^= 1;
+    }
+    let forged = Reading { seq: real.seq + 1_000_000, mac: [0xAB; MAC_LEN], ..real };
+    let truncated = Reading { bytes: real.bytes + 1, ..real };
+    let stolen = Reading {
+        sink: b_sink,
+        seq: b_seq as u64,
+        produced_at: b_at,
+        bytes: b_bytes,
+        mac: [0x5A; MAC_LEN],
+        ..Reading::default()
+    };
+    let cases: [(&'static str, Reading, Vec<u8>); 5] = [
+        ("forged", forged, payload.clone()),
+        ("replayed", real, payload.clone()),
+        ("truncated", truncated, payload.clone()),
+        ("bit-flipped", real, flipped),
+        ("stolen", stolen, vec![0; b_bytes as usize]),
+    ];
+    let mut report = RogueReport::default();
+    for (name, r, body) in cases {
+        // UAV 0 is a real UAV: the ledger cannot tell the sender.
+        if let Some(ack) = deliver(&client, &wake, 0, &[r], &body) {
+            report.acks.push((name, ack));
+        }
+        report.sent += 1;
+    }
     Ok(report)
 }

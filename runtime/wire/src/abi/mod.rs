@@ -22,15 +22,25 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 4;
+pub const ABI_VERSION: u32 = 5;
 
 /// Nodes in one assignment's path: collections, the nodes flown over
 /// between them and on the delivery path, the landing. Sized for 10,000
 /// sinks over 100 UAVs (about 100 stops each) with room; a longer route is
 /// cut where its path, delivery included, fits, and the rest re-planned.
 pub const MAX_PATH: usize = 256;
-/// Readings in one hand-over or delivery message: 256 * 32 B = 8 KiB.
+/// Readings in one hand-over or delivery message (their metadata is the
+/// message's header: 256 * 64 B = 16 KiB; their payloads its byte slice).
 pub const MAX_BATCH: usize = 256;
+/// Payload bytes in one hand-over or delivery message, unless one reading
+/// alone is larger (it then has a message of its own: a reading is never
+/// split). Small, so the shared memory a UAV touches stays small: a port's
+/// chunks all grow to the largest message it sent (a power of two above).
+pub const MAX_BATCH_BYTES: usize = 256 << 10;
+/// The largest reading (`[runtime] reading_bytes`).
+pub const MAX_READING_BYTES: usize = 16 << 20;
+/// Length of a reading's MAC (BLAKE3, keyed).
+pub const MAC_LEN: usize = 32;
 /// Sinks per watermark message.
 pub const WATERMARK_CHUNK: usize = 128;
 
@@ -43,7 +53,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.Header")]
+#[type_name("datamule.v5.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -57,18 +67,31 @@ pub struct Header {
     pub wall_ns: u64,
 }
 
-/// One reading of a sink, as handed over and delivered.
+/// One reading of a sink, as handed over and delivered: its metadata, in
+/// a message's header; its payload is `bytes` bytes at `offset` in the
+/// message's byte slice.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.Reading")]
+#[type_name("datamule.v5.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,
-    /// Size in bytes of the payload it stands for.
+    /// Length of its payload, bytes.
     pub bytes: u32,
     /// Sequence number within its sink, from 1.
     pub seq: u64,
     /// Scenario time it was produced, minutes.
     pub produced_at: f64,
-    pub _reserved: u64,
+    /// Where its payload starts in the message's byte slice.
+    pub offset: u64,
+    /// Sealed at the sink ([`crate::seal`]), verified at the ledger.
+    pub mac: [u8; MAC_LEN],
+}
+
+impl Reading {
+    /// Its payload in a message's byte slice, if the slice holds it.
+    pub fn payload_in<'a>(&self, slice: &'a [u8]) -> Option<&'a [u8]> {
+        let start = usize::try_from(self.offset).ok()?;
+        slice.get(start..start.checked_add(self.bytes as usize)?)
+    }
 }

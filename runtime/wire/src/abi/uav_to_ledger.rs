@@ -1,15 +1,18 @@
-//! Delivery (request-response, UAV -> ledger): a batch of readings; the
-//! ledger commits it to SQLite before it acks. A UAV drops its copies only
-//! after the ack, and re-sends until it gets one: the ledger's key
-//! (sink, seq) makes a repeat harmless and countable.
+//! Delivery (request-response, UAV -> ledger): a batch of readings, a byte
+//! slice of payloads with a [`Delivery`] user header (their metadata, as
+//! in a hand-over). The ledger verifies each reading's MAC and commits the
+//! batch to SQLite before it acks. A UAV drops its copies only after the
+//! ack, and re-sends until it gets one: the ledger's key (sink, seq) makes
+//! a repeat harmless and countable.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Header, Reading, MAX_BATCH};
 
+/// The user header of one delivery.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.Delivery")]
+#[type_name("datamule.v5.Delivery")]
 pub struct Delivery {
     pub header: Header,
     pub uav: u32,
@@ -34,15 +37,19 @@ impl Default for Delivery {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.DeliveryAck")]
+#[type_name("datamule.v5.DeliveryAck")]
 pub struct DeliveryAck {
     pub header: Header,
     /// Rows newly committed.
     pub accepted: u32,
-    /// Readings already in the ledger.
+    /// Readings already in the ledger (and sealed as they were).
     pub duplicates: u32,
-    /// Readings refused as malformed (unknown sink, seq 0, NaN time).
+    /// Readings refused as malformed (unknown sink, seq 0, NaN time, a
+    /// payload outside the message's slice).
     pub rejected: u32,
     /// 0: committed; 1: the ledger could not commit (retry).
     pub status: u32,
+    /// Readings whose MAC does not verify (forged or altered), refused.
+    pub forged: u32,
+    pub _pad: u32,
 }

@@ -1,6 +1,11 @@
 //! Collection (request-response, UAV -> sink process): the UAV asks for a
 //! sink's pending readings; the sink answers with one or more batches and
 //! keeps its copies until the ledger's watermark passes them.
+//!
+//! A batch is a byte slice (the payloads, written in place by the sink
+//! from its buffer: no serialization, no kernel copy) with a
+//! [`CollectBatch`] user header (the readings' metadata: where each
+//! payload is in the slice, and its MAC).
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -8,18 +13,19 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.CollectRequest")]
+#[type_name("datamule.v5.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
     pub sink: u32,
-    /// Bytes the UAV can still carry (u64::MAX: no limit).
+    /// Payload bytes the UAV can still carry (u64::MAX: no limit).
     pub max_bytes: u64,
 }
 
+/// The user header of one hand-over batch.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v4.CollectBatch")]
+#[type_name("datamule.v5.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,

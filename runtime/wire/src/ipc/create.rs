@@ -4,7 +4,7 @@
 use iceoryx2::prelude::*;
 
 use super::names::*;
-use super::{err, service_name, Event, Ipc, IpcError, PubSub, ReqRes};
+use super::{err, service_name, CollectService, DeliverService, Event, Ipc, IpcError, PubSub};
 use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::ledger_to_sink::Watermarks;
@@ -44,8 +44,8 @@ pub struct RunServices {
     pub assignment: PubSub<Assignment>,
     pub watermark: PubSub<Watermarks>,
     pub journal: PubSub<JournalChunk>,
-    pub deliver: ReqRes<Delivery, DeliveryAck>,
-    pub collect: Vec<ReqRes<CollectRequest, CollectBatch>>,
+    pub deliver: DeliverService,
+    pub collect: Vec<CollectService>,
     pub wakes: Vec<Event>,
 }
 
@@ -113,12 +113,15 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         .create()
         .map_err(|e| err("create", JOURNAL, e))?;
     let deliver = pubsub(DELIVER)?
-        .request_response::<Delivery, DeliveryAck>()
+        .request_response::<[u8], DeliveryAck>()
+        .request_user_header::<Delivery>()
         .enable_safe_overflow_for_requests(false)
         .enable_safe_overflow_for_responses(false)
         .max_servers(1 + RESTART_SLACK)
         .max_clients(l.uavs + RESTART_SLACK)
         .max_active_requests_per_client(4)
+        // A UAV carries what it collected in loaned delivery samples.
+        .max_loaned_requests(MAX_ONBOARD_BATCHES)
         .max_response_buffer_size(4)
         .max_nodes(nodes)
         .create()
@@ -128,14 +131,16 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         let name = collect_service(k);
         collect.push(
             pubsub(&name)?
-                .request_response::<CollectRequest, CollectBatch>()
+                .request_response::<CollectRequest, [u8]>()
+                .response_user_header::<CollectBatch>()
                 .enable_safe_overflow_for_requests(false)
                 .enable_safe_overflow_for_responses(false)
                 .max_servers(1 + RESTART_SLACK)
                 .max_clients(l.uavs + RESTART_SLACK)
                 .max_active_requests_per_client(2)
                 .max_response_buffer_size(MAX_COLLECT_BATCHES)
-                .max_borrowed_responses_per_pending_response(MAX_COLLECT_BATCHES)
+                // A UAV copies each batch out and drops it before the next.
+                .max_borrowed_responses_per_pending_response(2)
                 .max_nodes(nodes)
                 .create()
                 .map_err(|e| err("create", &name, e))?,

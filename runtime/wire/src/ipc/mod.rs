@@ -23,11 +23,14 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use thiserror::Error;
 
+use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
+
 pub use create::{create_all, create_replay, Limits, RunServices};
 pub use names::*;
 pub use ports::{
-    client, listener, lossless_publisher, notifier, open_event, open_pubsub, open_rr, publisher, server, subscriber,
-    UavWakes,
+    client, collect_client, collect_server, deliver_client, deliver_server, listener, lossless_publisher, notifier,
+    open_event, open_pubsub, open_rr, publisher, server, subscriber, UavWakes,
 };
 pub use wait::{await_start, should_stop, spin_for, wait_error, ANSWER_SPIN};
 
@@ -41,6 +44,18 @@ pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>;
 pub type Server<Q, R> = iceoryx2::port::server::Server<Ipc, Q, (), R, ()>;
 pub type Client<Q, R> = iceoryx2::port::client::Client<Ipc, Q, (), R, ()>;
 pub type Notifier = iceoryx2::port::notifier::Notifier<Ipc>;
+/// Hand-over: a request, answered by byte slices of payloads with the
+/// readings' metadata as user header.
+pub type CollectService = request_response::PortFactory<Ipc, CollectRequest, (), [u8], CollectBatch>;
+pub type CollectServer = iceoryx2::port::server::Server<Ipc, CollectRequest, (), [u8], CollectBatch>;
+pub type CollectClient = iceoryx2::port::client::Client<Ipc, CollectRequest, (), [u8], CollectBatch>;
+/// Delivery: a byte slice of payloads with the readings' metadata as user
+/// header, answered by an ack.
+pub type DeliverService = request_response::PortFactory<Ipc, [u8], Delivery, DeliveryAck, ()>;
+pub type DeliverServer = iceoryx2::port::server::Server<Ipc, [u8], Delivery, DeliveryAck, ()>;
+pub type DeliverClient = iceoryx2::port::client::Client<Ipc, [u8], Delivery, DeliveryAck, ()>;
+/// A delivery sample loaned and filled: what a UAV carries.
+pub type Onboard = iceoryx2::request_mut::RequestMut<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type Listener = iceoryx2::port::listener::Listener<Ipc>;
 
 /// A failed iceoryx2 operation, with the service it concerned.

@@ -4,8 +4,15 @@
 pub const PROBE_SLOTS: usize = 4;
 /// Room for a restarted child while its dead predecessor's ports remain.
 pub(crate) const RESTART_SLACK: usize = 2;
-/// Batches a sink may send for one collection request (256 readings each).
-pub const MAX_COLLECT_BATCHES: usize = 32;
+/// Batches a sink may send for one collection request (each at most
+/// [`crate::abi::MAX_BATCH`] readings and [`crate::abi::MAX_BATCH_BYTES`]):
+/// 4 MiB of small readings, 16 of 1 MiB (each in a message of its own).
+pub const MAX_COLLECT_BATCHES: usize = 16;
+/// Batches a UAV can carry: each collected batch is held in a loaned
+/// delivery sample until it is delivered.
+pub const MAX_ONBOARD_BATCHES: usize = 64;
+/// Payload room a port starts with; its segment grows by powers of two.
+pub const INITIAL_SLICE_BYTES: usize = 64 << 10;
 
 pub const CONTROL: &str = "datamule/control";
 pub const READINESS: &str = "datamule/readiness";

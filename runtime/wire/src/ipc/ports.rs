@@ -6,9 +6,13 @@ use std::fmt::Debug;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 
+use super::names::{collect_service, DELIVER, INITIAL_SLICE_BYTES};
 use super::{
-    err, service_name, Client, Event, Ipc, IpcError, Listener, Notifier, PubSub, Publisher, ReqRes, Server, Subscriber,
+    err, service_name, Client, CollectClient, CollectServer, CollectService, DeliverClient, DeliverServer,
+    DeliverService, Event, Ipc, IpcError, Listener, Notifier, PubSub, Publisher, ReqRes, Server, Subscriber,
 };
+use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
 
 /// Open a pub-sub service created by the supervisor. A layout other than
 /// the run's (another ABI version) is refused here, at connect.
@@ -88,6 +92,56 @@ pub fn client<Q: Debug + ZeroCopySend, R: Debug + ZeroCopySend>(
     name: &str,
 ) -> Result<Client<Q, R>, IpcError> {
     open_rr::<Q, R>(node, name)?.client_builder().create().map_err(|e| err("be a client of", name, e))
+}
+
+fn open_collect(node: &Node<Ipc>, name: &str) -> Result<CollectService, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .request_response::<CollectRequest, [u8]>()
+        .response_user_header::<CollectBatch>()
+        .open()
+        .map_err(|e| err("open", name, e))
+}
+
+fn open_deliver(node: &Node<Ipc>) -> Result<DeliverService, IpcError> {
+    node.service_builder(&service_name(DELIVER)?)
+        .request_response::<[u8], DeliveryAck>()
+        .request_user_header::<Delivery>()
+        .open()
+        .map_err(|e| err("open", DELIVER, e))
+}
+
+/// The server of sink process `k`'s hand-overs: its byte slices start at
+/// [`INITIAL_SLICE_BYTES`] and grow by powers of two with the batches.
+pub fn collect_server(node: &Node<Ipc>, k: usize) -> Result<CollectServer, IpcError> {
+    let name = collect_service(k);
+    open_collect(node, &name)?
+        .server_builder()
+        .initial_max_slice_len(INITIAL_SLICE_BYTES)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| err("serve", &name, e))
+}
+
+/// A client of sink process `k`'s hand-overs.
+pub fn collect_client(node: &Node<Ipc>, k: usize) -> Result<CollectClient, IpcError> {
+    let name = collect_service(k);
+    open_collect(node, &name)?.client_builder().create().map_err(|e| err("be a client of", &name, e))
+}
+
+/// The ledger's server of deliveries.
+pub fn deliver_server(node: &Node<Ipc>) -> Result<DeliverServer, IpcError> {
+    open_deliver(node)?.server_builder().create().map_err(|e| err("serve", DELIVER, e))
+}
+
+/// A UAV's client of deliveries: its byte slices (what it carries) start
+/// at [`INITIAL_SLICE_BYTES`] and grow by powers of two.
+pub fn deliver_client(node: &Node<Ipc>) -> Result<DeliverClient, IpcError> {
+    open_deliver(node)?
+        .client_builder()
+        .initial_max_slice_len(INITIAL_SLICE_BYTES)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| err("be a client of", DELIVER, e))
 }
 
 /// Notifiers on the UAVs' wake-ups, each opened when first needed: a

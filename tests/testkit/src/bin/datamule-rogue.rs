@@ -1,11 +1,11 @@
-//! `datamule-rogue --run-dir DIR --attack messages|abi`: attack a live run
+//! `datamule-rogue --run-dir DIR --attack messages|deliveries|abi`: attack a live run
 //! (see `datamule_testkit::rogue`).
 
 use std::process::ExitCode;
 
 use datamule_wire::rundir::RunDir;
 
-const USAGE: &str = "usage: datamule-rogue --run-dir DIR --attack messages|abi";
+const USAGE: &str = "usage: datamule-rogue --run-dir DIR --attack messages|deliveries|abi";
 
 fn main() -> ExitCode {
     datamule_wire::quiet_iceoryx2();
@@ -18,6 +18,12 @@ fn main() -> ExitCode {
     match datamule_testkit::rogue::attack(&RunDir::new(dir), attack) {
         Ok(r) => {
             println!("rogue: sent {} messages; ledger accepted/rejected {:?}", r.sent, r.ledger_ack);
+            for (case, a) in &r.acks {
+                println!(
+                    "{case}: accepted {}, duplicates {}, rejected {}, forged {}",
+                    a.accepted, a.duplicates, a.rejected, a.forged
+                );
+            }
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -1,0 +1,124 @@
+//! The run's own hand-over path with real payloads (`datamule bench --only
+//! handover`): a UAV's collect request answered from a real sink buffer
+//! (SQLite, four 1 MiB readings) by the sink's own code, the payloads read
+//! from the buffer straight into the loaned message, and taken by the
+//! UAV's own code into its memory; beside the same work through a Unix
+//! socket (payloads read from the same buffer into a buffer, written to
+//! the socket, read by the UAV into its memory).
+
+use std::io::{Read, Write};
+use std::mem::MaybeUninit;
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::time::Instant;
+
+use datamule_sinks::LIMITS;
+use serde::Serialize;
+
+use crate::answer::{answer_pingpong, make_store, open_store, AnswerWait, Load};
+use crate::cpu::{pin, CROSS_CORE};
+use crate::stats::{combine, spread_us, TRIALS};
+use crate::BenchError;
+use datamule_supervisor::Spread;
+
+/// One hand-over case.
+#[derive(Debug, Clone, Serialize)]
+pub struct HandoverCase {
+    /// `runtime` (iceoryx2, the run's path) or `unix socket`.
+    pub transport: &'static str,
+    pub readings: u64,
+    pub bytes_per_reading: u32,
+    /// Request sent to every payload in the UAV's memory, microseconds.
+    pub round_trip_us: Spread,
+}
+
+/// Readings and their size in the hand-over measured: 4 MiB in all.
+pub(crate) const READINGS: u64 = 4;
+pub(crate) const READING_BYTES: u32 = 1 << 20;
+const ITERS: usize = 200;
+
+/// Both transports, trials interleaved.
+pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCase>, BenchError> {
+    let dir = std::env::temp_dir().join(format!("datamule-bench-handover-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(BenchError::Io)?;
+    let store = dir.join("sink.sqlite");
+    make_store(&store, READINGS, READING_BYTES).map_err(|e| BenchError::Io(std::io::Error::other(e)))?;
+    progress(&format!("hand-over of {READINGS} x {} KiB, runtime and unix socket", READING_BYTES >> 10));
+    let (mut rt, mut ux) = (Vec::new(), Vec::new());
+    for _ in 0..TRIALS {
+        let (rtts, _) =
+            answer_pingpong("collect", Load::Store(store.clone()), AnswerWait::Adaptive, CROSS_CORE, ITERS)?;
+        rt.push(spread_us(rtts, false));
+        ux.push(spread_us(unix_handover(&store).map_err(BenchError::Io)?, false));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let case = |transport, trials| HandoverCase {
+        transport,
+        readings: READINGS,
+        bytes_per_reading: READING_BYTES,
+        round_trip_us: combine(trials),
+    };
+    Ok(vec![case("runtime", rt), case("unix socket", ux)])
+}
+
+/// The same hand-over through a Unix socket: for each reading, its seq
+/// and length, then its payload, read from the buffer into a buffer and
+/// written to the socket; the UAV reads each payload into its memory.
+fn unix_handover(store: &Path) -> std::io::Result<Vec<f64>> {
+    let (mut uav, mut sink) = UnixStream::pair()?;
+    let warm = ITERS / 10 + 5;
+    let path = store.to_owned();
+    let server = std::thread::spawn(move || -> std::io::Result<()> {
+        pin(CROSS_CORE.1);
+        let mut st = open_store(&path).map_err(std::io::Error::other)?;
+        let mut req = [0u8; 8];
+        let mut buf: Vec<MaybeUninit<u8>> = Vec::new();
+        for i in 0..ITERS + warm {
+            sink.read_exact(&mut req)?;
+            let handed = st
+                .hand_over(0, 0, i as f64, f64::NEG_INFINITY, u64::MAX, LIMITS)
+                .map_err(std::io::Error::other)?
+                .concat();
+            sink.write_all(&(handed.len() as u32).to_le_bytes())?;
+            for h in &handed {
+                buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
+                let payload = st.read_payload(h, &mut buf).map_err(std::io::Error::other)?;
+                sink.write_all(&h.reading.seq.to_le_bytes())?;
+                sink.write_all(&h.reading.bytes.to_le_bytes())?;
+                sink.write_all(payload)?;
+            }
+        }
+        Ok(())
+    });
+    pin(CROSS_CORE.0);
+    let mut rtts = Vec::with_capacity(ITERS);
+    // The UAV's memory reused as in the run (`Pool`): buffers of the last
+    // hand-over are read into again.
+    let mut spare: Vec<Box<[u8]>> = Vec::new();
+    for i in 0..ITERS + warm {
+        let start = Instant::now();
+        uav.write_all(&(i as u64).to_le_bytes())?;
+        let mut n = [0u8; 4];
+        uav.read_exact(&mut n)?;
+        let mut carried: Vec<(u64, Box<[u8]>)> = Vec::new();
+        for _ in 0..u32::from_le_bytes(n) {
+            let (mut seq, mut len) = ([0u8; 8], [0u8; 4]);
+            uav.read_exact(&mut seq)?;
+            uav.read_exact(&mut len)?;
+            let len = u32::from_le_bytes(len) as usize;
+            let mut payload = match spare.pop() {
+                Some(b) if b.len() == len => b,
+                _ => vec![0u8; len].into_boxed_slice(),
+            };
+            uav.read_exact(&mut payload)?;
+            carried.push((u64::from_le_bytes(seq), payload));
+        }
+        std::hint::black_box(&carried);
+        spare.extend(carried.into_iter().map(|(_, b)| b));
+        if i >= warm {
+            rtts.push(start.elapsed().as_nanos() as f64);
+        }
+    }
+    server.join().map_err(|_| std::io::Error::other("sink thread panicked"))??;
+    Ok(rtts)
+}

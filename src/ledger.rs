@@ -1,0 +1,76 @@
+//! `datamule ledger get RUN_DIR SINK SEQ`: a delivered reading's payload,
+//! read back from the run's ledger and verified against the run's key.
+//! (`datamule ledger --run-dir ...` without a subcommand is the ledger
+//! process the supervisor starts.)
+
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use datamule_ledger::db;
+use datamule_wire::abi::MAC_LEN;
+use datamule_wire::rundir::RunDir;
+use datamule_wire::seal::Key;
+
+use crate::child::ChildArgs;
+
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct LedgerArgs {
+    #[command(subcommand)]
+    pub command: Option<LedgerCommand>,
+    #[command(flatten)]
+    pub child: ChildArgs,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum LedgerCommand {
+    /// Write a delivered reading's payload to stdout (or --out), after
+    /// checking its MAC with the run's key; what it is goes to stderr.
+    Get {
+        /// The run's directory (it holds ledger.sqlite and key).
+        run_dir: PathBuf,
+        /// The sink's id in the scenario.
+        sink: String,
+        /// The reading's sequence number (from 1).
+        seq: u64,
+        /// Write the payload to this file instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+pub fn get(run_dir: PathBuf, sink: String, seq: u64, out: Option<PathBuf>) -> Result<()> {
+    let dir = RunDir::new(&run_dir);
+    let path = dir.ledger_db();
+    if !path.exists() {
+        bail!("{}: no ledger here (is {} a run directory?)", path.display(), run_dir.display());
+    }
+    let conn = db::open_read_only(&path).with_context(|| path.display().to_string())?;
+    let Some(r) = db::get(&conn, &sink, seq).with_context(|| path.display().to_string())? else {
+        bail!("{}: no reading {seq} of sink `{sink}` was delivered", path.display());
+    };
+    let key = Key::load(&dir.key()).context("cannot check the MAC")?;
+    let mac: Option<[u8; MAC_LEN]> = r.mac.as_slice().try_into().ok();
+    let verified = mac.is_some_and(|m| key.verify(&sink, seq, r.row.produced_at, &r.payload, &m));
+    eprintln!(
+        "sink {sink} seq {seq}: {} bytes, produced at {:.3} min, delivered at {:.3} min by {} at {}; MAC {}",
+        r.payload.len(),
+        r.row.produced_at,
+        r.row.delivered_at,
+        r.uav,
+        r.base,
+        if verified { "verified" } else { "DOES NOT VERIFY" }
+    );
+    if !verified {
+        bail!("the stored reading does not match its MAC under {}", dir.key().display());
+    }
+    match out {
+        Some(p) => std::fs::write(&p, &r.payload).with_context(|| p.display().to_string())?,
+        None if std::io::stdout().is_terminal() => {
+            eprintln!("(payload not written to a terminal: redirect stdout or give --out FILE)");
+        }
+        None => std::io::stdout().lock().write_all(&r.payload)?,
+    }
+    Ok(())
+}
