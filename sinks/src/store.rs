@@ -25,6 +25,9 @@ pub struct Hosted {
     pub reading_bytes: u32,
 }
 
+/// Pages of write-ahead log before SQLite checkpoints it (64 KiB each).
+pub const WAL_PAGES: i64 = 64;
+
 /// How a hand-over is cut into messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BatchLimits {
@@ -77,6 +80,10 @@ impl SinkStore {
         db.pragma_update(None, "page_size", 65_536)?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "NORMAL")?;
+        // A short write-ahead log (4 MiB of pages): closing checkpoints it,
+        // and with payloads a default one (64 MiB at this page size) made
+        // a stopping sink overrun its stop timeout.
+        db.pragma_update(None, "wal_autocheckpoint", WAL_PAGES)?;
         db.execute_batch(
             "CREATE TABLE IF NOT EXISTS buffer (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
                  produced_at REAL NOT NULL, bytes INTEGER NOT NULL, handed_at REAL,

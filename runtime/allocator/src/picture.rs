@@ -363,10 +363,20 @@ impl<'a> Picture<'a> {
             .sinks
             .iter()
             .enumerate()
-            .map(|(i, s)| SinkState {
-                ready_at: round_start + s.revisit,
-                taken: self.st.phase == Phase::Drain || self.st.collected_round[i] == Some(round),
-                bytes: bytes(i),
+            .map(|(i, s)| match self.st.phase {
+                // Draining: nothing more is produced; a sink still holding
+                // readings not handed out is collected once more, at once,
+                // so everything made before the drain reaches the ledger.
+                Phase::Drain => SinkState {
+                    ready_at: now,
+                    taken: self.st.readiness[i].is_none_or(|r| r.pending == 0),
+                    bytes: bytes(i),
+                },
+                _ => SinkState {
+                    ready_at: round_start + s.revisit,
+                    taken: self.st.collected_round[i] == Some(round),
+                    bytes: bytes(i),
+                },
             })
             .collect();
         // What a prefix collects is not for the new plan.

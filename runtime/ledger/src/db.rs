@@ -22,6 +22,9 @@ pub fn open_db(path: &std::path::Path) -> Result<Connection, rusqlite::Error> {
     // Large pages for payloads (a new database only; see the sinks' store).
     db.pragma_update(None, "page_size", 65_536)?;
     db.pragma_update(None, "journal_mode", "WAL")?;
+    // A short write-ahead log (64 pages, 4 MiB), as in the sinks' buffers:
+    // a stopping ledger checkpoints it within its stop timeout.
+    db.pragma_update(None, "wal_autocheckpoint", 64)?;
     db.pragma_update(None, "synchronous", "NORMAL")?;
     db.execute_batch(
         "CREATE TABLE IF NOT EXISTS readings (
