@@ -161,15 +161,12 @@ fn pid_of(dir: &Path, name: &str) -> Option<i32> {
 }
 
 fn wait_ready(dir: &Path, name: &str, deadline: Instant) -> i32 {
-    loop {
-        if let Some(pid) = dir.join("children.json").exists().then(|| pid_of(dir, name)).flatten() {
-            if dir.join("run.json").exists() && json(&dir.join("run.json"))["epoch_ns"].as_u64().unwrap_or(0) > 0 {
-                return pid;
-            }
-        }
-        assert!(Instant::now() < deadline, "{name} never became ready");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::wait_on_files(dir, deadline, &format!("{name} ready"), || {
+        let pid = dir.join("children.json").exists().then(|| pid_of(dir, name)).flatten()?;
+        let started =
+            dir.join("run.json").exists() && json(&dir.join("run.json"))["epoch_ns"].as_u64().unwrap_or(0) > 0;
+        started.then_some(pid)
+    })
 }
 
 #[test]
@@ -303,10 +300,7 @@ fn forged_replayed_truncated_and_altered_deliveries_are_refused_and_nothing_is_l
             .and_then(|db| db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)))
             .unwrap_or(0)
     };
-    while delivered() == 0 {
-        assert!(Instant::now() < deadline, "nothing was delivered");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::wait_on_files(&dir, deadline, "a delivery", || (delivered() > 0).then_some(()));
     let out = Command::new(common::testkit_bin("datamule-rogue"))
         .args(["--run-dir", dir.to_str().unwrap(), "--attack", "deliveries"])
         .output()

@@ -12,7 +12,7 @@ use std::collections::{HashMap, HashSet};
 use std::mem::MaybeUninit;
 use std::path::Path;
 
-use datamule_wire::abi::{Reading, MAC_LEN};
+use datamule_wire::abi::{starts_new_message, Reading, MAC_LEN};
 use datamule_wire::seal::{self, Key};
 use rusqlite::{params, Connection, OpenFlags, MAIN_DB};
 
@@ -263,10 +263,8 @@ impl SinkStore {
                 if total + b > max_bytes {
                     break;
                 }
-                let full = out
-                    .last()
-                    .is_none_or(|last: &Vec<Handed>| last.len() >= limits.readings || batch_bytes + b > limits.bytes);
-                if full {
+                let count = out.last().map_or(0, Vec::len);
+                if out.is_empty() || starts_new_message(count, batch_bytes, b, limits.readings, limits.bytes) {
                     if out.len() >= limits.batches {
                         break;
                     }

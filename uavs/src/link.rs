@@ -17,7 +17,7 @@ use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::uav_to_ledger::Delivery;
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Reading, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::abi::{starts_new_message, Reading, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::child::Child;
 use datamule_wire::ipc::{self, CollectClient, DeliverClient, IpcError, Notifier, Publisher, Subscriber};
 
@@ -120,14 +120,15 @@ impl<'c> Link<'c> {
         let Ok(pending) = client.send_copy(req) else { return false };
         let _ = wake.notify();
         let mut got: Vec<Carried> = Vec::new();
-        let mut refused = 0u64;
+        let (mut refused, mut room_left) = (0u64, room);
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // The header is copied out of shared memory before it is
                 // checked; each payload is checked against the slice it is in.
                 let b: CollectBatch = *answer.user_header();
-                let room_left = room.saturating_sub(got.iter().map(|c| c.payload.len() as u64).sum());
+                let before = got.len();
                 refused += take_batch(&b, answer.payload(), sink, room_left, &mut self.pool.borrow_mut(), &mut got);
+                room_left -= got[before..].iter().map(|c| c.payload.len() as u64).sum::<u64>();
                 if b.more == 0 {
                     return true;
                 }
@@ -198,9 +199,10 @@ impl<'c> Link<'c> {
                         tracing::warn!("the ledger refused {} readings (MAC) and {} (malformed)", a.forged, a.rejected);
                     }
                     let delivered: Vec<Carried> = agent.carried.drain(..n).collect();
+                    let on_board = agent.carried_bytes();
                     let mut pool = self.pool.borrow_mut();
                     for c in delivered {
-                        pool.give(c.payload, agent.carried_bytes());
+                        pool.give(c.payload, on_board);
                     }
                 }
                 None => {
@@ -273,9 +275,8 @@ impl Pool {
     }
 }
 
-/// Copy `src` into the uninitialised `dst` of the same length (a loop the
-/// compiler turns into a memory copy; `write_copy_of_slice` is newer than
-/// the workspace's minimum Rust).
+/// Copy `src` into the uninitialised `dst` of the same length, byte by
+/// byte (`write_copy_of_slice` is newer than the workspace's minimum Rust).
 fn write_bytes(dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]) {
     debug_assert_eq!(dst.len(), src.len());
     for (d, s) in dst.iter_mut().zip(src) {
@@ -286,13 +287,14 @@ fn write_bytes(dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]) {
 /// Readings at the front of `carried` that go in one delivery: at most
 /// [`MAX_BATCH`], and at most [`MAX_BATCH_BYTES`] of payload (one at least).
 fn batch_len(carried: &[Carried]) -> usize {
-    let mut bytes = 0;
+    let mut bytes = 0u64;
     let mut n = 0;
-    for c in carried.iter().take(MAX_BATCH) {
-        bytes += c.payload.len();
-        if n > 0 && bytes > MAX_BATCH_BYTES {
+    for c in carried {
+        let next = c.payload.len() as u64;
+        if starts_new_message(n, bytes, next, MAX_BATCH, MAX_BATCH_BYTES as u64) {
             break;
         }
+        bytes += next;
         n += 1;
     }
     n

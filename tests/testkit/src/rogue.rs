@@ -140,6 +140,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     // Bad deliveries, and the ledger's verdict.
     let client = ipc::deliver_client(node)?;
     let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let woken = ipc::listener(node, &ipc::wake_uav(0))?;
     let bad = [
         Reading { sink: 9_999, seq: 1, bytes: 1, ..Reading::default() },
         Reading { sink: 0, seq: 0, bytes: 1, ..Reading::default() },
@@ -148,7 +149,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     ];
     let mut totals = (0, 0);
     for (uav, n) in [(0u32, bad.len()), (99, 1)] {
-        if let Some(ack) = deliver(&client, &wake_ledger, uav, &bad[..n], &[0]) {
+        if let Some(ack) = deliver(&client, &wake_ledger, &woken, uav, &bad[..n], &[0]) {
             totals.0 += ack.accepted;
             totals.1 += ack.rejected;
         }
@@ -162,10 +163,13 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
 }
 
 /// Send one delivery (`readings` over `slice`) as UAV `uav`; the ack, if
-/// one comes within 5 s.
+/// one comes within 5 s. `woken`: a listener on UAV 0's wake-up, which the
+/// ledger notifies after it answers a delivery naming UAV 0 (the real UAV 0
+/// is woken too and finds nothing for it).
 fn deliver(
     client: &ipc::DeliverClient,
     wake: &ipc::Notifier,
+    woken: &ipc::Listener,
     uav: u32,
     readings: &[Reading],
     slice: &[u8],
@@ -177,15 +181,18 @@ fn deliver(
     *msg.user_header_mut() = d;
     let pending = msg.send().ok()?;
     let _ = wake.notify();
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(5) {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
         if let Ok(Some(ack)) = pending.receive() {
             return Some(*ack.payload());
         }
-        // A rogue has no wake-up of its own to wait on.
-        std::thread::sleep(Duration::from_millis(5));
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return None;
+        }
+        // Another UAV's answer wakes nobody here: the wait is bounded.
+        let _ = woken.timed_wait(|_| {}, left.min(Duration::from_millis(100)));
     }
-    None
 }
 
 fn deliveries(node: &Node<ipc::Ipc>, dir: &RunDir) -> Result<RogueReport, RogueError> {
@@ -218,6 +225,7 @@ fn deliveries(node: &Node<ipc::Ipc>, dir: &RunDir) -> Result<RogueReport, RogueE
         .ok_or_else(|| RogueError::Db("no buffered reading".into()))?;
     let client = ipc::deliver_client(node)?;
     let wake = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let woken = ipc::listener(node, &ipc::wake_uav(0))?;
     let mut flipped = payload.clone();
     if let Some(b) = flipped.first_mut() {
         *b ^= 1;
@@ -242,7 +250,7 @@ fn deliveries(node: &Node<ipc::Ipc>, dir: &RunDir) -> Result<RogueReport, RogueE
     let mut report = RogueReport::default();
     for (name, r, body) in cases {
         // UAV 0 is a real UAV: the ledger cannot tell the sender.
-        if let Some(ack) = deliver(&client, &wake, 0, &[r], &body) {
+        if let Some(ack) = deliver(&client, &wake, &woken, 0, &[r], &body) {
             report.acks.push((name, ack));
         }
         report.sent += 1;

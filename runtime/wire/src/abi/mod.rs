@@ -37,6 +37,14 @@ pub const MAX_BATCH: usize = 256;
 /// split). Small, so the shared memory a UAV touches stays small: a port's
 /// chunks all grow to the largest message it sent (a power of two above).
 pub const MAX_BATCH_BYTES: usize = 256 << 10;
+/// Whether a reading of `next` payload bytes starts a new message after
+/// one holding `count` readings and `bytes` bytes, at most `max_readings`
+/// and `max_bytes` to a message: a reading is never split, and a message
+/// holds one at least. The one rule of hand-overs and deliveries.
+pub fn starts_new_message(count: usize, bytes: u64, next: u64, max_readings: usize, max_bytes: u64) -> bool {
+    count > 0 && (count >= max_readings || bytes + next > max_bytes)
+}
+
 /// The largest reading (`[runtime] reading_bytes`).
 pub const MAX_READING_BYTES: usize = 16 << 20;
 /// Length of a reading's MAC (BLAKE3, keyed).
