@@ -88,10 +88,13 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
     s
 }
 
-/// A pid that exists but is not ours any more (reused) counts as gone.
+/// A pid that exists but is not ours any more (reused by another program)
+/// counts as gone; one of ours, running or a zombie nobody reaped, does
+/// not. (`comm` is kept for a zombie, whose `cmdline` is empty.)
 fn is_zombie_free(pid: u64) -> bool {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-    !stat.contains("datamule")
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let comm = stat.split_once('(').and_then(|(_, rest)| rest.rsplit_once(')')).map_or("", |(c, _)| c);
+    !comm.starts_with("datamule")
 }
 
 #[test]
@@ -179,8 +182,21 @@ fn killed_children_are_restarted_and_nothing_is_lost_with_the_greedy() {
     kill_each_role("cooperative");
 }
 
+fn ledger_rows(dir: &Path) -> i64 {
+    rusqlite::Connection::open_with_flags(dir.join("ledger.sqlite"), rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .and_then(|db| db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)))
+        .unwrap_or(0)
+}
+
+/// Wait until `name` runs as another process than `old` and is ready.
+fn wait_replaced(dir: &Path, name: &str, old: i32, deadline: Instant) -> i32 {
+    common::wait_on_files(dir, deadline, &format!("{name} restarted"), || pid_of(dir, name).filter(|&p| p != old))
+}
+
 /// SIGKILL a UAV, the allocator, a sink process and the ledger in turn while
 /// the allocator plans with `solver`; each is restarted and nothing is lost.
+/// Each kill waits for a delivery since the last one (the run is doing its
+/// work), and for the replacement to be ready: events, not sleeps.
 fn kill_each_role(solver: &str) {
     let dir = run_dir(&format!("faults-{solver}"));
     let child = start(&[
@@ -189,30 +205,55 @@ fn kill_each_role(solver: &str) {
         "--solver",
         solver,
         "--duration",
-        "9s",
+        "15s",
         "--run-dir",
         dir.to_str().unwrap(),
         "--quiet",
     ]);
     let deadline = Instant::now() + Duration::from_secs(60);
+    let mut rows = 0;
     for name in ["uav-0", "allocator", "sink-2", "ledger"] {
         let pid = wait_ready(&dir, name, deadline);
-        std::thread::sleep(Duration::from_millis(900));
+        rows = common::wait_on_files(&dir, deadline, "a delivery since the last kill", || {
+            let now = ledger_rows(&dir);
+            (now > rows).then_some(now)
+        });
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL).unwrap();
-        // Wait for the replacement before the next kill.
-        let t = Instant::now();
-        while pid_of(&dir, name) == Some(pid) || pid_of(&dir, name).is_none() {
-            assert!(t.elapsed() < Duration::from_secs(20), "{name} was not restarted");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        wait_replaced(&dir, name, pid, deadline);
     }
     let s = check_run(&dir, &finish(child));
     for role in ["uav", "allocator", "sink", "ledger"] {
         assert!(s["restarts"][role].as_u64().unwrap() >= 1, "{role}: {s}");
     }
-    // Deliveries went on after the last kill: more than one round's worth.
-    assert!(s["totals"]["delivered"].as_u64().unwrap() > 20, "{s}");
+    // Deliveries went on after the last restart.
+    assert!(s["totals"]["delivered"].as_i64().unwrap() > rows, "{s}");
+    assert_eq!(s["watchdog_restarts"]["total"], 0, "{s}");
+    // Honest traffic is all believed (stale messages of a killed process
+    // are its receivers' to drop, as malformed or old).
+    for (who, kinds) in s["messages_refused"].as_object().unwrap() {
+        assert_eq!(kinds.get("unauthorised"), None, "{who}: {s}");
+    }
     assert_eq!(s["conformance"]["solver"], solver, "{s}");
+}
+
+#[test]
+fn a_stopped_child_is_killed_by_the_watchdog_and_nothing_is_lost() {
+    let dir = run_dir("watchdog");
+    let child =
+        start(&["run", &fixture("small-run.toml"), "--duration", "12s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let pid = wait_ready(&dir, "uav-0", deadline);
+    common::wait_on_files(&dir, deadline, "a delivery", || (ledger_rows(&dir) > 0).then_some(()));
+    // Stopped, it neither exits nor beats: only the watchdog can tell.
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGSTOP).unwrap();
+    let replacement = wait_replaced(&dir, "uav-0", pid, deadline);
+    assert!(!Path::new(&format!("/proc/{pid}")).exists() || is_zombie_free(pid as u64), "the stopped UAV was reaped");
+    let s = check_run(&dir, &finish(child));
+    assert_ne!(replacement, pid);
+    assert_eq!(s["watchdog_restarts"]["uav"], 1, "{s}");
+    assert_eq!(s["watchdog_restarts"]["total"], 1, "{s}");
+    assert_eq!(s["restarts"]["uav"], 1, "{s}");
+    assert_eq!(s["drained"], true, "{s}");
 }
 
 #[test]
@@ -233,49 +274,73 @@ fn two_runs_at_once_do_not_see_each_other() {
     assert_eq!(sb["scenario"], "other-run");
 }
 
+fn refused(dir: &Path, child: &str, kind: &str) -> u64 {
+    std::fs::read_to_string(dir.join("state").join(format!("refused-{child}.json")))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v[kind].as_u64())
+        .unwrap_or(0)
+}
+
 #[test]
-fn malformed_messages_are_counted_and_dropped_and_other_abis_refused() {
+fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
     let dir = run_dir("rogue");
     let child =
-        start(&["run", &fixture("small-run.toml"), "--duration", "5s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+        start(&["run", &fixture("small-run.toml"), "--duration", "6s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
     let deadline = Instant::now() + Duration::from_secs(60);
-    for name in ["ledger", "allocator", "sink-0", "uav-0"] {
+    for name in ["ledger", "allocator", "sink-0", "uav-0", "uav-1"] {
         wait_ready(&dir, name, deadline);
     }
-    std::thread::sleep(Duration::from_millis(800));
-    let rogue = |attack: &str| {
-        Command::new(common::testkit_bin("datamule-rogue"))
-            .args(["--run-dir", dir.to_str().unwrap(), "--attack", attack])
-            .output()
-            .unwrap()
-    };
-    let sent = rogue("messages");
-    assert!(sent.status.success(), "{}", String::from_utf8_lossy(&sent.stderr));
-    assert!(
-        String::from_utf8_lossy(&sent.stdout).contains("accepted/rejected Some((0, 5))"),
-        "{}",
-        String::from_utf8_lossy(&sent.stdout)
-    );
-    let abi = rogue("abi");
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "messages"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Each receiver has counted what it refused: two telemetry messages
+    // and a readiness at the allocator, the collect request at sink 0, the
+    // delivery at the ledger.
+    let state = dir.join("state");
+    common::wait_on_files(&state, deadline, "the refusals counted", || {
+        (refused(&dir, "allocator", "unauthorised") >= 3
+            && refused(&dir, "sink-0", "unauthorised") >= 1
+            && refused(&dir, "ledger", "unauthorised") >= 1)
+            .then_some(())
+    });
+    drop(rogue.stdin.take());
+    let out = rogue.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    for (case, verdict) in [
+        ("assignment-epoch", "port refused"),
+        ("control-drain", "port refused"),
+        ("watermark", "port refused"),
+        ("collect-as-uav", "status 2, 0 readings"),
+        ("delivery-as-uav", "status 2, accepted 0"),
+    ] {
+        assert!(stdout.contains(&format!("{case}: {verdict}")), "{case}: {stdout}");
+    }
+    let abi = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "abi"])
+        .output()
+        .unwrap();
     assert!(!abi.status.success());
     let err = String::from_utf8_lossy(&abi.stderr);
     assert!(err.contains("incompatible message layout") && err.contains("datamule/telemetry"), "{err}");
     let s = check_run(&dir, &finish(child));
-    assert_eq!(s["restarts"]["total"], 0, "no receiver crashed: {s}");
-    assert_eq!(s["ledger_rejected"], 5);
-    let counter = |name: &str| {
-        std::fs::read_to_string(dir.join("state").join(format!("dropped-{name}.txt")))
-            .unwrap()
-            .trim()
-            .parse::<u64>()
-            .unwrap()
-    };
-    // Unknown UAV, NaN position, replay, unknown sink.
-    assert!(counter("allocator") >= 4, "{}", counter("allocator"));
-    // The watermark beyond anything produced.
-    assert!(counter("sink-0") >= 1);
-    // A past epoch and an unknown sink.
-    assert!(json(&dir.join("state/uav-0.json"))["dropped_messages"].as_u64().unwrap() >= 2);
+    // Nothing changed: no receiver crashed or restarted, no UAV was taken
+    // for dead or restarted, the drain (not a forged one) ended the run.
+    assert_eq!(s["restarts"]["total"], 0, "{s}");
+    assert_eq!(s["rounds"].as_u64().map(|r| r >= 1), Some(true), "{s}");
+    let r = &s["messages_refused"];
+    assert!(r["allocator"]["unauthorised"].as_u64().unwrap() >= 3, "{s}");
+    assert!(r["supervisor"]["unauthorised"].as_u64().unwrap() >= 3, "two telemetry and a heartbeat: {s}");
+    assert!(r["sink-0"]["unauthorised"].as_u64().unwrap() >= 1, "{s}");
+    assert!(r["ledger"]["unauthorised"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["ledger_rejected"], 0, "refused before the database: {s}");
+    // UAV 0 took no forged assignment: its saved state refused none.
+    assert_eq!(json(&dir.join("state/uav-0.json"))["dropped_messages"], 0, "{s}");
     // The ledger holds only real readings.
     let db = rusqlite::Connection::open(dir.join("ledger.sqlite")).unwrap();
     let bad: i64 = db
@@ -289,38 +354,29 @@ fn malformed_messages_are_counted_and_dropped_and_other_abis_refused() {
 }
 
 #[test]
-fn forged_replayed_truncated_and_altered_deliveries_are_refused_and_nothing_is_lost() {
+fn deliveries_from_another_process_are_refused_and_nothing_is_lost() {
     let dir = run_dir("forge");
     let child =
         start(&["run", &fixture("small-run.toml"), "--duration", "6s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
     // The attack needs a delivered reading and a buffered one.
     let deadline = Instant::now() + Duration::from_secs(60);
-    let delivered = || {
-        rusqlite::Connection::open_with_flags(dir.join("ledger.sqlite"), rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
-            .and_then(|db| db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)))
-            .unwrap_or(0)
-    };
-    common::wait_on_files(&dir, deadline, "a delivery", || (delivered() > 0).then_some(()));
+    common::wait_on_files(&dir, deadline, "a delivery", || (ledger_rows(&dir) > 0).then_some(()));
     let out = Command::new(common::testkit_bin("datamule-rogue"))
         .args(["--run-dir", dir.to_str().unwrap(), "--attack", "deliveries"])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-    for (case, verdict) in [
-        ("forged", "accepted 0, duplicates 0, rejected 0, forged 1"),
-        ("replayed", "accepted 0, duplicates 1, rejected 0, forged 0"),
-        ("truncated", "accepted 0, duplicates 0, rejected 1, forged 0"),
-        ("bit-flipped", "accepted 0, duplicates 0, rejected 0, forged 1"),
-        ("stolen", "accepted 0, duplicates 0, rejected 0, forged 1"),
-    ] {
+    for case in ["forged", "replayed", "truncated", "bit-flipped", "stolen"] {
+        let verdict = "status 2, accepted 0, duplicates 0, rejected 0, forged 0";
         assert!(stdout.contains(&format!("{case}: {verdict}")), "{case}: {stdout}");
     }
     // Nothing lost (the stolen reading stayed at its sink, and was flown
     // in later or is still buffered), and every row is genuine.
     let s = check_run(&dir, &finish(child));
-    assert_eq!(s["ledger_forged_refused"], 3, "{s}");
-    assert_eq!(s["ledger_rejected"], 1, "{s}");
+    assert_eq!(s["messages_refused"]["ledger"]["unauthorised"], 5, "{s}");
+    assert_eq!(s["ledger_forged_refused"], 0, "{s}");
+    assert_eq!(s["ledger_rejected"], 0, "{s}");
 }
 
 #[test]

@@ -94,19 +94,18 @@ fn a_frozen_child_resumes_without_a_restart() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let pid = loop {
-        std::thread::sleep(std::time::Duration::from_millis(100));
-        let Ok(text) = std::fs::read_to_string(dir.join("children.json")) else { continue };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
-        let all_ready = v["children"].as_array().is_some_and(|a| a.iter().all(|c| c["ready"] == true));
-        if all_ready {
-            break v["children"].as_array().unwrap().iter().find(|c| c["name"] == "sink-0").unwrap()["pid"]
-                .as_i64()
-                .unwrap();
-        }
-    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let pid = common::wait_on_files(&dir, deadline, "every child ready", || {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("children.json")).ok()?).ok()?;
+        let all = v["children"].as_array()?;
+        let all_ready = all.iter().all(|c| c["ready"] == true);
+        all_ready.then(|| all.iter().find(|c| c["name"] == "sink-0")?["pid"].as_i64()).flatten()
+    });
     let pid = nix::unistd::Pid::from_raw(pid as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();
+    // The fault: stopped for 600 ms, well within the watchdog (3 s). Not a
+    // synchronisation: nothing waits for anything here.
     std::thread::sleep(std::time::Duration::from_millis(600));
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGCONT).unwrap();
     let out = child.wait_with_output().unwrap();
@@ -115,5 +114,6 @@ fn a_frozen_child_resumes_without_a_restart() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["restarts"]["total"], 0, "{stderr}");
+    assert_eq!(summary["watchdog_restarts"]["total"], 0, "{stderr}");
     assert_eq!(summary["accounting_holds"], true);
 }

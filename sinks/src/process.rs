@@ -8,11 +8,14 @@ use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Phase;
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_wire::abi::{Header, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, CollectServer, IpcError, Notifier, Publisher, UavWakes, MAX_COLLECT_BATCHES};
+use datamule_wire::refusals::MALFORMED;
 use datamule_wire::rundir::RunDir;
 use datamule_wire::seal::Key;
+use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
 use crate::store::{BatchLimits, Handed, Hosted, SinkStore};
@@ -48,8 +51,6 @@ struct Proc {
     readiness: Publisher<Readiness>,
     wake_allocator: Notifier,
     uav_wakes: UavWakes,
-    /// Malformed requests and watermarks, counted and dropped.
-    dropped_messages: u64,
 }
 
 impl Proc {
@@ -104,8 +105,18 @@ impl Proc {
         while let Ok(Some(req)) = server.receive() {
             let r: CollectRequest = *req.payload();
             let header = self.header();
+            // Only the UAV it names may take a sink's readings: anyone else
+            // would have them marked handed over for the whole lease.
+            let uav = r.uav as usize;
+            if !child.believe(&req.header().node_id(), Role::Uav(uav), Some(r.header.incarnation)) {
+                let no = CollectBatch { header, sink: r.sink, status: 2, ..CollectBatch::default() };
+                if let Err(e) = send_batch(&self.store, &req, no, &[]) {
+                    tracing::warn!("{e}");
+                }
+                continue;
+            }
             if !self.sinks.contains(&r.sink) {
-                self.dropped_messages += 1;
+                child.refuse(MALFORMED, 1);
                 let no = CollectBatch { header, sink: r.sink, status: 1, ..CollectBatch::default() };
                 if let Err(e) = send_batch(&self.store, &req, no, &[]) {
                     tracing::warn!("{e}");
@@ -185,7 +196,7 @@ pub fn send_batch(
 
 /// Run sink process `index` until SIGTERM.
 pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunError> {
-    let child = Child::open(dir, &format!("sinks-{index}-{incarnation}"), &ipc::wake_sinks(index), incarnation)?;
+    let child = Child::open(dir, Role::Sink(index), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let per = cfg.sinks_per_process;
@@ -218,7 +229,6 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         readiness,
         wake_allocator,
         uav_wakes: UavWakes::default(),
-        dropped_messages: 0,
     };
     proc.tick(&[], true).map_err(db_err)?;
     let mut ticks = 0u32;
@@ -229,16 +239,21 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                 proc.phase = phase;
             }
             let mut marks = Vec::new();
-            while let Ok(Some(w)) = watermarks.receive() {
-                let w: &Watermarks = w.payload();
+            while let Ok(Some(sample)) = watermarks.receive() {
+                // Copied out before it is checked: what is checked is what
+                // is used. Only the ledger frees readings.
+                let w: Watermarks = *sample.payload();
+                if !child.believe(&sample.header().node_id(), Role::Ledger, Some(w.header.incarnation)) {
+                    continue;
+                }
                 let n = (w.count as usize).min(w.sink.len());
                 for k in 0..n {
                     let produced = proc.store.counters.get(&w.sink[k]).map(|c| c.produced);
                     match produced {
                         // A watermark past what was ever produced is a lie.
-                        Some(p) if w.upto[k] > p => proc.dropped_messages += 1,
+                        Some(p) if w.upto[k] > p => child.refuse(MALFORMED, 1),
                         Some(_) => marks.push((w.sink[k], w.upto[k])),
-                        None if w.sink[k] as usize >= p.sinks.len() => proc.dropped_messages += 1,
+                        None if w.sink[k] as usize >= p.sinks.len() => child.refuse(MALFORMED, 1),
                         None => {}
                     }
                 }
@@ -248,6 +263,5 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         }
         Ok(())
     });
-    let _ = std::fs::write(dir.dropped_counter(&format!("sink-{index}")), proc.dropped_messages.to_string());
     served
 }

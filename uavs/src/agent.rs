@@ -16,13 +16,17 @@ use datamule_wire::abi::uav_to_allocator::{
     Telemetry, UavPhase, VIOLATION_BATTERY, VIOLATION_LATENESS, VIOLATION_MEMORY, VIOLATION_WAITING,
 };
 use datamule_wire::abi::{Header, Reading, NO_NODE};
-use datamule_wire::clock::{wall_ns, SimClock, Stamper};
+use datamule_wire::clock::{mono_ns, SimClock, Stamper};
 use datamule_wire::nodes::{node_from_wire, node_to_wire};
 use datamule_wire::rundir::{write_json, RunDir};
 use serde::{Deserialize, Serialize};
 
 /// Slack on bound checks, scenario minutes (the planner's own tolerance).
 const EPS: f64 = 1e-6;
+/// An assignment's epoch may be ahead of the reader's monotonic clock by at
+/// most this (µs; one clock for the host, so only the gap between the
+/// allocator's reading and the send).
+const EPOCH_SLACK_US: u64 = 5_000_000;
 
 /// Flown against planned, kept across restarts (in [`UavSaved`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -405,7 +409,7 @@ impl<'a> Agent<'a> {
     pub fn hear(&mut self, a: &Assignment) {
         // (Every UAV's assignments come on one service: keep only its own.)
         if a.uav as usize == self.u {
-            self.heard.push_back((Box::new(*a), self.clock.now(), wall_ns()));
+            self.heard.push_back((Box::new(*a), self.clock.now(), mono_ns()));
         }
     }
 
@@ -422,16 +426,19 @@ impl<'a> Agent<'a> {
     /// Take a newer assignment, received now at scenario time `now` (the
     /// model has run up to about then).
     pub fn assign(&mut self, a: &Assignment, now: f64) {
-        self.assign_read(a, now, wall_ns());
+        self.assign_read(a, now, mono_ns());
     }
 
-    /// Take a newer assignment, read at scenario time `now`, wall time
-    /// `read_ns`.
+    /// Take a newer assignment, read at scenario time `now`, monotonic
+    /// time `read_ns`.
     fn assign_read(&mut self, a: &Assignment, now: f64, read_ns: u64) {
         if a.uav as usize != self.u {
             return;
         }
-        if a.epoch < self.epoch {
+        // Epochs are microseconds of the host's monotonic clock at the
+        // plan: one from the future is a forgery, which would otherwise
+        // make every real assignment after it look old.
+        if a.epoch < self.epoch || a.epoch > read_ns / 1_000 + EPOCH_SLACK_US {
             self.saved.dropped_messages += 1;
             return;
         }
@@ -814,7 +821,7 @@ mod tests {
     }
 
     fn agent<'a>(p: &'a Problem, u: usize, dir: &std::path::Path) -> Agent<'a> {
-        let clock = SimClock { epoch_ns: wall_ns(), scale: 10.0 };
+        let clock = SimClock { epoch_ns: mono_ns(), scale: 10.0 };
         let at = Node::Base(p.uavs[u].base);
         let mut a =
             Agent::new(u, p, clock, 1, RunDir::new(dir), at, Stamper::new(u as u32, 0, clock), UavSaved::default());

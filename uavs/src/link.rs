@@ -18,8 +18,10 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::uav_to_ledger::Delivery;
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_wire::abi::{starts_new_message, Reading, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::authority::Role;
 use datamule_wire::child::Child;
 use datamule_wire::ipc::{self, CollectClient, DeliverClient, IpcError, Notifier, Publisher, Subscriber};
+use iceoryx2::prelude::PayloadHeader;
 
 use crate::agent::{Agent, Carried};
 
@@ -72,7 +74,14 @@ impl<'c> Link<'c> {
     /// agent checks them when it takes them, [`Agent::take_heard`]).
     pub fn read_assignments(&self, agent: &mut Agent<'_>) {
         while let Ok(Some(sample)) = self.assignments.receive() {
-            agent.hear(sample.payload());
+            let a: Assignment = *sample.payload();
+            // Every UAV's assignments come on one service: another's is
+            // not a refusal. Only the allocator's process plans.
+            if a.uav as usize == agent.u
+                && self.child.believe(&sample.header().node_id(), Role::Allocator, Some(a.header.incarnation))
+            {
+                agent.hear(&a);
+            }
         }
     }
 
@@ -99,6 +108,7 @@ impl<'c> Link<'c> {
             // Assignments are read while waiting (and taken once the answer
             // is in), so a slow answer does not delay a new plan.
             self.read_assignments(agent);
+            self.child.beat();
             if self.child.node().wait(Duration::ZERO).is_err() {
                 return false;
             }
@@ -123,6 +133,10 @@ impl<'c> Link<'c> {
         let (mut refused, mut room_left) = (0u64, room);
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
+                // Only the sink process's own answer counts.
+                if !self.child.believe(&answer.header().node_id(), Role::Sink(k), None) {
+                    continue;
+                }
                 // The header is copied out of shared memory before it is
                 // checked; each payload is checked against the slice it is in.
                 let b: CollectBatch = *answer.user_header();
@@ -187,7 +201,10 @@ impl<'c> Link<'c> {
             let mut ack = None;
             let answered = self.await_answers(agent, || {
                 if let Ok(Some(a)) = pending.receive() {
-                    ack = Some(*a.payload());
+                    // Only the ledger's ack lets the UAV drop its copies.
+                    if self.child.believe(&a.header().node_id(), Role::Ledger, None) {
+                        ack = Some(*a.payload());
+                    }
                 }
                 ack.is_some()
             });

@@ -4,10 +4,12 @@
 use std::time::Duration;
 
 use datamule_planner::model::Node;
+use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::Stamper;
-use datamule_wire::ipc::{self, IpcError};
+use datamule_wire::ipc::IpcError;
 use datamule_wire::nodes::node_from_wire;
+use datamule_wire::refusals::{Follow, MALFORMED};
 use datamule_wire::rundir::{read_json, RunDir};
 use thiserror::Error;
 
@@ -25,7 +27,7 @@ pub enum UavRunError {
 
 /// Run UAV `u` until SIGTERM.
 pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> {
-    let child = Child::open(dir, &format!("uav-{u}-{incarnation}"), &ipc::wake_uav(u), incarnation)?;
+    let child = Child::open(dir, Role::Uav(u), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let link = Link::open(&child, u)?;
@@ -37,6 +39,9 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let mut agent = Agent::new(u, p, start.clock, cfg.sinks_per_process, dir.clone(), at, stamp, saved);
     agent.save();
     let telemetry_period = Duration::from_secs_f64(1.0 / cfg.telemetry_hz);
+    // The agent counts what it refuses in its saved state; the refusal
+    // file follows it.
+    let mut malformed = Follow::new(MALFORMED, agent.saved.dropped_messages);
     link.send_telemetry(&mut agent);
     child.serve(Duration::from_millis(cfg.tick_ms), |_| -> Result<(), UavRunError> {
         // Assignments first, before any hand-over that may block: the
@@ -54,6 +59,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
         if agent.last_telemetry.elapsed() >= telemetry_period {
             link.send_telemetry(&mut agent);
         }
+        malformed.sync(&mut child.refusals(), agent.saved.dropped_messages);
         Ok(())
     })?;
     agent.save();

@@ -167,7 +167,7 @@ macro_rules! fields {
     };
 }
 
-fields!(Header { sender, incarnation, seq, sim_time, wall_ns });
+fields!(Header { sender, incarnation, seq, sim_time, mono_ns });
 fields!(Readiness {
     header,
     sink,
@@ -447,7 +447,7 @@ mod tests {
         a.path[1] = Stop { node: 9, action: 1, arrive: 2.0, ready_at: 2.25, ..Stop::default() };
         a.path[2] = Stop { node: 1, action: 2, arrive: 3.0, ..Stop::default() };
         let t = Telemetry {
-            header: Header { sender: 2, incarnation: 1, seq: 40, sim_time: 3.5, wall_ns: 99 },
+            header: Header { sender: 2, incarnation: 1, seq: 40, sim_time: 3.5, mono_ns: 99 },
             uav: 2,
             pos: [1.0, -2.0, 30.0],
             at: NO_NODE,
@@ -547,7 +547,7 @@ mod tests {
         let step = encode_record(&Record::Step { now: 1.25, wall: 300 });
         assert_eq!(step, [4, 0, 0, 0, 0, 0, 0, 244, 63, 251, 44, 1]);
         let t = Telemetry {
-            header: Header { sender: 1, incarnation: 2, seq: 300, sim_time: 1.5, wall_ns: 7 },
+            header: Header { sender: 1, incarnation: 2, seq: 300, sim_time: 1.5, mono_ns: 7 },
             uav: 1,
             phase: 1,
             pos: [1.0, 2.0, 3.0],

@@ -15,7 +15,7 @@ use iceoryx2::prelude::PortFactory;
 
 use datamule_wire::abi::allocator_journal::{JournalChunk, JOURNAL_CHUNK};
 use datamule_wire::abi::Header;
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, IpcError, PubSub};
 
 use crate::codec;
@@ -81,7 +81,7 @@ impl JournalWriter {
                     incarnation: self.incarnation,
                     seq: self.seq,
                     sim_time,
-                    wall_ns: wall_ns(),
+                    mono_ns: mono_ns(),
                 },
                 len: part.len() as u32,
                 last: u32::from(parts.peek().is_none()),
@@ -119,8 +119,12 @@ pub struct Reassembler {
 impl Reassembler {
     /// Reassemble everything `sub` holds now.
     pub fn receive_all(&mut self, sub: &ipc::Subscriber<JournalChunk>, out: &mut Vec<Assembled>) {
+        // A service with one publisher (the allocator's journal, a
+        // replayer's input): whoever holds it is the sender. Each chunk is
+        // copied out of shared memory before it is looked at.
         while let Ok(Some(c)) = sub.receive() {
-            self.push(c.payload(), out);
+            let chunk: JournalChunk = *c.payload();
+            self.push(&chunk, out);
         }
     }
 

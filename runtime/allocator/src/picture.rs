@@ -23,8 +23,9 @@
 //! UAV's telemetry shows an older epoch, so none is lost for good. A
 //! restarted allocator rebuilds its picture from the services' history
 //! (last readiness of each sink, last telemetry of each UAV) and fresh
-//! telemetry; epochs come from the wall clock and so keep rising across
-//! restarts.
+//! telemetry; epochs are microseconds of the host's monotonic clock (the
+//! step's `wall`, [`datamule_wire::clock::mono_ns`]) and so keep rising
+//! across restarts, whatever the wall clock does.
 
 use std::time::Duration;
 
@@ -54,6 +55,9 @@ const RESEND_NS: u64 = 200_000_000;
 #[derive(Debug)]
 pub struct Picture<'a> {
     problem: &'a Problem,
+    /// No leg is longer (metres, with a margin): at most twice the farthest
+    /// node from the first base.
+    longest_leg_m: f64,
     round_minutes: f64,
     silence_ns: u64,
     planner: Planner,
@@ -115,8 +119,15 @@ pub struct Planned {
 impl<'a> Picture<'a> {
     pub fn new(problem: &'a Problem, round_minutes: f64, cfg: &RuntimeConfig) -> Self {
         let nu = problem.uavs.len();
+        let first = datamule_planner::model::Node::Base(0);
+        let farthest = (0..problem.bases.len())
+            .map(datamule_planner::model::Node::Base)
+            .chain((0..problem.sinks.len()).map(datamule_planner::model::Node::Sink))
+            .map(|n| problem.dist(first, n))
+            .fold(0.0, f64::max);
         Picture {
             problem,
+            longest_leg_m: 2.0 * farthest + 1.0,
             round_minutes,
             silence_ns: cfg.uav_silence_ms * 1_000_000,
             planner: Planner::of(cfg),
@@ -196,7 +207,7 @@ impl<'a> Picture<'a> {
             }
         }
         if changed {
-            self.mark_dirty(Some((recv_wall, r.header.wall_ns)));
+            self.mark_dirty(Some((recv_wall, r.header.mono_ns)));
         }
     }
 
@@ -205,7 +216,18 @@ impl<'a> Picture<'a> {
         let u = t.uav as usize;
         let finite =
             t.pos.iter().chain([&t.energy_used, &t.at_time, &t.busy_until, &t.leg_remaining_m]).all(|x| x.is_finite());
-        if u >= self.st.uavs.len() || !finite || t.leg_remaining_m < 0.0 {
+        let nodes = (self.problem.bases.len() + self.problem.sinks.len()) as i32;
+        let node_ok = |n: i32| n == datamule_wire::abi::NO_NODE || (0..nodes).contains(&n);
+        // Every number in range before it reaches the planner: a leg no
+        // longer than the longest distance between two nodes, energy used
+        // not negative, nodes of the network, a path index of a path.
+        let in_range = (0.0..=self.longest_leg_m).contains(&t.leg_remaining_m)
+            && t.energy_used >= 0.0
+            && [t.at, t.leg_from, t.leg_to].into_iter().all(node_ok)
+            && (-1..=datamule_wire::abi::MAX_PATH as i32).contains(&t.path_index)
+            && t.last_collected >= -1
+            && t.last_collected < self.problem.sinks.len() as i32;
+        if u >= self.st.uavs.len() || !finite || !in_range {
             self.st.dropped += 1;
             return;
         }

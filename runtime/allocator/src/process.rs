@@ -10,10 +10,13 @@ use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::Header;
+use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::{mono_ns, SimClock};
 use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
+use datamule_wire::refusals::{Follow, MALFORMED};
 use datamule_wire::rundir::{RunDir, RunDirError};
+use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
 use crate::codec;
@@ -47,7 +50,7 @@ impl Outbox {
     fn send(&mut self, a: &Assignment, sim_time: f64) {
         self.seq += 1;
         let mut a = *a;
-        a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, wall_ns: wall_ns() };
+        a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, mono_ns: mono_ns() };
         let _ = self.publisher.send_copy(a);
         if let Some(w) = self.wakes.get(a.uav as usize) {
             let _ = w.notify();
@@ -60,7 +63,7 @@ impl Outbox {
 /// its clock: it applies each record, sends what it decides and journals
 /// its decisions back, and answers each step with the step itself.
 pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), AllocatorRunError> {
-    let child = Child::open(dir, &format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR, incarnation)?;
+    let child = Child::open(dir, Role::Allocator, incarnation)?;
     let p = &child.scenario.problem;
     let node = child.node();
     let mut outbox = Outbox {
@@ -91,6 +94,8 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
     let Some(start) = child.start() else { return Ok(()) };
     let clock = start.clock;
     picture.on_phase(start.phase);
+    let per_proc = child.cfg.sinks_per_process;
+    let mut malformed = Follow::new(MALFORMED, 0);
     child.serve(TICK, |_| -> Result<(), AllocatorRunError> {
         // Journal only while someone records; a new recorder first gets
         // the whole state.
@@ -104,17 +109,41 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             }
             picture.apply(&r)
         };
-        while let Ok(Some(s)) = child.control().receive() {
-            feed(Record::Control(*s.payload()));
+        for c in child.controls() {
+            feed(Record::Control(c));
         }
+        // Copied out of shared memory, then checked: from the process the
+        // supervisor started for the sender it names, and in time.
         while let Ok(Some(s)) = readiness.receive() {
-            feed(Record::Readiness { msg: *s.payload(), recv_wall: wall_ns() });
+            let msg: Readiness = *s.payload();
+            let k = msg.header.sender as usize;
+            if !child.believe(&s.header().node_id(), Role::Sink(k), Some(msg.header.incarnation)) {
+                continue;
+            }
+            if msg.sink as usize / per_proc != k || !readiness_in_time(&msg, &clock) {
+                tracing::warn!(
+                    "refused readiness of sink {} from sink process {k}: not its sink, or in the future",
+                    msg.sink
+                );
+                child.refuse(MALFORMED, 1);
+                continue;
+            }
+            feed(Record::Readiness { msg, recv_wall: mono_ns() });
         }
         while let Ok(Some(s)) = telemetry.receive() {
-            feed(Record::Telemetry { msg: *s.payload(), recv_wall: wall_ns() });
+            let msg: Telemetry = *s.payload();
+            if !child.believe(&s.header().node_id(), Role::Uav(msg.uav as usize), Some(msg.header.incarnation)) {
+                continue;
+            }
+            if msg.header.sender != msg.uav || !telemetry_in_time(&msg, &clock) {
+                tracing::warn!("refused telemetry of UAV {}: another sender's, or in the future", msg.uav);
+                child.refuse(MALFORMED, 1);
+                continue;
+            }
+            feed(Record::Telemetry { msg, recv_wall: mono_ns() });
         }
         let now = clock.now();
-        let out = feed(Record::Step { now, wall: wall_ns() });
+        let out = feed(Record::Step { now, wall: mono_ns() });
         for a in &out.sent {
             outbox.send(a, clock.now());
             if recorders > 0 {
@@ -122,7 +151,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             }
         }
         if let Some(t) = out.trigger {
-            let us = wall_ns().saturating_sub(t) / 1_000;
+            let us = mono_ns().saturating_sub(t) / 1_000;
             let _ = writeln!(latencies, "{us}");
         }
         if let Some(planned) = &out.planned {
@@ -132,10 +161,31 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
                 planned.round, planned.z, planned.unvisited, planned.background, planned.changed
             );
         }
+        malformed.sync(&mut child.refusals(), picture.dropped());
         Ok(())
     })?;
-    let _ = std::fs::write(dir.dropped_counter("allocator"), picture.dropped().to_string());
     Ok(())
+}
+
+/// How far ahead of the receiver's clock a message's times may be: one
+/// wall second of scenario time (one host clock, so only the delay from
+/// publish to read).
+fn ahead_min(clock: &SimClock) -> f64 {
+    clock.scale
+}
+/// How far ahead of the receiver's monotonic clock an epoch may be (µs).
+const EPOCH_AHEAD_US: u64 = 5_000_000;
+
+/// Readiness that speaks of a hand-over or a reading in the future is a
+/// lie (a fresh `last_collected_at` would keep the sink from being visited).
+fn readiness_in_time(r: &Readiness, clock: &SimClock) -> bool {
+    let at_most = clock.now() + ahead_min(clock);
+    r.last_collected_at <= at_most && (r.oldest_pending_at.is_nan() || r.oldest_pending_at <= at_most)
+}
+
+/// Telemetry whose times or epoch are in the future is a lie.
+fn telemetry_in_time(t: &Telemetry, clock: &SimClock) -> bool {
+    t.at_time <= clock.now() + ahead_min(clock) && t.epoch <= mono_ns() / 1_000 + EPOCH_AHEAD_US
 }
 
 fn run_replay(

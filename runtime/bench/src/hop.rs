@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use datamule_supervisor::domain;
 use datamule_wire::abi::Header;
-use datamule_wire::clock::{wall_ns, SimClock, Stamper};
+use datamule_wire::clock::{mono_ns, wall_ns, SimClock, Stamper};
 use datamule_wire::ipc::{self, Ipc, IpcError};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -96,7 +96,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     barrier.wait();
     let _ = publisher.update_connections();
     barrier.wait();
-    let mut stamper = Stamper::new(0, 0, SimClock { epoch_ns: wall_ns(), scale: 1.0 });
+    let mut stamper = Stamper::new(0, 0, SimClock { epoch_ns: mono_ns(), scale: 1.0 });
     let mut rtts = Vec::with_capacity(iters);
     let mut sink = 0u64;
     let warm = iters / 10 + 5;

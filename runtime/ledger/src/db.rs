@@ -241,4 +241,50 @@ mod tests {
         m.add(2);
         assert_eq!(m.upto, 5);
     }
+
+    /// What the rogue's deliveries tried before the ledger refused
+    /// strangers outright: a reading sealed with the run's key is stored
+    /// once; forged, altered, truncated and replayed copies of it are
+    /// refused and counted, in the database on disk.
+    #[test]
+    fn only_readings_sealed_with_the_key_are_stored() {
+        use datamule_wire::abi::Reading;
+        let path = std::env::temp_dir().join(format!("datamule-ledger-mac-{}.sqlite", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let db = open_db(&path).unwrap();
+        let scenario = datamule_planner::Scenario::default_scenario();
+        let p = &scenario.problem;
+        let key = Key::from_bytes([7; 32]);
+        let sink = &p.sinks[0].id;
+        let payload = b"reading".to_vec();
+        let good = Reading {
+            sink: 0,
+            seq: 1,
+            bytes: 7,
+            produced_at: 1.0,
+            mac: key.mac(sink, 1, 1.0, &payload),
+            ..Reading::default()
+        };
+        let one = |r: Reading, slice: &[u8]| {
+            let mut d = Delivery { count: 1, ..Delivery::default() };
+            d.readings[0] = r;
+            commit(&db, p, &key, &d, slice, 2.0).unwrap().0
+        };
+        let mut flipped = payload.clone();
+        flipped[0] ^= 1;
+        let a = one(good, &payload);
+        assert_eq!((a.accepted, a.forged), (1, 0));
+        assert_eq!(one(good, &payload).duplicates, 1, "a replay");
+        assert_eq!(one(good, &flipped).forged, 1, "a flipped bit");
+        assert_eq!(one(Reading { seq: 2, ..good }, &payload).forged, 1, "another seq under the same MAC");
+        assert_eq!(one(Reading { mac: [0xAB; 32], ..good }, &payload).forged, 1, "a made-up MAC");
+        assert_eq!(one(Reading { bytes: 8, ..good }, &payload).rejected, 1, "truncated");
+        assert_eq!(counter(&db, "forged"), 3);
+        assert_eq!(counter(&db, "duplicates"), 1);
+        assert_eq!(counter(&db, "rejected"), 1);
+        let rows: i64 = db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get(0)).unwrap();
+        assert_eq!(rows, 1);
+        drop(db);
+        let _ = std::fs::remove_file(&path);
+    }
 }

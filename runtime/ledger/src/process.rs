@@ -7,11 +7,13 @@ use datamule_planner::Problem;
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_wire::abi::{Header, WATERMARK_CHUNK};
+use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, DeliverServer, IpcError, Publisher, UavWakes};
 use datamule_wire::rundir::RunDir;
 use datamule_wire::seal::Key;
+use iceoryx2::prelude::PayloadHeader;
 use rusqlite::Connection;
 use thiserror::Error;
 
@@ -33,7 +35,7 @@ pub enum LedgerRunError {
 
 /// Run the ledger until SIGTERM.
 pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
-    let child = Child::open(dir, &format!("ledger-{incarnation}"), ipc::WAKE_LEDGER, incarnation)?;
+    let child = Child::open(dir, Role::Ledger, incarnation)?;
     let key = Key::from_stdin().map_err(ChildSetupError::from)?;
     let p = &child.scenario.problem;
     let path = dir.ledger_db();
@@ -99,6 +101,13 @@ impl Ledger<'_> {
             // Copied out of shared memory before anything is checked: the
             // MAC verified is over the bytes that are stored.
             let d: Delivery = *req.user_header();
+            // Only the UAV it names may deliver (its own copies, sealed by
+            // the sinks); anyone else is refused before the database.
+            let uav = d.uav as usize;
+            if !child.believe(&req.header().node_id(), Role::Uav(uav), Some(d.header.incarnation)) {
+                let _ = req.send_copy(DeliveryAck { header: self.header(), status: 2, ..DeliveryAck::default() });
+                continue;
+            }
             let slice = req.payload().to_vec();
             let ack = match db::commit(&self.db, self.problem, &self.key, &d, &slice, self.clock.now()) {
                 Ok((ack, stored)) => {
@@ -115,7 +124,6 @@ impl Ledger<'_> {
             };
             let ack = DeliveryAck { header: self.header(), ..ack };
             let _ = req.send_copy(ack);
-            let uav = d.uav as usize;
             if uav < self.problem.uavs.len() {
                 if let Err(e) = self.uav_wakes.notify(child.node(), uav) {
                     tracing::warn!("{e}");

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use datamule_supervisor::Spread;
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::mono_ns;
 use datamule_wire::rundir::RunDir;
 
 use crate::message::{Message, Tap};
@@ -35,18 +35,18 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
     let start = Instant::now();
     // History arrives on connect, published long before: not a delay. The
     // first samples after connecting are skipped for the same reason.
-    let since = wall_ns() + 50_000_000;
+    let since = mono_ns() + 50_000_000;
     while start.elapsed().as_secs_f64() < seconds {
         for (name, tap) in &taps {
             let mut got = Vec::new();
             tap.drain(&mut got);
-            let fresh: Vec<_> = got.iter().filter(|(_, m)| m.header().wall_ns >= since).collect();
+            let fresh: Vec<_> = got.iter().filter(|(_, m)| m.header().mono_ns >= since).collect();
             for (_, m) in &fresh {
                 match m {
                     Message::Assignment(a) => {
                         let key = (a.uav, a.epoch);
                         // The first send of an epoch, not its re-sends.
-                        sent.entry(key).or_insert(a.header.wall_ns);
+                        sent.entry(key).or_insert(a.header.mono_ns);
                         if a.trigger_published_ns >= since {
                             triggered.entry(key).or_insert(a.trigger_published_ns);
                         }
@@ -60,7 +60,7 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
             delays
                 .entry(name.clone())
                 .or_default()
-                .extend(fresh.iter().map(|(at, m)| at.saturating_sub(m.header().wall_ns) as f64 / 1e3));
+                .extend(fresh.iter().map(|(at, m)| at.saturating_sub(m.header().mono_ns) as f64 / 1e3));
         }
         if node.wait(Duration::from_millis(1)).is_err() {
             break;

@@ -10,7 +10,7 @@ use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Control;
 use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_wire::abi::Header;
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, Subscriber};
 use iceoryx2::prelude::Node;
 use serde_json::{json, Value};
@@ -74,7 +74,7 @@ pub fn phase_name(phase: u32) -> &'static str {
 }
 
 fn header_json(h: &Header) -> Value {
-    json!({"sender": h.sender, "incarnation": h.incarnation, "seq": h.seq, "sim_time": h.sim_time, "wall_ns": h.wall_ns})
+    json!({"sender": h.sender, "incarnation": h.incarnation, "seq": h.seq, "sim_time": h.sim_time, "mono_ns": h.mono_ns})
 }
 
 fn decode_telemetry(t: &Telemetry) -> Value {
@@ -154,7 +154,7 @@ impl Tap {
         macro_rules! take {
             ($s:expr, $wrap:expr) => {
                 while let Ok(Some(m)) = $s.receive() {
-                    out.push((wall_ns(), $wrap(*m.payload())));
+                    out.push((mono_ns(), $wrap(*m.payload())));
                 }
             };
         }

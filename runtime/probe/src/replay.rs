@@ -242,6 +242,10 @@ fn spawn_allocator(dir: &RunDir) -> Result<Spawned, RecordingError> {
     child.extra_args.push("--replay".into());
     let (tx, rx) = crossbeam_channel::unbounded::<ReadyMsg>();
     child.spawn(0, &exe, &dir.root, None, &tx).map_err(|e| RecordingError::Allocator(format!("cannot start: {e}")))?;
+    // The allocator starts only once children.json lists it (the replayer
+    // stands in the supervisor's place).
+    let file = datamule_wire::rundir::ChildrenFile { children: vec![child.record()] };
+    datamule_wire::rundir::write_json(&dir.children(), &file).map_err(|e| RecordingError::Allocator(e.to_string()))?;
     let mut spawned = Spawned { log: dir.logs().join(format!("{}.log", child.name)), child };
     let timeout = Duration::from_secs(30);
     loop {

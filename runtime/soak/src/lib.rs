@@ -89,8 +89,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     cfg.check_sinks(&scenario.problem, &scenario.source)?;
     let sink_ids: Vec<String> = scenario.problem.sinks.iter().map(|s| s.id.clone()).collect();
     let sink_procs = sink_ids.len().div_ceil(cfg.sinks_per_process);
-    let mut monitor = Monitor::new(o, cfg.uav_silence_ms, sink_procs, sink_ids);
-    let shm_before = std::fs::read_dir("/dev/shm").map_or(0, |d| d.count());
+    let mut monitor = Monitor::new(o, cfg.uav_silence_ms, cfg.watchdog_ms, sink_procs, sink_ids);
     let opts = RunOptions {
         solver: o.solver,
         scenario: o.scenario.clone(),
@@ -104,8 +103,11 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     };
     let started = Instant::now();
     let summary = datamule_supervisor::run_watched(&opts, Some(&mut monitor))?;
-    let shm_after = std::fs::read_dir("/dev/shm").map_or(0, |d| d.count());
     let dir = RunDir::new(&run_dir);
+    // This run's own shared memory (its prefix), not the host's: another
+    // run or program on the host is none of this soak's business.
+    let prefix = dir.read_info()?.prefix;
+    let shm_left = datamule_supervisor::domain::shm_entries(&prefix).len();
     let mut m = monitor;
     m.check(&dir);
     if !summary.accounting_holds {
@@ -116,14 +118,21 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     if summary.ledger_forged_refused > 0 {
         m.violation(format!("{} readings failed their MAC on honest traffic", summary.ledger_forged_refused));
     }
+    // No process but the run's sends in a soak: a refusal by authority is
+    // an honest message taken for a forgery.
+    for (who, kinds) in &summary.messages_refused {
+        if let Some(n) = kinds.get(datamule_wire::refusals::UNAUTHORISED).filter(|n| **n > 0) {
+            m.violation(format!("{who} refused {n} honest messages as unauthorised"));
+        }
+    }
     if summary.bytes.lost > 0 {
         m.violation(format!("accounting: {} payload bytes lost (summary.json)", summary.bytes.lost));
     }
     if summary.totals.dropped > 0 && cfg.buffer_capacity >= 100_000 {
         m.violation(format!("{} readings dropped by overflow with the default buffer", summary.totals.dropped));
     }
-    if shm_after > shm_before {
-        m.violation(format!("/dev/shm has {shm_after} entries after the run, {shm_before} before"));
+    if shm_left > 0 {
+        m.violation(format!("/dev/shm has {shm_left} entries of this run ({prefix}*) after it"));
     }
     if !summary.drained {
         m.violation("the final drain timed out: UAVs still carried readings".into());
@@ -146,14 +155,14 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         kills: m.kills.len() as u64,
         kills_by_role,
         freezes: m.freezes,
+        freezes_past_watchdog: m.long_freezes,
         recovery_ms: Recovery {
             spread: Spread::of(m.kills.iter().filter_map(|k| k.recovered_ms).collect()),
             unrecovered: m.kills.iter().filter(|k| k.recovered_ms.is_none()).count() as u64,
         },
         restarts: summary.restarts.clone(),
         rss_growth_ratio,
-        shm_entries_before: shm_before,
-        shm_entries_after: shm_after,
+        shm_entries_left: shm_left,
         checks: m.checks,
         summary,
     };

@@ -4,11 +4,11 @@
 //! it sees (for the one-UAV-per-sink check and the recovery times); the
 //! accounting check and RSS every second.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use datamule_supervisor::{Role, Supervised, SupervisorError, Watch, Watcher};
-use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -40,22 +40,44 @@ struct Ports {
     watermark: Subscriber<Watermarks>,
 }
 
+/// A child stopped with SIGSTOP.
+#[derive(Debug, Clone)]
+struct Frozen {
+    pid: i32,
+    name: String,
+    since: Instant,
+    length: Duration,
+    /// Past the watchdog: the supervisor must have killed it by the end.
+    long: bool,
+}
+
 /// The soak's fault injector and live checks.
 pub(crate) struct Monitor {
     rng: u64,
     kill_every: Duration,
     freeze_every: Option<Duration>,
-    freeze_for: Duration,
+    /// Short freezes: past the UAV silence deadline, within the watchdog
+    /// (the child resumes); long ones: past the watchdog (it is killed and
+    /// restarted). They alternate.
+    freeze_short: Duration,
+    freeze_long: Duration,
     /// Faults stop after this share of the run, so recovery can be checked.
     faults_until: Duration,
     next_kill: Duration,
     next_freeze: Duration,
-    frozen: Option<(i32, Instant)>,
+    frozen: Option<Frozen>,
     pub(crate) kills: Vec<Kill>,
     pub(crate) freezes: u64,
+    pub(crate) long_freezes: u64,
     role_turn: usize,
     ports: Option<Ports>,
-    epochs: HashMap<u64, HashMap<u32, u32>>,
+    /// Each UAV's latest assignment: its epoch and its collections (sink,
+    /// planned arrival).
+    routes: HashMap<u32, (u64, Vec<(i32, f64)>)>,
+    /// Sinks planned ahead for two UAVs at once, and how many checks in a
+    /// row they have been: a plan's routes are sent in one step, so a
+    /// conflict that outlives two checks is not a half-read plan.
+    suspects: HashMap<(i32, u32, u64, u32, u64), u32>,
     pub(crate) violations: Vec<String>,
     last_check: Option<Instant>,
     pub(crate) checks: u64,
@@ -73,6 +95,13 @@ impl std::fmt::Debug for Monitor {
     }
 }
 
+/// Whether `pid` is a process of ours (running, stopped, or a zombie not
+/// reaped).
+fn ours(pid: i32) -> bool {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    stat.split_once('(').and_then(|(_, r)| r.rsplit_once(')')).is_some_and(|(comm, _)| comm.starts_with("datamule"))
+}
+
 /// splitmix64: a seeded, dependency-free schedule; the same seed gives the
 /// same sequence of victims on every machine.
 fn next(state: &mut u64) -> u64 {
@@ -84,7 +113,13 @@ fn next(state: &mut u64) -> u64 {
 }
 
 impl Monitor {
-    pub(crate) fn new(o: &SoakOptions, silence_ms: u64, sink_procs: usize, sink_ids: Vec<String>) -> Self {
+    pub(crate) fn new(
+        o: &SoakOptions,
+        silence_ms: u64,
+        watchdog_ms: u64,
+        sink_procs: usize,
+        sink_ids: Vec<String>,
+    ) -> Self {
         let mut rng = o.seed;
         let jitter = |rng: &mut u64, every: Duration| every.mul_f64(0.5 + (next(rng) % 1000) as f64 / 1000.0);
         let next_kill = jitter(&mut rng, o.kill_every);
@@ -93,16 +128,25 @@ impl Monitor {
             rng,
             kill_every: o.kill_every,
             freeze_every: o.freeze_every,
-            freeze_for: Duration::from_millis(2 * silence_ms),
+            // Between the silence deadline and the watchdog (half the
+            // watchdog if the deadline is past it).
+            freeze_short: Duration::from_millis(if silence_ms < watchdog_ms {
+                (silence_ms + watchdog_ms) / 2
+            } else {
+                watchdog_ms / 2
+            }),
+            freeze_long: Duration::from_millis(watchdog_ms * 3 / 2),
             faults_until: o.duration.mul_f64(0.7),
             next_kill,
             next_freeze,
             frozen: None,
             kills: Vec::new(),
             freezes: 0,
+            long_freezes: 0,
             role_turn: (o.seed % 4) as usize,
             ports: None,
-            epochs: HashMap::new(),
+            routes: HashMap::new(),
+            suspects: HashMap::new(),
             violations: Vec::new(),
             last_check: None,
             checks: 0,
@@ -148,22 +192,22 @@ impl Monitor {
         Ok(())
     }
 
-    /// Messages since the last tick: epoch uniqueness and recoveries.
-    fn observe(&mut self) {
+    /// Messages since the last tick: one UAV per sink, and recoveries.
+    fn observe(&mut self, now_min: f64) {
         let Some(ports) = &self.ports else { return };
         let mut seen: Vec<(Role, usize, u32)> = Vec::new();
-        let mut dup = Vec::new();
         while let Ok(Some(a)) = ports.assignment.receive() {
-            let a: &Assignment = a.payload();
+            let a: Assignment = *a.payload();
             seen.push((Role::Allocator, 0, a.header.incarnation));
-            let owners = self.epochs.entry(a.epoch).or_default();
-            for s in a.collections().map(|n| n as u32) {
-                if let Some(&other) = owners.get(&s) {
-                    if other != a.uav {
-                        dup.push(format!("node {s} assigned to UAVs {other} and {} in epoch {}", a.uav, a.epoch));
-                    }
-                }
-                owners.insert(s, a.uav);
+            let newer = self.routes.get(&a.uav).is_none_or(|(e, _)| a.epoch > *e);
+            if newer {
+                let stops = a
+                    .stops()
+                    .iter()
+                    .filter(|s| s.action == StopAction::Collect as u32)
+                    .map(|s| (s.node, s.arrive))
+                    .collect();
+                self.routes.insert(a.uav, (a.epoch, stops));
             }
         }
         while let Ok(Some(t)) = ports.telemetry.receive() {
@@ -175,17 +219,7 @@ impl Monitor {
         while let Ok(Some(m)) = ports.watermark.receive() {
             seen.push((Role::Ledger, 0, m.payload().header.incarnation));
         }
-        for v in dup {
-            self.violation(v);
-        }
-        if self.epochs.len() > 10_000 {
-            let keep: HashSet<u64> = {
-                let mut e: Vec<u64> = self.epochs.keys().copied().collect();
-                e.sort_unstable();
-                e[e.len() - 100..].iter().copied().collect()
-            };
-            self.epochs.retain(|k, _| keep.contains(k));
-        }
+        self.one_uav_per_sink(now_min);
         for k in self.kills.iter_mut().filter(|k| k.recovered_ms.is_none()) {
             if seen.iter().any(|&(r, i, inc)| r == k.role && i == k.index && inc > k.incarnation) {
                 k.recovered_ms = Some(k.at.elapsed().as_secs_f64() * 1e3);
@@ -195,14 +229,23 @@ impl Monitor {
 
     fn inject(&mut self, w: &Watch<'_>) {
         if w.draining || w.elapsed > self.faults_until {
-            if let Some((pid, _)) = self.frozen.take() {
-                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+            if let Some(f) = self.frozen.take() {
+                let _ = kill(Pid::from_raw(f.pid), Signal::SIGCONT);
             }
             return;
         }
-        if let Some((pid, since)) = self.frozen {
-            if since.elapsed() >= self.freeze_for {
-                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+        if let Some(f) = self.frozen.clone() {
+            if f.since.elapsed() >= f.length {
+                // Past the watchdog, the supervisor has killed and reaped
+                // it: its pid is gone (or another program's).
+                if f.long && ours(f.pid) {
+                    self.violation(format!(
+                        "{} stayed stopped {} ms, past the watchdog, and was not restarted",
+                        f.name,
+                        f.since.elapsed().as_millis()
+                    ));
+                }
+                let _ = kill(Pid::from_raw(f.pid), Signal::SIGCONT);
                 self.frozen = None;
             }
         }
@@ -216,10 +259,15 @@ impl Monitor {
             if !candidates.is_empty() {
                 let c = candidates[(next(&mut self.rng) % candidates.len() as u64) as usize];
                 if let Some(pid) = c.pid() {
-                    if self.frozen.is_some_and(|(f, _)| f == pid as i32) {
+                    if self.frozen.as_ref().is_some_and(|f| f.pid == pid as i32) {
                         self.frozen = None;
                     }
                     if kill(Pid::from_raw(pid as i32), Signal::SIGKILL).is_ok() {
+                        // A dead UAV's route is void (its sinks go to others)
+                        // until it is sent a new one.
+                        if role == Role::Uav {
+                            self.routes.remove(&(c.index as u32));
+                        }
                         self.kills.push(Kill {
                             role,
                             index: c.index,
@@ -235,14 +283,24 @@ impl Monitor {
         }
         if let Some(every) = self.freeze_every {
             if w.elapsed >= self.next_freeze && self.frozen.is_none() {
-                let candidates: Vec<&Supervised> =
-                    w.children.iter().filter(|c| matches!(c.role, Role::Uav | Role::Sink) && c.ready).collect();
+                let candidates: Vec<&Supervised> = w.children.iter().filter(|c| c.ready).collect();
                 if !candidates.is_empty() {
                     let c = candidates[(next(&mut self.rng) % candidates.len() as u64) as usize];
                     if let Some(pid) = c.pid() {
                         if kill(Pid::from_raw(pid as i32), Signal::SIGSTOP).is_ok() {
-                            self.frozen = Some((pid as i32, Instant::now()));
+                            if c.role == Role::Uav {
+                                self.routes.remove(&(c.index as u32));
+                            }
+                            let long = self.freezes % 2 == 0;
+                            self.frozen = Some(Frozen {
+                                pid: pid as i32,
+                                name: c.name.clone(),
+                                since: Instant::now(),
+                                length: if long { self.freeze_long } else { self.freeze_short },
+                                long,
+                            });
                             self.freezes += 1;
+                            self.long_freezes += u64::from(long);
                             self.last_fault_min = w.now_min;
                         }
                     }
@@ -253,10 +311,46 @@ impl Monitor {
     }
 }
 
+impl Monitor {
+    /// No sink is still to be collected by two UAVs at once: for each UAV's
+    /// latest assignment, the collections planned after now.
+    fn one_uav_per_sink(&mut self, now_min: f64) {
+        let mut ahead: HashMap<i32, Vec<(u32, u64)>> = HashMap::new();
+        for (&u, (epoch, stops)) in &self.routes {
+            for &(sink, arrive) in stops {
+                if arrive > now_min {
+                    ahead.entry(sink).or_default().push((u, *epoch));
+                }
+            }
+        }
+        let mut still = HashMap::new();
+        let mut found = Vec::new();
+        for (sink, owners) in ahead {
+            for (i, &(u, eu)) in owners.iter().enumerate() {
+                for &(v, ev) in &owners[i + 1..] {
+                    let key = if u < v { (sink, u, eu, v, ev) } else { (sink, v, ev, u, eu) };
+                    let n = self.suspects.get(&key).copied().unwrap_or(0) + 1;
+                    if n >= 3 {
+                        found.push(format!(
+                            "node {sink} planned ahead for UAVs {} (epoch {}) and {} (epoch {}) at once",
+                            key.1, key.2, key.3, key.4
+                        ));
+                    }
+                    still.insert(key, n);
+                }
+            }
+        }
+        self.suspects = still;
+        for v in found {
+            self.violation(v);
+        }
+    }
+}
+
 impl Watcher for Monitor {
     fn tick(&mut self, w: &Watch<'_>) -> Result<(), SupervisorError> {
         self.open_ports(w)?;
-        self.observe();
+        self.observe(w.now_min);
         self.inject(w);
         if self.last_check.is_none_or(|t| t.elapsed() >= CHECK_EVERY) {
             // /proc is read at the check's 1 s cadence, not every tick.
@@ -273,8 +367,8 @@ impl Watcher for Monitor {
     }
 
     fn before_stop(&mut self, _children: &[Supervised]) {
-        if let Some((pid, _)) = self.frozen.take() {
-            let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+        if let Some(f) = self.frozen.take() {
+            let _ = kill(Pid::from_raw(f.pid), Signal::SIGCONT);
         }
     }
 }

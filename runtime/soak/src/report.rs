@@ -23,13 +23,18 @@ pub struct SoakReport {
     pub kills: u64,
     pub kills_by_role: BTreeMap<String, u64>,
     pub freezes: u64,
+    /// Of those, freezes longer than the watchdog (the child must have been
+    /// killed and restarted: a violation otherwise).
+    #[serde(default)]
+    pub freezes_past_watchdog: u64,
     pub recovery_ms: Recovery,
     pub restarts: BTreeMap<String, u32>,
     /// RSS at the end over RSS after warm-up (30% of the run), per process
     /// kind: the mean over its processes alive at both times.
     pub rss_growth_ratio: BTreeMap<String, f64>,
-    pub shm_entries_before: usize,
-    pub shm_entries_after: usize,
+    /// This run's shared-memory entries (its iceoryx2 prefix) left after it.
+    #[serde(default)]
+    pub shm_entries_left: usize,
     pub checks: u64,
     pub summary: Summary,
 }
@@ -37,15 +42,16 @@ pub struct SoakReport {
 /// The printed report.
 pub fn render(r: &SoakReport) -> String {
     let mut s = format!(
-        "soak: seed {}, {:.1} s, {} kills {:?}, {} freezes, {} live checks\n\
+        "soak: seed {}, {:.1} s, {} kills {:?}, {} freezes ({} past the watchdog), {} live checks\n\
          recovery (kill to first useful message, ms): p50 {:.0}, p99 {:.0}, max {:.0} over {} ({} unrecovered)\n\
-         restarts: {:?}\nRSS growth (end / warm-up): {:?}\n/dev/shm entries: {} before, {} after\n\
+         restarts: {:?}, {} by the watchdog\nRSS growth (end / warm-up): {:?}\n/dev/shm entries of the run left: {}\n\
          readings: {}\n",
         r.seed,
         r.duration_s,
         r.kills,
         r.kills_by_role,
         r.freezes,
+        r.freezes_past_watchdog,
         r.checks,
         r.recovery_ms.spread.p50,
         r.recovery_ms.spread.p99,
@@ -53,9 +59,9 @@ pub fn render(r: &SoakReport) -> String {
         r.recovery_ms.spread.count,
         r.recovery_ms.unrecovered,
         r.restarts,
+        r.summary.watchdog_restarts.get("total").copied().unwrap_or(0),
         r.rss_growth_ratio.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>(),
-        r.shm_entries_before,
-        r.shm_entries_after,
+        r.shm_entries_left,
         r.summary.totals,
     );
     if r.violations.is_empty() {

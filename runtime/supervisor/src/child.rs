@@ -77,6 +77,12 @@ pub struct Supervised {
     /// Written to the child's standard input at each start (the run's key,
     /// for sinks and the ledger only); None: stdin is /dev/null.
     pub key: Option<Key>,
+    /// When it last beat (or became ready): the watchdog's reference.
+    pub last_beat: Option<Instant>,
+    /// Times the watchdog killed it (counted in `restarts` too).
+    pub watchdog_kills: u32,
+    /// Its earlier processes, (pid, incarnation), latest last.
+    pub former: Vec<(u32, u32)>,
 }
 
 impl Supervised {
@@ -99,6 +105,21 @@ impl Supervised {
             launch_prefix: Vec::new(),
             extra_args: Vec::new(),
             key: None,
+            last_beat: None,
+            watchdog_kills: 0,
+            former: Vec::new(),
+        }
+    }
+
+    /// Its line in `children.json`.
+    pub fn record(&self) -> datamule_wire::rundir::ChildRecord {
+        datamule_wire::rundir::ChildRecord {
+            name: self.name.clone(),
+            role: self.role.name().to_owned(),
+            pid: self.pid(),
+            incarnation: self.incarnation,
+            ready: self.ready,
+            former: self.former.clone(),
         }
     }
 
@@ -119,6 +140,37 @@ impl Supervised {
             return Some(format!("did not report ready within {} ms", timeout.as_millis()));
         }
         None
+    }
+
+    /// Whether a ready child watched since `from` has been silent for
+    /// `watchdog`; then it is killed and reaped (a stopped process dies of
+    /// SIGKILL too) and the reason is returned.
+    pub fn hung(&mut self, from: Instant, watchdog: Duration) -> Option<String> {
+        let since = self.last_beat.map_or(from, |b| b.max(from));
+        let silent = since.elapsed();
+        if silent <= watchdog {
+            return None;
+        }
+        let p = self.process.as_mut()?;
+        let _ = p.kill();
+        let _ = p.wait();
+        self.watchdog_kills += 1;
+        Some(format!(
+            "sent no heartbeat for {} ms (watchdog {} ms): hung or stopped, killed",
+            silent.as_millis(),
+            watchdog.as_millis()
+        ))
+    }
+
+    /// It has died (or been killed, and reaped): its process becomes a
+    /// former one.
+    pub fn gone(&mut self) {
+        if let Some(p) = self.process.take() {
+            self.former.push((p.id(), self.incarnation));
+            let n = self.former.len();
+            self.former.drain(..n.saturating_sub(datamule_wire::rundir::FORMER_KEPT));
+        }
+        self.ready = false;
     }
 
     pub fn pid(&self) -> Option<u32> {
@@ -186,6 +238,7 @@ impl Supervised {
         self.ready = false;
         self.spawned_at = Instant::now();
         self.restart_at = None;
+        self.last_beat = None;
         Ok(())
     }
 }

@@ -11,40 +11,13 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use datamule_wire::config::RuntimeConfig;
-use datamule_wire::rundir::{read_json, write_json, RunDir};
+use datamule_wire::rundir::{write_json, ChildrenFile, RunDir};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
-use serde::{Deserialize, Serialize};
 
 use crate::child::{backoff, ReadyMsg, Role, Supervised};
 use crate::console::Console;
 use crate::SupervisorError;
-
-/// `RUN_DIR/children.json`: the children and their pids, for tests and
-/// tools, rewritten at every spawn, ready line and stop.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ChildrenFile {
-    pub children: Vec<ChildRecord>,
-}
-
-/// One child in `children.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ChildRecord {
-    pub name: String,
-    /// `ledger`, `allocator`, `sink` or `uav`.
-    pub role: String,
-    /// None while it is not running.
-    pub pid: Option<u32>,
-    pub incarnation: u32,
-    pub ready: bool,
-}
-
-impl ChildrenFile {
-    /// The file of a run (None until the supervisor has written it).
-    pub fn read(dir: &RunDir) -> Option<ChildrenFile> {
-        read_json(&dir.children()).ok()
-    }
-}
 
 /// The children of a run and their restart policy.
 pub(crate) struct Children {
@@ -57,6 +30,11 @@ pub(crate) struct Children {
     console: Option<Arc<dyn Console>>,
     /// When each restart within the intensity window happened.
     restart_times: Vec<Instant>,
+    /// The run's iceoryx2 configuration: a dead child's ports are removed
+    /// before its replacement starts.
+    ipc_config: iceoryx2::config::Config,
+    /// The watchdog watches ready children from the run's start on.
+    watch_from: Option<Instant>,
 }
 
 impl Children {
@@ -70,6 +48,7 @@ impl Children {
         uavs: usize,
         launch_prefix: &[(String, Vec<String>)],
         console: Option<Arc<dyn Console>>,
+        ipc_config: &iceoryx2::config::Config,
     ) -> Result<Self, SupervisorError> {
         let mut list = vec![Supervised::new(Role::Ledger, 0), Supervised::new(Role::Allocator, 0)];
         list.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
@@ -103,7 +82,50 @@ impl Children {
             ready_tx,
             console,
             restart_times: Vec::new(),
+            ipc_config: ipc_config.clone(),
+            watch_from: None,
         })
+    }
+
+    /// Start the watchdog (the run has started: every child beats).
+    pub(crate) fn arm_watchdog(&mut self) {
+        self.watch_from = Some(Instant::now());
+    }
+
+    /// A heartbeat from process `pid`; whether it is one of the children.
+    pub(crate) fn beat(&mut self, pid: u32) -> bool {
+        match self.slot_of(pid).map(|slot| &mut self.list[slot]) {
+            Some(c) => {
+                c.last_beat = Some(Instant::now());
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The child that process `pid` is (or runs under, with a launch
+    /// prefix that forks).
+    pub(crate) fn slot_of(&self, pid: u32) -> Option<usize> {
+        self.list.iter().position(|c| c.pid() == Some(pid)).or_else(|| {
+            let up = datamule_wire::authority::ancestors(pid);
+            self.list.iter().position(|c| c.pid().is_some_and(|me| up.contains(&me)))
+        })
+    }
+
+    /// Whether process `pid` was a child that has since died (its last
+    /// messages are stale, not forged).
+    pub(crate) fn was_child(&self, pid: u32) -> bool {
+        self.list.iter().any(|c| c.former.iter().any(|(p, _)| *p == pid))
+    }
+
+    /// Watchdog kills so far, by role name, and `total`.
+    pub(crate) fn watchdog_kills(&self) -> std::collections::BTreeMap<String, u32> {
+        let mut by = std::collections::BTreeMap::new();
+        for c in &self.list {
+            *by.entry(c.role.name().to_owned()).or_insert(0) += c.watchdog_kills;
+        }
+        by.insert("total".into(), self.list.iter().map(|c| c.watchdog_kills).sum());
+        by
     }
 
     /// Restarts so far, all children.
@@ -117,23 +139,18 @@ impl Children {
     }
 
     fn write_children(&self) {
-        let file = ChildrenFile {
-            children: self
-                .list
-                .iter()
-                .map(|c| ChildRecord {
-                    name: c.name.clone(),
-                    role: c.role.name().to_owned(),
-                    pid: c.pid(),
-                    incarnation: c.incarnation,
-                    ready: c.ready,
-                })
-                .collect(),
-        };
-        let _ = write_json(&self.dir.children(), &file);
+        let file = ChildrenFile { children: self.list.iter().map(Supervised::record).collect() };
+        if let Err(e) = write_json(&self.dir.children(), &file) {
+            // Receivers believe only the processes this file lists.
+            tracing::error!("children.json not written: {e}");
+        }
     }
 
     fn spawn(&mut self, slot: usize) -> Result<(), SupervisorError> {
+        // What a dead predecessor left (its node, its ports) goes first: a
+        // service with one publisher takes the replacement's, and a squatter
+        // on it makes the replacement fail to start, loudly.
+        crate::domain::clean_stale(&self.ipc_config);
         let c = &mut self.list[slot];
         c.spawn(slot, &self.exe, &self.dir.root, self.console.clone(), &self.ready_tx)
             .map_err(|source| SupervisorError::Spawn { name: c.name.clone(), source })?;
@@ -147,6 +164,7 @@ impl Children {
             let c = &mut self.list[m.slot];
             if c.incarnation == m.incarnation && c.process.is_some() && !c.ready {
                 c.ready = true;
+                c.last_beat = Some(Instant::now());
                 changed = true;
             }
         }
@@ -166,8 +184,7 @@ impl Children {
         if c.ready && now.duration_since(c.spawned_at) > window {
             c.streak = 0;
         }
-        c.process = None;
-        c.ready = false;
+        c.gone();
         c.restarts += 1;
         c.streak += 1;
         let delay = backoff(policy.initial_backoff_ms, policy.max_backoff_ms, c.streak);
@@ -197,6 +214,7 @@ impl Children {
                     let c = &mut self.list[m.slot];
                     if c.incarnation == m.incarnation {
                         c.ready = true;
+                        c.last_beat = Some(Instant::now());
                     }
                 }
                 let c = &mut self.list[slot];
@@ -218,12 +236,14 @@ impl Children {
     pub(crate) fn supervise(&mut self) -> Result<(), SupervisorError> {
         self.drain_ready();
         let now = Instant::now();
+        let watchdog = Duration::from_millis(self.cfg.watchdog_ms);
         for slot in 0..self.list.len() {
+            let watch_from = self.watch_from;
             let c = &mut self.list[slot];
             let failed = if c.ready {
                 match c.process.as_mut().map(Child::try_wait) {
                     Some(Ok(Some(status))) => Some(format!("died ({status})")),
-                    _ => None,
+                    _ => watch_from.and_then(|from| c.hung(from, watchdog)),
                 }
             } else {
                 c.start_failure(Duration::from_millis(self.cfg.start_timeout_ms))

@@ -39,8 +39,8 @@ use iceoryx2::prelude::Node;
 use thiserror::Error;
 
 pub use child::{backoff, ReadyMsg, Role, Supervised};
-pub use children::{ChildRecord, ChildrenFile};
 pub use console::{Console, Progress};
+pub use datamule_wire::rundir::{ChildRecord, ChildrenFile};
 pub use run::{run, run_watched};
 pub use summary::{Spread, Summary};
 

@@ -10,15 +10,16 @@ use std::time::{Duration, Instant};
 use datamule_ledger::db as ledger;
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
+use datamule_wire::abi::child_to_supervisor::Heartbeat;
 use datamule_wire::abi::supervisor_to_all::{Control, Phase};
 use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_wire::abi::Header;
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::{mono_ns, wall_ns};
 use datamule_wire::config::RuntimeConfig;
 use datamule_wire::ipc::{self, Ipc, Limits, Notifier, Publisher, RunServices, Subscriber};
 use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::Node;
+use iceoryx2::prelude::{Node, PayloadHeader};
 
 use crate::children::Children;
 use crate::console::Progress;
@@ -56,8 +57,15 @@ pub fn run_watched<'w>(
             sinks_per_proc: cfg.sinks_per_process,
         },
     )?;
-    let mut children =
-        Children::new(&dir, &cfg, info.sink_procs, p.uavs.len(), &opts.launch_prefix, opts.console.clone())?;
+    let mut children = Children::new(
+        &dir,
+        &cfg,
+        info.sink_procs,
+        p.uavs.len(),
+        &opts.launch_prefix,
+        opts.console.clone(),
+        &domain.config,
+    )?;
     let drain_timeout = cfg.drain_timeout_ms.map_or_else(
         || Duration::from_secs(30).max(info.clock().wall(4.0 * info.round_minutes)),
         Duration::from_millis,
@@ -70,9 +78,11 @@ pub fn run_watched<'w>(
         domain: &mut domain,
         watcher: watcher.as_deref_mut(),
         latest: vec![None; p.uavs.len()],
+        refused: 0,
         drain_timeout,
     };
     let result = flight.fly();
+    let refused_telemetry = flight.refused;
     if let Some(w) = watcher {
         w.before_stop(&children.list);
     }
@@ -89,6 +99,11 @@ pub fn run_watched<'w>(
     summary.wall_seconds = started.elapsed().as_secs_f64();
     summary.throughput_bytes_per_s = summary.bytes.delivered as f64 / summary.wall_seconds.max(1e-9);
     summary.restarts = restarts_by_role(&children);
+    summary.watchdog_restarts = children.watchdog_kills();
+    if refused_telemetry > 0 {
+        let own = summary.messages_refused.entry("supervisor".into()).or_default();
+        own.insert(datamule_wire::refusals::UNAUTHORISED.into(), refused_telemetry);
+    }
     summary.conformance.solver = cfg.solver.name().to_owned();
     // The drain round is planned but not flown.
     summary.conformance.rounds.retain(|r| r.round < rounds);
@@ -163,6 +178,7 @@ impl Setup {
         let info = RunInfo {
             prefix: domain::fresh_prefix(),
             epoch_ns: 0,
+            epoch_wall_ns: 0,
             time_scale: cfg.time_scale,
             scenario_file,
             round_minutes,
@@ -174,6 +190,11 @@ impl Setup {
         write_json(&dir.info_path(), &info)?;
         Ok(Setup { scenario, cfg, dir, info })
     }
+}
+
+/// The process that sent a sample (its node id's pid).
+fn sender_pid(node: &iceoryx2::identifiers::UniqueNodeId) -> Option<u32> {
+    node.pid::<Ipc>().ok().and_then(|p| u32::try_from(p.value()).ok())
 }
 
 /// The first round's planned makespan, minutes.
@@ -199,6 +220,7 @@ struct Domain {
     services: RunServices,
     control: Publisher<Control>,
     telemetry: Subscriber<Telemetry>,
+    heartbeat: Subscriber<Heartbeat>,
     wakes: Vec<Notifier>,
     seq: u64,
 }
@@ -210,11 +232,12 @@ impl Domain {
         let services = ipc::create_all(&node, limits)?;
         let control = ipc::publisher(&services.control, ipc::CONTROL)?;
         let telemetry = ipc::subscriber(&services.telemetry, ipc::TELEMETRY)?;
+        let heartbeat = ipc::subscriber(&services.heartbeat, ipc::HEARTBEAT)?;
         let wakes = ipc::wake_services(limits.sink_procs, limits.uavs)
             .iter()
             .map(|n| ipc::notifier(&node, n))
             .collect::<Result<_, _>>()?;
-        Ok(Domain { config, node, services, control, telemetry, wakes, seq: 0 })
+        Ok(Domain { config, node, services, control, telemetry, heartbeat, wakes, seq: 0 })
     }
 
     /// Publish the run's phase and clock, and wake every process.
@@ -226,7 +249,7 @@ impl Domain {
                 incarnation: 0,
                 seq: self.seq,
                 sim_time: info.clock().now(),
-                wall_ns: wall_ns(),
+                mono_ns: mono_ns(),
             },
             phase: phase as u32,
             _pad: 0,
@@ -242,8 +265,8 @@ impl Domain {
     /// Drop every port and service, then clean the domain (once every
     /// child is gone). Returns the shared-memory entries removed.
     fn close(self, prefix: &str) -> usize {
-        let Domain { config, node, services, control, telemetry, wakes, .. } = self;
-        drop((control, telemetry, wakes, services));
+        let Domain { config, node, services, control, telemetry, heartbeat, wakes, .. } = self;
+        drop((control, telemetry, heartbeat, wakes, services));
         drop(node);
         domain::clean(&config, prefix)
     }
@@ -257,8 +280,11 @@ struct Flight<'a, 'w> {
     children: &'a mut Children,
     domain: &'a mut Domain,
     watcher: Option<&'a mut (dyn Watcher + 'w)>,
-    /// Each UAV's latest telemetry.
-    latest: Vec<Option<Telemetry>>,
+    /// Each UAV's latest telemetry, and when it came.
+    latest: Vec<Option<(Telemetry, Instant)>>,
+    /// Telemetry and heartbeats not from the child they name (counted,
+    /// dropped).
+    refused: u64,
     drain_timeout: Duration,
 }
 
@@ -269,9 +295,11 @@ impl Flight<'_, '_> {
         for slot in 0..self.children.list.len() {
             self.children.start_and_wait(slot)?;
         }
-        self.info.epoch_ns = wall_ns();
+        self.info.epoch_ns = mono_ns();
+        self.info.epoch_wall_ns = wall_ns();
         write_json(&self.dir.info_path(), &*self.info)?;
         self.domain.publish(Phase::Run, self.info);
+        self.children.arm_watchdog();
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
         let mut delivered = 0u64;
@@ -280,6 +308,7 @@ impl Flight<'_, '_> {
             if self.domain.node.wait(TICK).is_err() {
                 return Err(SupervisorError::Interrupted);
             }
+            self.read_heartbeats();
             self.children.supervise()?;
             // History (the run's phase and clock) reaches a late subscriber,
             // such as a restarted child, only when the publisher looks for
@@ -324,11 +353,33 @@ impl Flight<'_, '_> {
         }
     }
 
+    /// Heartbeats since the last tick, each credited to the child whose
+    /// process sent it (by its node's pid, not by what it says).
+    fn read_heartbeats(&mut self) {
+        while let Ok(Some(b)) = self.domain.heartbeat.receive() {
+            let pid = sender_pid(&b.header().node_id());
+            let known = pid.is_some_and(|p| self.children.beat(p) || self.children.was_child(p));
+            if !known {
+                self.refused += 1;
+            }
+        }
+    }
+
+    /// Telemetry since the last tick, from each UAV's own process only (the
+    /// drain ends on what it says).
     fn read_telemetry(&mut self) {
-        while let Ok(Some(t)) = self.domain.telemetry.receive() {
-            let t: Telemetry = *t.payload();
-            if let Some(slot) = self.latest.get_mut(t.uav as usize) {
-                *slot = Some(t);
+        while let Ok(Some(s)) = self.domain.telemetry.receive() {
+            let t: Telemetry = *s.payload();
+            let pid = sender_pid(&s.header().node_id());
+            let from_it = pid.and_then(|p| self.children.slot_of(p)).is_some_and(|slot| {
+                let c = &self.children.list[slot];
+                c.role == Role::Uav && c.index == t.uav as usize
+            });
+            match self.latest.get_mut(t.uav as usize) {
+                Some(slot) if from_it => *slot = Some((t, Instant::now())),
+                // A dead UAV's last words, read after its restart: stale.
+                _ if pid.is_some_and(|p| self.children.was_child(p)) => {}
+                _ => self.refused += 1,
             }
         }
     }
@@ -355,12 +406,9 @@ impl Flight<'_, '_> {
     /// Whether every UAV reported, since the drain began, that it is idle
     /// at a base with nothing on board.
     fn all_home(&self, since: Instant) -> bool {
-        let since_wall = wall_ns().saturating_sub(since.elapsed().as_nanos() as u64);
         self.latest.iter().all(|t| {
-            t.is_some_and(|t| {
-                UavPhase::from_wire(t.phase) == Some(UavPhase::Idle)
-                    && t.carried_readings == 0
-                    && t.header.wall_ns > since_wall
+            t.is_some_and(|(t, at)| {
+                UavPhase::from_wire(t.phase) == Some(UavPhase::Idle) && t.carried_readings == 0 && at > since
             })
         })
     }

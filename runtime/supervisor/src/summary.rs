@@ -147,6 +147,16 @@ pub struct Summary {
     pub sinks: BTreeMap<String, Counts>,
     /// Restarts by role, and `total`.
     pub restarts: BTreeMap<String, u32>,
+    /// Of those, children the watchdog killed (no heartbeat for
+    /// `[runtime] watchdog_ms`: hung or stopped), by role, and `total`.
+    #[serde(default)]
+    pub watchdog_restarts: BTreeMap<String, u32>,
+    /// Messages each process refused, by kind: `malformed` (shape, range,
+    /// replay, stale epoch) and `unauthorised` (well-formed, from a process
+    /// that is not the one started for the sender it names). Written as
+    /// they change, so a crashed process's counts are here too.
+    #[serde(default)]
+    pub messages_refused: BTreeMap<String, BTreeMap<String, u64>>,
     /// Age of readings at delivery, scenario minutes.
     pub age_of_information_min: Spread,
     /// Readiness received to assignment published, microseconds.
@@ -176,6 +186,20 @@ pub struct Summary {
     pub drained: bool,
     #[serde(default)]
     pub conformance: Conformance,
+}
+
+/// Every child's refusal counts (those that refused anything).
+fn refusals(dir: &RunDir, p: &Problem, sink_procs: usize) -> BTreeMap<String, BTreeMap<String, u64>> {
+    ["ledger".to_owned(), "allocator".to_owned()]
+        .into_iter()
+        .chain((0..sink_procs).map(|k| format!("sink-{k}")))
+        .chain((0..p.uavs.len()).map(|u| format!("uav-{u}")))
+        .map(|name| {
+            let counts = datamule_wire::refusals::Refusals::read(dir, &name);
+            (name, counts)
+        })
+        .filter(|(_, c)| c.values().any(|&n| n > 0))
+        .collect()
 }
 
 fn db_error(path: &std::path::Path) -> impl Fn(rusqlite::Error) -> SummaryError + '_ {
@@ -253,6 +277,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
         ledger_duplicates_refused: duplicates,
         ledger_rejected: rejected,
         ledger_forged_refused: forged,
+        messages_refused: refusals(dir, p, sink_procs),
         ..Summary::default()
     };
     let mut holds = true;
@@ -335,6 +360,20 @@ pub fn human_bytes(b: f64) -> String {
     }
 }
 
+/// `allocator 3 unauthorised, uav-0 2 malformed`, or `none`.
+fn refused_line(s: &Summary) -> String {
+    let parts: Vec<String> = s
+        .messages_refused
+        .iter()
+        .flat_map(|(who, kinds)| kinds.iter().filter(|(_, n)| **n > 0).map(move |(k, n)| format!("{who} {n} {k}")))
+        .collect();
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
 /// The printed summary.
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
@@ -346,7 +385,8 @@ pub fn render(s: &Summary) -> String {
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
          re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans\n\
-         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru})\n\
+         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
+         messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
          arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
          bound violations: waiting {vw}, lateness {vl}, battery {vb}, memory {vm}\n\
@@ -369,6 +409,8 @@ pub fn render(s: &Summary) -> String {
         l99 = s.replan_latency_us.p99,
         ln = s.replan_latency_us.count,
         rt = r("total"),
+        wd = s.watchdog_restarts.get("total").copied().unwrap_or(0),
+        refused = refused_line(s),
         rl = r("ledger"),
         ra = r("allocator"),
         rs = r("sink"),

@@ -1,24 +1,33 @@
 //! The skeleton every child process of a run shares: read the run
 //! directory, make its node, say it is ready, wait for the start, then
 //! wait on a WaitSet (its own wake-up event and an interval) and hand each
-//! wake-up to the process's state machine, until SIGTERM.
+//! wake-up to the process's state machine, until SIGTERM. Between steps it
+//! beats (the supervisor's watchdog) and writes the refusal counts that
+//! changed; it believes run control only from the supervisor, and gives
+//! the process the same check for its own inputs ([`Child::believe`]).
 //!
 //! What a process does when woken is its own (a `Picture`, a `SinkStore`,
 //! an `Agent`); this module only waits. It does not retry, restart or log
 //! on the process's behalf: errors go back to the caller, which exits, and
 //! the supervisor restarts it.
 
-use std::time::Duration;
+use std::cell::{Cell, RefCell, RefMut};
+use std::time::{Duration, Instant};
 
 use datamule_planner::Scenario;
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
+use crate::abi::child_to_supervisor::Heartbeat;
 use crate::abi::supervisor_to_all::{Control, Phase};
-use crate::clock::SimClock;
+use crate::abi::Header;
+use crate::authority::{self, Role, Roster};
+use crate::clock::{mono_ns, SimClock};
 use crate::config::RuntimeConfig;
-use crate::ipc::{self, Ipc, IpcError, Listener, Subscriber};
-use crate::rundir::{RunDir, RunDirError, RunInfo};
+use crate::ipc::{self, Ipc, IpcError, Listener, Publisher, Subscriber};
+use crate::refusals::{Refusals, MALFORMED, UNAUTHORISED};
+use crate::rundir::{ChildrenFile, RunDir, RunDirError, RunInfo};
 
 /// Why a child could not set itself up from its run directory.
 #[derive(Debug, Error)]
@@ -29,6 +38,8 @@ pub enum ChildSetupError {
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Key(#[from] crate::seal::KeyError),
+    #[error("children.json does not list this process as {name} (incarnation {incarnation}) within {waited_ms} ms: started by hand, or by another supervisor?")]
+    NotListed { name: String, incarnation: u32, waited_ms: u64 },
 }
 
 /// What the supervisor's start tells a child.
@@ -53,32 +64,59 @@ pub struct Child {
     pub scenario: Scenario,
     pub cfg: RuntimeConfig,
     pub incarnation: u32,
+    pub role: Role,
     name: String,
     node: Node<Ipc>,
     control: Subscriber<Control>,
     wake: Listener,
+    heartbeat: Publisher<Heartbeat>,
+    beat_every: Duration,
+    last_beat: Cell<Option<Instant>>,
+    beats: Cell<u64>,
+    steps: Cell<u64>,
+    roster: RefCell<Roster>,
+    refusals: RefCell<Refusals>,
 }
 
 impl Child {
-    /// Read the run directory and its scenario, make node `node_name` on
-    /// the run's prefix, subscribe to run control and listen on the
-    /// process's own wake-up service `wake`.
-    pub fn open(dir: &RunDir, node_name: &str, wake: &str, incarnation: u32) -> Result<Child, ChildSetupError> {
+    /// Read the run directory and its scenario, make the node of `role` on
+    /// the run's prefix, subscribe to run control, listen on the role's own
+    /// wake-up service. Fails unless `children.json` lists this process
+    /// for the role: receivers believe only processes the supervisor
+    /// started ([`crate::authority`]).
+    pub fn open(dir: &RunDir, role: Role, incarnation: u32) -> Result<Child, ChildSetupError> {
+        let (node_name, wake) = match role {
+            Role::Supervisor | Role::Ledger => (format!("ledger-{incarnation}"), ipc::WAKE_LEDGER.to_owned()),
+            Role::Allocator => (format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR.to_owned()),
+            Role::Sink(k) => (format!("sinks-{k}-{incarnation}"), ipc::wake_sinks(k)),
+            Role::Uav(u) => (format!("uav-{u}-{incarnation}"), ipc::wake_uav(u)),
+        };
+        let child_name = role.child_name().unwrap_or_else(|| "ledger".into());
         let info = dir.read_info()?;
         let (scenario, cfg) = dir.scenario(&info)?;
-        let node = ipc::node(&ipc::run_config(&info.prefix)?, node_name)?;
+        await_listed(dir, &child_name, incarnation, Duration::from_millis(cfg.start_timeout_ms))?;
+        let node = ipc::node(&ipc::run_config(&info.prefix)?, &node_name)?;
         let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
-        let wake = ipc::listener(&node, wake)?;
+        let wake = ipc::listener(&node, &wake)?;
+        let heartbeat = ipc::publisher(&ipc::open_pubsub::<Heartbeat>(&node, ipc::HEARTBEAT)?, ipc::HEARTBEAT)?;
         Ok(Child {
             dir: dir.clone(),
+            roster: RefCell::new(Roster::new(dir, info.supervisor_pid)),
+            refusals: RefCell::new(Refusals::open(dir, &child_name)),
+            beat_every: Duration::from_millis(cfg.watchdog_ms / 4),
             info,
             scenario,
             cfg,
             incarnation,
-            name: node_name.to_owned(),
+            role,
+            name: node_name,
             node,
             control,
             wake,
+            heartbeat,
+            last_beat: Cell::new(None),
+            beats: Cell::new(0),
+            steps: Cell::new(0),
         })
     }
 
@@ -92,19 +130,78 @@ impl Child {
         &self.wake
     }
 
-    /// Run control: the run's phase, as published since the last call.
-    pub fn control(&self) -> &Subscriber<Control> {
-        &self.control
+    /// Whether a message from `node`, claiming to come from `role` at
+    /// `incarnation`, is from the process the supervisor started for it;
+    /// one that is not is counted as unauthorised.
+    pub fn believe(&self, node: &UniqueNodeId, role: Role, incarnation: Option<u32>) -> bool {
+        let ok = self.roster.borrow_mut().allows(node, role, incarnation);
+        if !ok {
+            self.refuse(UNAUTHORISED, 1);
+        }
+        ok
+    }
+
+    /// Count `n` refused messages of `kind` ([`crate::refusals`]); written
+    /// to disk after the step.
+    pub fn refuse(&self, kind: &str, n: u64) {
+        self.refusals.borrow_mut().add(kind, n);
+    }
+
+    /// The refusal counts (to follow a count kept elsewhere).
+    pub fn refusals(&self) -> RefMut<'_, Refusals> {
+        self.refusals.borrow_mut()
+    }
+
+    /// Run control received since the last call, from the supervisor only,
+    /// copied out of shared memory; the rest is counted and dropped.
+    pub fn controls(&self) -> Vec<Control> {
+        let mut out = Vec::new();
+        while let Ok(Some(c)) = self.control.receive() {
+            let msg: Control = *c.payload();
+            if !self.believe(&c.header().node_id(), Role::Supervisor, None) {
+                continue;
+            }
+            if msg.epoch_ns == 0 || !(msg.scale.is_finite() && msg.scale > 0.0) {
+                self.refuse(MALFORMED, 1);
+                continue;
+            }
+            out.push(msg);
+        }
+        out
     }
 
     /// The phase of the newest control message received since the last
     /// call, if any.
     pub fn phase_change(&self) -> Option<Phase> {
-        let mut last = None;
-        while let Ok(Some(c)) = self.control.receive() {
-            last = Some(Phase::of(c.payload()));
+        self.controls().last().map(Phase::of)
+    }
+
+    /// Send a heartbeat if one is due (every quarter of the watchdog).
+    /// [`Child::serve`] beats between steps; a step that waits long (a
+    /// UAV waiting for an answer) calls this as it waits.
+    pub fn beat(&self) {
+        if self.last_beat.get().is_some_and(|t| t.elapsed() < self.beat_every) {
+            return;
         }
-        last
+        self.beats.set(self.beats.get() + 1);
+        let sender = match self.role {
+            Role::Sink(k) => k as u32,
+            Role::Uav(u) => u as u32,
+            _ => 0,
+        };
+        let now = if self.info.epoch_ns > 0 { self.info.clock().now() } else { 0.0 };
+        let beat = Heartbeat {
+            header: Header {
+                sender,
+                incarnation: self.incarnation,
+                seq: self.beats.get(),
+                sim_time: now,
+                mono_ns: mono_ns(),
+            },
+            steps: self.steps.get(),
+        };
+        let _ = self.heartbeat.send_copy(beat);
+        self.last_beat.set(Some(Instant::now()));
     }
 
     /// Tell the supervisor this process is ready: its ports are open.
@@ -116,7 +213,7 @@ impl Child {
     /// finds it in the control service's history). None: SIGTERM first.
     pub fn start(&self) -> Option<Start> {
         self.report_ready();
-        let c = ipc::await_start(&self.node, &self.control, &self.wake)?;
+        let c = ipc::await_start(&self.node, &self.wake, || self.controls())?;
         let start = Start { clock: SimClock { epoch_ns: c.epoch_ns, scale: c.scale }, phase: Phase::of(&c) };
         tracing::info!("{} started at t = {:.2} min ({:?})", self.name, start.clock.now(), start.phase);
         Some(start)
@@ -135,7 +232,9 @@ impl Child {
         let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| ipc::wait_error(&e))?;
         let woken_by = waitset.attach_notification(&self.wake).map_err(|e| ipc::wait_error(&e))?;
         let ticked_by = waitset.attach_interval(tick).map_err(|e| ipc::wait_error(&e))?;
+        let _beat_by = waitset.attach_interval(self.beat_every).map_err(|e| ipc::wait_error(&e))?;
         loop {
+            self.beat();
             let mut wake = Wake::default();
             let result = waitset.wait_and_process_once(|id| {
                 wake.woken |= id.has_event_from(&woken_by);
@@ -153,7 +252,36 @@ impl Child {
             if wake.woken {
                 let _ = self.wake.try_wait(|_| {});
             }
-            step(wake)?;
+            if wake == Wake::default() {
+                // Only the heartbeat's interval: beat at the loop's top.
+                continue;
+            }
+            let result = step(wake);
+            self.steps.set(self.steps.get() + 1);
+            self.refusals.borrow_mut().flush();
+            result?;
         }
+    }
+}
+
+/// Wait until `children.json` lists this process as `name` at
+/// `incarnation`. The supervisor rewrites it just after the fork, so this
+/// is nearly always true at the first look; the file is looked at again
+/// every millisecond up to `timeout` (a bounded start-up check, not a
+/// message wait).
+fn await_listed(dir: &RunDir, name: &str, incarnation: u32, timeout: Duration) -> Result<(), ChildSetupError> {
+    let start = Instant::now();
+    loop {
+        if ChildrenFile::read(dir).is_some_and(|f| authority::lists_me(&f, name, incarnation)) {
+            return Ok(());
+        }
+        if start.elapsed() >= timeout {
+            return Err(ChildSetupError::NotListed {
+                name: name.to_owned(),
+                incarnation,
+                waited_ms: timeout.as_millis() as u64,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
 }

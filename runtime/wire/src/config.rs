@@ -10,6 +10,10 @@ use thiserror::Error;
 
 use crate::abi::MAX_READING_BYTES;
 
+/// The shortest watchdog: a child's slowest tick (the ledger's, 500 ms)
+/// fits it twice.
+pub const MIN_WATCHDOG_MS: u64 = 1_000;
+
 /// How a child is restarted (policy as data).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -82,6 +86,10 @@ pub struct RuntimeConfig {
     pub stop_timeout_ms: u64,
     /// A child that has not reported ready after this long has failed.
     pub start_timeout_ms: u64,
+    /// A child that is ready and sends no heartbeat for this long (wall
+    /// ms: hung, deadlocked, stopped) is killed and restarted like a dead
+    /// one. Each child beats four times per watchdog period.
+    pub watchdog_ms: u64,
     /// Give up waiting for the final drain after this long (wall ms;
     /// default: the longer of 30 s and 4 rounds).
     pub drain_timeout_ms: Option<u64>,
@@ -120,6 +128,7 @@ impl Default for RuntimeConfig {
             uav_silence_ms: 1_500,
             stop_timeout_ms: 3_000,
             start_timeout_ms: 15_000,
+            watchdog_ms: 3_000,
             drain_timeout_ms: None,
             restart: RestartPolicy::default(),
             solver: RuntimeSolver::Search,
@@ -180,6 +189,15 @@ impl RuntimeConfig {
         }
         if cfg.tick_ms == 0 {
             return Err(bad("tick_ms", "must be at least 1".into()));
+        }
+        if cfg.watchdog_ms < MIN_WATCHDOG_MS {
+            return Err(bad(
+                "watchdog_ms",
+                format!(
+                    "must be at least {MIN_WATCHDOG_MS} (a child beats only between its steps), got {}",
+                    cfg.watchdog_ms
+                ),
+            ));
         }
         if cfg.buffer_capacity == 0 {
             return Err(bad("buffer_capacity", "must be at least 1".into()));

@@ -11,11 +11,13 @@
 //! depends on no process.
 
 pub mod abi;
+pub mod authority;
 pub mod child;
 pub mod clock;
 pub mod config;
 pub mod ipc;
 pub mod nodes;
+pub mod refusals;
 pub mod rundir;
 pub mod seal;
 

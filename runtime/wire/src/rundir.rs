@@ -26,7 +26,13 @@ use crate::config::{RuntimeConfig, RuntimeConfigError};
 pub struct RunInfo {
     /// iceoryx2 prefix of this run's resources.
     pub prefix: String,
+    /// The run's origin: the host's monotonic clock at scenario time 0
+    /// ([`crate::clock::mono_ns`]; 0 until the start). Every process's
+    /// scenario time is measured from it.
     pub epoch_ns: u64,
+    /// Wall time of the origin, ns since the Unix epoch: for display only.
+    #[serde(default)]
+    pub epoch_wall_ns: u64,
     pub time_scale: f64,
     pub scenario_file: String,
     pub round_minutes: f64,
@@ -41,6 +47,42 @@ pub struct RunInfo {
 impl RunInfo {
     pub fn clock(&self) -> SimClock {
         SimClock { epoch_ns: self.epoch_ns, scale: self.time_scale }
+    }
+}
+
+/// `RUN_DIR/children.json`: the children and their pids, written by the
+/// supervisor at every spawn, ready line and stop; what receivers check a
+/// sender against ([`crate::authority`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ChildrenFile {
+    pub children: Vec<ChildRecord>,
+}
+
+/// One child in `children.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChildRecord {
+    /// `ledger`, `allocator`, `sink-K` or `uav-U`.
+    pub name: String,
+    /// `ledger`, `allocator`, `sink` or `uav`.
+    pub role: String,
+    /// None while it is not running.
+    pub pid: Option<u32>,
+    pub incarnation: u32,
+    pub ready: bool,
+    /// Its earlier processes, (pid, incarnation), the latest last (at most
+    /// [`FORMER_KEPT`]): their last messages may still be read after the
+    /// restart, and are stale, not forged.
+    #[serde(default)]
+    pub former: Vec<(u32, u32)>,
+}
+
+/// Earlier processes of a child kept in `children.json`.
+pub const FORMER_KEPT: usize = 8;
+
+impl ChildrenFile {
+    /// The file of a run (None until the supervisor has written it).
+    pub fn read(dir: &RunDir) -> Option<ChildrenFile> {
+        read_json(&dir.children()).ok()
     }
 }
 
@@ -102,9 +144,10 @@ impl RunDir {
     pub fn uav_arrivals(&self, uav: usize) -> PathBuf {
         self.state().join(format!("uav-{uav}-arrivals.txt"))
     }
-    /// Malformed or stale messages a child counted and dropped.
-    pub fn dropped_counter(&self, child: &str) -> PathBuf {
-        self.state().join(format!("dropped-{child}.txt"))
+    /// Messages a child refused, by kind ([`crate::refusals`]), kept
+    /// across its restarts.
+    pub fn refusals(&self, child: &str) -> PathBuf {
+        self.state().join(format!("refused-{child}.json"))
     }
     pub fn allocator_stats(&self) -> PathBuf {
         self.state().join("allocator-latency.txt")

@@ -4,25 +4,37 @@
 //! tries to connect with another ABI version's layout, which must be
 //! refused at connect.
 //!
-//! Messages sent by `messages`:
-//! - telemetry for an unknown UAV, with NaN positions, and a replay
-//!   (incarnation 0, sequence 1) of UAV 0;
-//! - readiness of an unknown sink;
-//! - assignments from a past epoch and with unknown sinks, to UAV 0;
-//! - a delivery with an unknown sink, seq 0, NaN and future production
-//!   times, and one from an unknown UAV;
-//! - a watermark beyond anything produced.
+//! Messages sent by `messages`: each a well-formed message, stamped as a
+//! real sender of the run would stamp it, from a process the supervisor
+//! did not start (so every one must be refused by authority, or by the
+//! service's publisher limit before it is sent):
+//! - `telemetry-incarnation`: UAV 0's telemetry with incarnation u32::MAX
+//!   (accepted, every genuine message after it would look older);
+//! - `telemetry-ranges`: UAV 0's telemetry with `leg_remaining_m = +inf`
+//!   and negative `energy_used`;
+//! - `readiness-fresh`: sink 0's readiness with `last_collected_at` now
+//!   (accepted, the sink would not be visited that round);
+//! - `collect-as-uav`: a collect request naming UAV 0 (accepted, the sink's
+//!   readings would be marked handed over for the whole lease);
+//! - `delivery-as-uav`: a delivery naming UAV 0;
+//! - `heartbeat`: a heartbeat (it must not keep a hung child alive);
+//! - `assignment-epoch`: an assignment with a huge epoch (accepted, UAV 0
+//!   would refuse every real assignment after it);
+//! - `control-drain`: a Drain on run control;
+//! - `watermark`: a watermark beyond anything produced.
 //!
-//! Deliveries sent by `deliveries` (well-formed requests, from a process
-//! that is not the run's UAV and has no key), built from a real reading the
-//! ledger already holds (`ledger.sqlite`) and one a sink still buffers:
-//! - `forged`: a reading of a real sink, far ahead of its production, with
-//!   a made-up payload and MAC;
-//! - `replayed`: the delivered reading, sent again byte for byte;
-//! - `truncated`: the delivered reading with its payload cut short;
-//! - `bit-flipped`: the delivered reading with one payload bit flipped;
-//! - `stolen`: a reading still in its sink's buffer, with the wrong MAC
-//!   (a delivery the ledger would let free the sink's copy).
+//! The last three are services with one publisher: the rogue cannot even
+//! make its port. It then waits for its standard input to close (the test
+//! closes it once the receivers have counted), so that the samples stay
+//! readable.
+//!
+//! Deliveries sent by `deliveries` (well-formed requests naming UAV 0,
+//! from a process that is not the run's UAV and has no key), built from a
+//! real reading the ledger already holds (`ledger.sqlite`) and one a sink
+//! still buffers: `forged`, `replayed`, `truncated`, `bit-flipped`,
+//! `stolen` (a reading still in its sink's buffer, with the wrong MAC).
+//! All are refused as unauthorised (ack status 2) before the ledger looks
+//! at them; the MAC checks behind it are the ledger's unit tests'.
 
 use std::time::{Duration, Instant};
 
@@ -30,12 +42,15 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use datamule_wire::abi::allocator_to_uav::{Assignment, Stop};
+use datamule_wire::abi::child_to_supervisor::Heartbeat;
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
+use datamule_wire::abi::supervisor_to_all::{Control, Phase};
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_wire::abi::{Header, Reading, MAC_LEN, NO_NODE};
-use datamule_wire::clock::wall_ns;
+use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, IpcError, Publisher};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
 
@@ -52,10 +67,10 @@ pub struct TelemetryV0 {
 #[derive(Debug, Default)]
 pub struct RogueReport {
     pub sent: u32,
-    /// The ledger's answer to the bad deliveries: (accepted, rejected).
-    pub ledger_ack: Option<(u32, u32)>,
     /// `deliveries`: each case and the ledger's ack.
     pub acks: Vec<(&'static str, DeliveryAck)>,
+    /// `messages`: each case and what became of it.
+    pub cases: Vec<(&'static str, String)>,
 }
 
 /// Why a rogue could not do its work.
@@ -79,7 +94,7 @@ fn connected<T: std::fmt::Debug + ZeroCopySend>(p: Publisher<T>) -> Publisher<T>
 }
 
 fn header(seq: u64, incarnation: u32) -> Header {
-    Header { sender: 0, incarnation, seq, sim_time: 0.0, wall_ns: wall_ns() }
+    Header { sender: 0, incarnation, seq, sim_time: 0.0, mono_ns: mono_ns() }
 }
 
 /// Attack a live run.
@@ -100,36 +115,87 @@ pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
 
 fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueError> {
     let mut report = RogueReport::default();
+    let clock = info.clock();
     let big = u64::MAX / 2;
+    // Stamped as the real UAV 0 would be: sender 0, its incarnation.
+    let stamp = |seq: u64, incarnation: u32| Header { sim_time: clock.now(), ..header(seq, incarnation) };
     let telemetry = connected(ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?);
     let base = Telemetry { leg_from: NO_NODE, leg_to: NO_NODE, at: 0, last_collected: -1, ..Telemetry::default() };
-    for t in [
-        Telemetry { header: header(big, u32::MAX), uav: 99, ..base },
-        Telemetry { header: header(big, u32::MAX), uav: 0, pos: [f64::NAN, 0.0, 0.0], ..base },
-        Telemetry { header: header(1, 0), uav: 0, ..base },
-    ] {
-        let _ = telemetry.send_copy(t);
-        report.sent += 1;
-    }
+    let _ = telemetry.send_copy(Telemetry { header: stamp(big, u32::MAX), uav: 0, at_time: clock.now(), ..base });
+    report.cases.push(("telemetry-incarnation", "sent".into()));
+    let _ = telemetry.send_copy(Telemetry {
+        header: stamp(big, 0),
+        uav: 0,
+        leg_remaining_m: f64::INFINITY,
+        energy_used: -5.0,
+        at_time: clock.now(),
+        ..base
+    });
+    report.cases.push(("telemetry-ranges", "sent".into()));
     let readiness = connected(ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?);
-    let _ = readiness.send_copy(Readiness { header: header(big, u32::MAX), sink: 9_999, ..Readiness::default() });
-    report.sent += 1;
+    let fresh = Readiness {
+        header: stamp(big, 0),
+        sink: 0,
+        last_collected_at: clock.now(),
+        last_collected_by: 0,
+        oldest_pending_at: f64::NAN,
+        ..Readiness::default()
+    };
+    let _ = readiness.send_copy(fresh);
+    report.cases.push(("readiness-fresh", "sent".into()));
+    let beats = connected(ipc::publisher(&ipc::open_pubsub::<Heartbeat>(node, ipc::HEARTBEAT)?, ipc::HEARTBEAT)?);
+    let _ = beats.send_copy(Heartbeat { header: stamp(1, 0), steps: 1 });
+    report.cases.push(("heartbeat", "sent".into()));
+    // The one-publisher services: the port itself is refused.
+    let refused_port = |e: IpcError| format!("port refused ({})", e.detail);
     let assignment =
-        connected(ipc::publisher(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?);
-    let mut past = Assignment { header: header(1, 0), epoch: 1, uav: 0, ..Assignment::default() };
-    let _ = assignment.send_copy(past);
-    past.epoch = big;
-    past.n_stops = 1;
-    past.n_collect = 1;
-    past.path[0] = Stop { node: 9_999, action: 1, ..Stop::default() };
-    let _ = assignment.send_copy(past);
-    report.sent += 2;
-    let watermark = connected(ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?);
-    let mut w = Watermarks { header: header(big, u32::MAX), count: 1, ..Watermarks::default() };
-    w.upto[0] = big;
-    let _ = watermark.send_copy(w);
-    report.sent += 1;
-    // Wake everyone so the bad messages are read at once.
+        ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT).and_then(|f| ipc::publisher(&f, ipc::ASSIGNMENT));
+    report.cases.push((
+        "assignment-epoch",
+        match assignment {
+            Ok(p) => {
+                let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
+                a.n_stops = 1;
+                a.path[0] = Stop { node: 0, action: 2, ..Stop::default() };
+                let _ = connected(p).send_copy(a);
+                "sent".into()
+            }
+            Err(e) => refused_port(e),
+        },
+    ));
+    let control = ipc::open_pubsub::<Control>(node, ipc::CONTROL).and_then(|f| ipc::publisher(&f, ipc::CONTROL));
+    report.cases.push((
+        "control-drain",
+        match control {
+            Ok(p) => {
+                let c = Control {
+                    header: header(1, 0),
+                    phase: Phase::Drain as u32,
+                    epoch_ns: info.epoch_ns,
+                    scale: info.time_scale,
+                    ..Control::default()
+                };
+                let _ = connected(p).send_copy(c);
+                "sent".into()
+            }
+            Err(e) => refused_port(e),
+        },
+    ));
+    let watermark =
+        ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK).and_then(|f| ipc::publisher(&f, ipc::WATERMARK));
+    report.cases.push((
+        "watermark",
+        match watermark {
+            Ok(p) => {
+                let mut w = Watermarks { header: header(big, 0), count: 1, ..Watermarks::default() };
+                w.upto[0] = big;
+                let _ = connected(p).send_copy(w);
+                "sent".into()
+            }
+            Err(e) => refused_port(e),
+        },
+    ));
+    // Wake everyone so the messages are read at once.
     for name in
         [ipc::WAKE_ALLOCATOR.to_owned(), ipc::wake_uav(0)].into_iter().chain((0..info.sink_procs).map(ipc::wake_sinks))
     {
@@ -137,28 +203,38 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
             let _ = n.notify();
         }
     }
-    // Bad deliveries, and the ledger's verdict.
-    let client = ipc::deliver_client(node)?;
-    let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    // A collect request naming UAV 0, and the sink's answer.
+    let client = ipc::collect_client(node, 0)?;
+    let wake_sink = ipc::notifier(node, &ipc::wake_sinks(0))?;
     let woken = ipc::listener(node, &ipc::wake_uav(0))?;
-    let bad = [
-        Reading { sink: 9_999, seq: 1, bytes: 1, ..Reading::default() },
-        Reading { sink: 0, seq: 0, bytes: 1, ..Reading::default() },
-        Reading { sink: 0, seq: big, produced_at: f64::NAN, bytes: 1, ..Reading::default() },
-        Reading { sink: 0, seq: big, produced_at: 1e12, bytes: 1, ..Reading::default() },
-    ];
-    let mut totals = (0, 0);
-    for (uav, n) in [(0u32, bad.len()), (99, 1)] {
-        if let Some(ack) = deliver(&client, &wake_ledger, &woken, uav, &bad[..n], &[0]) {
-            totals.0 += ack.accepted;
-            totals.1 += ack.rejected;
+    let req = CollectRequest { header: stamp(big, 0), uav: 0, sink: 0, max_bytes: u64::MAX };
+    let verdict = match client.send_copy(req) {
+        Ok(pending) => {
+            let _ = wake_sink.notify();
+            let mut got = None;
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while got.is_none() && Instant::now() < deadline {
+                if let Ok(Some(b)) = pending.receive() {
+                    got = Some(*b.user_header());
+                } else {
+                    let _ = woken.timed_wait(|_| {}, Duration::from_millis(100));
+                }
+            }
+            got.map_or("no answer".into(), |b: CollectBatch| format!("status {}, {} readings", b.status, b.count))
         }
-        report.sent += 1;
-    }
-    report.ledger_ack = Some(totals);
-    // Stay a moment: receivers that read on their next tick (the sinks read
-    // watermarks every 100 ms) find the samples while the publisher lives.
-    std::thread::sleep(Duration::from_millis(500));
+        Err(e) => format!("not sent ({e:?})"),
+    };
+    report.cases.push(("collect-as-uav", verdict));
+    // A delivery naming UAV 0.
+    let deliver_client = ipc::deliver_client(node)?;
+    let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let r = Reading { sink: 0, seq: 1, bytes: 1, produced_at: 0.0, ..Reading::default() };
+    let verdict = match deliver(&deliver_client, &wake_ledger, &woken, 0, &[r], &[0]) {
+        Some(a) => format!("status {}, accepted {}", a.status, a.accepted),
+        None => "no answer".into(),
+    };
+    report.cases.push(("delivery-as-uav", verdict));
+    report.sent = report.cases.len() as u32;
     Ok(report)
 }
 

@@ -12,6 +12,7 @@
 
 pub mod allocator_journal;
 pub mod allocator_to_uav;
+pub mod child_to_supervisor;
 pub mod ledger_to_sink;
 pub mod sink_to_allocator;
 pub mod supervisor_to_all;
@@ -22,7 +23,7 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 5;
+pub const ABI_VERSION: u32 = 6;
 
 /// Nodes in one assignment's path: collections, the nodes flown over
 /// between them and on the delivery path, the landing. Sized for 10,000
@@ -61,7 +62,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.Header")]
+#[type_name("datamule.v6.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -71,8 +72,9 @@ pub struct Header {
     pub seq: u64,
     /// Scenario time at publish, minutes.
     pub sim_time: f64,
-    /// Wall clock at publish, ns since the Unix epoch.
-    pub wall_ns: u64,
+    /// The host's monotonic clock at publish, ns ([`crate::clock::mono_ns`]):
+    /// latency between processes, immune to wall-clock steps.
+    pub mono_ns: u64,
 }
 
 /// One reading of a sink, as handed over and delivered: its metadata, in
@@ -80,7 +82,7 @@ pub struct Header {
 /// message's byte slice.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.Reading")]
+#[type_name("datamule.v6.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

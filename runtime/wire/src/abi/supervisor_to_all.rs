@@ -28,14 +28,14 @@ impl Phase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.Control")]
+#[type_name("datamule.v6.Control")]
 pub struct Control {
     pub header: Header,
     /// [`Phase`] as u32.
     pub phase: u32,
     pub _pad: u32,
-    /// Wall time of scenario time 0, ns since the Unix epoch: children
-    /// start their clocks when they first see it.
+    /// The host's monotonic clock at scenario time 0 (`run.json`'s
+    /// `epoch_ns`): children start their clocks when they first see it.
     pub epoch_ns: u64,
     /// Scenario minutes per wall second.
     pub scale: f64,

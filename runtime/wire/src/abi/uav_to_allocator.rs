@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.Telemetry")]
+#[type_name("datamule.v6.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,

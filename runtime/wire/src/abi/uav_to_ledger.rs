@@ -12,7 +12,7 @@ use super::{Header, Reading, MAX_BATCH};
 /// The user header of one delivery.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.Delivery")]
+#[type_name("datamule.v6.Delivery")]
 pub struct Delivery {
     pub header: Header,
     pub uav: u32,
@@ -37,7 +37,7 @@ impl Default for Delivery {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.DeliveryAck")]
+#[type_name("datamule.v6.DeliveryAck")]
 pub struct DeliveryAck {
     pub header: Header,
     /// Rows newly committed.
@@ -47,7 +47,8 @@ pub struct DeliveryAck {
     /// Readings refused as malformed (unknown sink, seq 0, NaN time, a
     /// payload outside the message's slice).
     pub rejected: u32,
-    /// 0: committed; 1: the ledger could not commit (retry).
+    /// 0: committed; 1: the ledger could not commit (retry); 2: refused,
+    /// the delivery did not come from the UAV it names.
     pub status: u32,
     /// Readings whose MAC does not verify (forged or altered), refused.
     pub forged: u32,

@@ -13,7 +13,7 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.CollectRequest")]
+#[type_name("datamule.v6.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
@@ -25,14 +25,15 @@ pub struct CollectRequest {
 /// The user header of one hand-over batch.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v5.CollectBatch")]
+#[type_name("datamule.v6.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,
     pub count: u32,
     /// 1 while more batches follow for this request.
     pub more: u32,
-    /// 0: ok; 1: the sink is not hosted by this process.
+    /// 0: ok; 1: the sink is not hosted by this process; 2: refused, the
+    /// request did not come from the UAV it names.
     pub status: u32,
     pub readings: [Reading; MAX_BATCH],
 }

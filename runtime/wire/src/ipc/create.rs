@@ -7,6 +7,7 @@ use super::names::*;
 use super::{err, service_name, CollectService, DeliverService, Event, Ipc, IpcError, PubSub};
 use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
+use crate::abi::child_to_supervisor::Heartbeat;
 use crate::abi::ledger_to_sink::Watermarks;
 use crate::abi::sink_to_allocator::Readiness;
 use crate::abi::supervisor_to_all::Control;
@@ -44,6 +45,7 @@ pub struct RunServices {
     pub assignment: PubSub<Assignment>,
     pub watermark: PubSub<Watermarks>,
     pub journal: PubSub<JournalChunk>,
+    pub heartbeat: PubSub<Heartbeat>,
     pub deliver: DeliverService,
     pub collect: Vec<CollectService>,
     pub wakes: Vec<Event>,
@@ -56,7 +58,7 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
     let pubsub = |name: &str| -> Result<_, IpcError> { Ok(node.service_builder(&service_name(name)?)) };
     let control = pubsub(CONTROL)?
         .publish_subscribe::<Control>()
-        .max_publishers(1 + RESTART_SLACK)
+        .max_publishers(1)
         .max_subscribers(children + PROBE_SLOTS + RESTART_SLACK)
         .history_size(1)
         .subscriber_max_buffer_size(4)
@@ -85,7 +87,7 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
     let assignment = pubsub(ASSIGNMENT)?
         .publish_subscribe::<Assignment>()
         .enable_safe_overflow(false)
-        .max_publishers(1 + RESTART_SLACK)
+        .max_publishers(1)
         .max_subscribers(l.uavs + PROBE_SLOTS + RESTART_SLACK)
         .history_size(l.uavs)
         .subscriber_max_buffer_size(l.uavs + 32)
@@ -94,7 +96,7 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         .map_err(|e| err("create", ASSIGNMENT, e))?;
     let watermark = pubsub(WATERMARK)?
         .publish_subscribe::<Watermarks>()
-        .max_publishers(1 + RESTART_SLACK)
+        .max_publishers(1)
         .max_subscribers(l.sink_procs + PROBE_SLOTS + RESTART_SLACK)
         .history_size(l.watermark_chunks())
         .subscriber_max_buffer_size(l.watermark_chunks() * 4)
@@ -105,19 +107,28 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
     // allocator never waits for it.
     let journal = pubsub(JOURNAL)?
         .publish_subscribe::<JournalChunk>()
-        .max_publishers(1 + RESTART_SLACK)
+        .max_publishers(1)
         .max_subscribers(PROBE_SLOTS + RESTART_SLACK)
         .history_size(0)
         .subscriber_max_buffer_size(JOURNAL_BUFFER)
         .max_nodes(nodes)
         .create()
         .map_err(|e| err("create", JOURNAL, e))?;
+    let heartbeat = pubsub(HEARTBEAT)?
+        .publish_subscribe::<Heartbeat>()
+        .max_publishers(children + RESTART_SLACK)
+        .max_subscribers(1 + PROBE_SLOTS)
+        .history_size(0)
+        .subscriber_max_buffer_size(4 * children)
+        .max_nodes(nodes)
+        .create()
+        .map_err(|e| err("create", HEARTBEAT, e))?;
     let deliver = pubsub(DELIVER)?
         .request_response::<[u8], DeliveryAck>()
         .request_user_header::<Delivery>()
         .enable_safe_overflow_for_requests(false)
         .enable_safe_overflow_for_responses(false)
-        .max_servers(1 + RESTART_SLACK)
+        .max_servers(1)
         .max_clients(l.uavs + RESTART_SLACK)
         .max_active_requests_per_client(4)
         // A UAV carries what it collected in loaned delivery samples.
@@ -135,7 +146,7 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
                 .response_user_header::<CollectBatch>()
                 .enable_safe_overflow_for_requests(false)
                 .enable_safe_overflow_for_responses(false)
-                .max_servers(1 + RESTART_SLACK)
+                .max_servers(1)
                 .max_clients(l.uavs + RESTART_SLACK)
                 .max_active_requests_per_client(2)
                 .max_response_buffer_size(MAX_COLLECT_BATCHES)
@@ -158,7 +169,18 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
                 .map_err(|e| err("create", name, e))?,
         );
     }
-    Ok(RunServices { control, telemetry, readiness, assignment, watermark, journal, deliver, collect, wakes })
+    Ok(RunServices {
+        control,
+        telemetry,
+        readiness,
+        assignment,
+        watermark,
+        journal,
+        heartbeat,
+        deliver,
+        collect,
+        wakes,
+    })
 }
 
 /// The input service of a replay and the replayer's wake-up (replayer

@@ -2,7 +2,12 @@
 
 /// Read-only observers a run leaves room for on every service.
 pub const PROBE_SLOTS: usize = 4;
-/// Room for a restarted child while its dead predecessor's ports remain.
+/// Room on a many-sender service (telemetry, readiness, hand-over and
+/// delivery clients, heartbeats) beyond its senders: the supervisor cleans
+/// a dead child's ports before it starts the replacement, so this is only
+/// slack for a cleaning that finds the node not yet gone. Services with one
+/// sender (control, assignments, watermarks, the journal, each server)
+/// have exactly one: a squatter on it makes the restart fail, loudly.
 pub(crate) const RESTART_SLACK: usize = 2;
 /// Batches a sink may send for one collection request (each at most
 /// [`crate::abi::MAX_BATCH`] readings and [`crate::abi::MAX_BATCH_BYTES`]):
@@ -20,6 +25,8 @@ pub const TELEMETRY: &str = "datamule/telemetry";
 pub const ASSIGNMENT: &str = "datamule/assignment";
 pub const WATERMARK: &str = "datamule/watermark";
 pub const DELIVER: &str = "datamule/deliver";
+/// Every child's heartbeat, to the supervisor's watchdog.
+pub const HEARTBEAT: &str = "datamule/heartbeat";
 /// The allocator's journal (`probe record` subscribes).
 pub const JOURNAL: &str = "datamule/allocator/journal";
 /// A replay's input to its allocator (`probe replay` only).

@@ -4,21 +4,17 @@ use std::fmt::Debug;
 
 use iceoryx2::prelude::*;
 
-use super::{err, Ipc, IpcError, Listener, Subscriber};
+use super::{err, Ipc, IpcError, Listener};
 use crate::abi::supervisor_to_all::Control;
 
 /// Wait until the supervisor has published the run's start (the clock
 /// epoch), or SIGTERM. Children call this once after reporting ready; a
 /// restarted child finds the start in the control service's history.
-pub fn await_start(node: &Node<Ipc>, control: &Subscriber<Control>, wake: &Listener) -> Option<Control> {
+/// `controls` gives the control messages received since its last call,
+/// checked (the supervisor's, well-formed).
+pub fn await_start(node: &Node<Ipc>, wake: &Listener, mut controls: impl FnMut() -> Vec<Control>) -> Option<Control> {
     loop {
-        let mut last = None;
-        while let Ok(Some(c)) = control.receive() {
-            let c: Control = *c.payload();
-            if c.epoch_ns > 0 && c.scale.is_finite() && c.scale > 0.0 {
-                last = Some(c);
-            }
-        }
+        let last = controls().pop();
         if last.is_some() {
             return last;
         }

@@ -17,13 +17,20 @@ fn main() -> ExitCode {
     };
     match datamule_testkit::rogue::attack(&RunDir::new(dir), attack) {
         Ok(r) => {
-            println!("rogue: sent {} messages; ledger accepted/rejected {:?}", r.sent, r.ledger_ack);
+            println!("rogue: sent {} messages", r.sent);
             for (case, a) in &r.acks {
                 println!(
-                    "{case}: accepted {}, duplicates {}, rejected {}, forged {}",
-                    a.accepted, a.duplicates, a.rejected, a.forged
+                    "{case}: status {}, accepted {}, duplicates {}, rejected {}, forged {}",
+                    a.status, a.accepted, a.duplicates, a.rejected, a.forged
                 );
             }
+            for (case, what) in &r.cases {
+                println!("{case}: {what}");
+            }
+            // Stay (the samples with us) until told to go: the test closes
+            // our standard input once the receivers have counted.
+            use std::io::Read;
+            let _ = std::io::stdin().read_to_end(&mut Vec::new());
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -1,0 +1,249 @@
+//! Who may say what. iceoryx2 has no access control beyond the Unix user:
+//! any process of the run's user can open a service and send a
+//! well-formed message. A receiver believes a message only from the
+//! process the supervisor started for the role the message claims.
+//!
+//! - The sender's process is the pid in the iceoryx2 node id of the sample
+//!   (written by the sender's iceoryx2 library: a process that goes
+//!   around the library and writes shared memory by hand can forge it;
+//!   nothing on one host under one user can do better, see the README).
+//! - The process the supervisor started for a role is in `children.json`
+//!   (its pid and incarnation), or `run.json` for the supervisor itself. A
+//!   child started under a launch prefix (`strace -f`, `valgrind`) runs as
+//!   a descendant of the recorded pid, which counts as the child.
+//! - The claimed incarnation must be the one the supervisor started: a
+//!   message cannot claim to be from a restart that has not happened
+//!   (which would make every genuine message after it look older).
+//!
+//! Verdicts are cached per node id, so a message costs a hash lookup; a
+//! node not (yet) in `children.json` is looked up again whenever the file
+//! changes (a child's first message can race the file's rewrite).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::SystemTime;
+
+use iceoryx2::identifiers::UniqueNodeId;
+
+use crate::ipc::Ipc;
+use crate::rundir::{read_json, ChildRecord, ChildrenFile, RunDir};
+
+/// Who a message says it is from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Supervisor,
+    Ledger,
+    Allocator,
+    /// Sink process `k`.
+    Sink(usize),
+    /// UAV `u`.
+    Uav(usize),
+}
+
+impl Role {
+    /// Its name in `children.json` (none for the supervisor).
+    pub fn child_name(self) -> Option<String> {
+        match self {
+            Role::Supervisor => None,
+            Role::Ledger => Some("ledger".into()),
+            Role::Allocator => Some("allocator".into()),
+            Role::Sink(k) => Some(format!("sink-{k}")),
+            Role::Uav(u) => Some(format!("uav-{u}")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Verdict {
+    Supervisor,
+    Child {
+        name: String,
+        incarnation: u32,
+    },
+    /// Not a process of this run, as of `children.json` at `seen`.
+    Stranger {
+        seen: Option<SystemTime>,
+    },
+}
+
+/// The run's processes as the supervisor started them, and the verdicts
+/// on the nodes heard from so far.
+#[derive(Debug)]
+pub struct Roster {
+    path: PathBuf,
+    supervisor_pid: u32,
+    children: Vec<ChildRecord>,
+    loaded: Option<SystemTime>,
+    verdicts: HashMap<u128, Verdict>,
+}
+
+impl Roster {
+    /// The roster of the run in `dir`, whose supervisor is `supervisor_pid`.
+    pub fn new(dir: &RunDir, supervisor_pid: u32) -> Self {
+        Roster { path: dir.children(), supervisor_pid, children: Vec::new(), loaded: None, verdicts: HashMap::new() }
+    }
+
+    /// A roster of fixed children (tests).
+    pub fn fixed(supervisor_pid: u32, children: Vec<ChildRecord>) -> Self {
+        Roster {
+            path: PathBuf::new(),
+            supervisor_pid,
+            children,
+            loaded: Some(SystemTime::UNIX_EPOCH),
+            verdicts: HashMap::new(),
+        }
+    }
+
+    /// Whether a message from `node` claiming to come from `role`, at
+    /// `incarnation` (None: the message carries none), is believed.
+    pub fn allows(&mut self, node: &UniqueNodeId, role: Role, incarnation: Option<u32>) -> bool {
+        let pid = node.pid::<Ipc>().ok().and_then(|p| u32::try_from(p.value()).ok());
+        self.allows_pid(node.value(), pid, role, incarnation)
+    }
+
+    /// [`Roster::allows`] for node `id` of process `pid`.
+    pub fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
+        let stale = match self.verdicts.get(&id) {
+            None => true,
+            Some(Verdict::Stranger { seen }) => self.modified() != *seen,
+            Some(_) => false,
+        };
+        if stale {
+            self.reload();
+            let v = self.judge(pid);
+            self.verdicts.insert(id, v);
+        }
+        match (&self.verdicts[&id], role) {
+            (Verdict::Supervisor, Role::Supervisor) => true,
+            (Verdict::Child { name, incarnation: inc }, role) => {
+                role.child_name().as_deref() == Some(name.as_str()) && incarnation.is_none_or(|i| i == *inc)
+            }
+            _ => false,
+        }
+    }
+
+    fn modified(&self) -> Option<SystemTime> {
+        if self.path.as_os_str().is_empty() {
+            return self.loaded;
+        }
+        std::fs::metadata(&self.path).and_then(|m| m.modified()).ok()
+    }
+
+    fn reload(&mut self) {
+        let m = self.modified();
+        if m.is_some() && m != self.loaded {
+            if let Ok(f) = read_json::<ChildrenFile>(&self.path) {
+                self.children = f.children;
+                self.loaded = m;
+            }
+        }
+    }
+
+    fn judge(&self, pid: Option<u32>) -> Verdict {
+        let Some(pid) = pid else { return Verdict::Stranger { seen: self.loaded } };
+        if pid == self.supervisor_pid {
+            return Verdict::Supervisor;
+        }
+        // The child's process now, or one it had (whose last messages are
+        // stale, which the receiver's own checks see by the incarnation).
+        let find = |p: u32| {
+            self.children.iter().find_map(|c| {
+                if c.pid == Some(p) {
+                    return Some((c.name.clone(), c.incarnation));
+                }
+                c.former.iter().find(|(f, _)| *f == p).map(|&(_, inc)| (c.name.clone(), inc))
+            })
+        };
+        let found = find(pid).or_else(|| ancestors(pid).into_iter().find_map(find));
+        match found {
+            Some((name, incarnation)) => Verdict::Child { name, incarnation },
+            None => Verdict::Stranger { seen: self.loaded },
+        }
+    }
+}
+
+/// The parent, grandparent, ... of `pid` (at most 8, stopping at init).
+pub fn ancestors(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut p = pid;
+    for _ in 0..8 {
+        let Some(parent) = parent_of(p) else { break };
+        if parent <= 1 {
+            break;
+        }
+        out.push(parent);
+        p = parent;
+    }
+    out
+}
+
+fn parent_of(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // `pid (comm) state ppid ...`; comm may hold spaces and parentheses.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Whether this process is `children.json`'s `name` at `incarnation` (or a
+/// descendant of it, under a launch prefix).
+pub fn lists_me(file: &ChildrenFile, name: &str, incarnation: u32) -> bool {
+    let me = std::process::id();
+    let mine: Vec<u32> = std::iter::once(me).chain(ancestors(me)).collect();
+    file.children
+        .iter()
+        .any(|c| c.name == name && c.incarnation == incarnation && c.pid.is_some_and(|p| mine.contains(&p)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn child(name: &str, pid: u32, incarnation: u32) -> ChildRecord {
+        ChildRecord {
+            name: name.into(),
+            role: name.split('-').next().unwrap().into(),
+            pid: Some(pid),
+            incarnation,
+            ready: true,
+            former: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn only_the_process_started_for_a_role_speaks_for_it() {
+        let mut r = Roster::fixed(10, vec![child("allocator", 11, 0), child("uav-0", 12, 2), child("sink-0", 13, 0)]);
+        assert!(r.allows_pid(1, Some(10), Role::Supervisor, None));
+        assert!(r.allows_pid(2, Some(11), Role::Allocator, Some(0)));
+        assert!(r.allows_pid(3, Some(12), Role::Uav(0), Some(2)));
+        // Another role, another index, an incarnation not started, a stranger.
+        assert!(!r.allows_pid(2, Some(11), Role::Supervisor, None));
+        assert!(!r.allows_pid(3, Some(12), Role::Uav(1), Some(2)));
+        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(u32::MAX)));
+        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(1)));
+        assert!(!r.allows_pid(4, Some(99), Role::Uav(0), Some(2)));
+        assert!(!r.allows_pid(5, None, Role::Sink(0), Some(0)));
+        // A verdict sticks to its node id.
+        assert!(!r.allows_pid(4, Some(12), Role::Uav(0), Some(2)));
+        // A former process speaks as what it was (its messages are stale).
+        let mut restarted = child("uav-0", 14, 3);
+        restarted.former = vec![(12, 2)];
+        let mut r = Roster::fixed(10, vec![restarted]);
+        assert!(r.allows_pid(3, Some(12), Role::Uav(0), Some(2)));
+        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(3)));
+        assert!(r.allows_pid(6, Some(14), Role::Uav(0), Some(3)));
+    }
+
+    #[test]
+    fn a_descendant_of_the_recorded_pid_is_the_child() {
+        // This test process descends from its parent: recorded as the
+        // parent's child, it is believed; recorded as nobody, it is not.
+        let me = std::process::id();
+        let parent = ancestors(me).first().copied().expect("a parent");
+        let mut r = Roster::fixed(1, vec![child("ledger", parent, 0)]);
+        assert!(r.allows_pid(7, Some(me), Role::Ledger, Some(0)));
+        let file = ChildrenFile { children: vec![child("ledger", parent, 0)] };
+        assert!(lists_me(&file, "ledger", 0));
+        assert!(!lists_me(&file, "ledger", 1));
+        assert!(!lists_me(&ChildrenFile::default(), "ledger", 0));
+    }
+}
