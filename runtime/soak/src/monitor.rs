@@ -78,6 +78,10 @@ pub(crate) struct Monitor {
     /// row they have been: a plan's routes are sent in one step, so a
     /// conflict that outlives two checks is not a half-read plan.
     suspects: HashMap<(i32, u32, u64, u32, u64), u32>,
+    /// When each UAV's telemetry was last seen: a UAV silent past the
+    /// deadline is presumed dead (by the allocator too), and its route void.
+    heard: HashMap<u32, Instant>,
+    silence: Duration,
     pub(crate) violations: Vec<String>,
     last_check: Option<Instant>,
     pub(crate) checks: u64,
@@ -147,6 +151,8 @@ impl Monitor {
             ports: None,
             routes: HashMap::new(),
             suspects: HashMap::new(),
+            heard: HashMap::new(),
+            silence: Duration::from_millis(silence_ms),
             violations: Vec::new(),
             last_check: None,
             checks: 0,
@@ -212,6 +218,7 @@ impl Monitor {
         }
         while let Ok(Some(t)) = ports.telemetry.receive() {
             seen.push((Role::Uav, t.payload().uav as usize, t.payload().header.incarnation));
+            self.heard.insert(t.payload().uav, Instant::now());
         }
         while let Ok(Some(r)) = ports.readiness.receive() {
             seen.push((Role::Sink, r.payload().header.sender as usize, r.payload().header.incarnation));
@@ -263,11 +270,6 @@ impl Monitor {
                         self.frozen = None;
                     }
                     if kill(Pid::from_raw(pid as i32), Signal::SIGKILL).is_ok() {
-                        // A dead UAV's route is void (its sinks go to others)
-                        // until it is sent a new one.
-                        if role == Role::Uav {
-                            self.routes.remove(&(c.index as u32));
-                        }
                         self.kills.push(Kill {
                             role,
                             index: c.index,
@@ -288,9 +290,6 @@ impl Monitor {
                     let c = candidates[(next(&mut self.rng) % candidates.len() as u64) as usize];
                     if let Some(pid) = c.pid() {
                         if kill(Pid::from_raw(pid as i32), Signal::SIGSTOP).is_ok() {
-                            if c.role == Role::Uav {
-                                self.routes.remove(&(c.index as u32));
-                            }
                             let long = self.freezes % 2 == 0;
                             self.frozen = Some(Frozen {
                                 pid: pid as i32,
@@ -312,11 +311,12 @@ impl Monitor {
 }
 
 impl Monitor {
-    /// No sink is still to be collected by two UAVs at once: for each UAV's
-    /// latest assignment, the collections planned after now.
+    /// No sink is still to be collected by two UAVs at once: for each live
+    /// UAV's latest assignment, the collections planned after now.
     fn one_uav_per_sink(&mut self, now_min: f64) {
         let mut ahead: HashMap<i32, Vec<(u32, u64)>> = HashMap::new();
-        for (&u, (epoch, stops)) in &self.routes {
+        let alive = |u: &u32| self.heard.get(u).is_some_and(|t| t.elapsed() <= self.silence);
+        for (&u, (epoch, stops)) in self.routes.iter().filter(|(u, _)| alive(u)) {
             for &(sink, arrive) in stops {
                 if arrive > now_min {
                     ahead.entry(sink).or_default().push((u, *epoch));
@@ -331,9 +331,12 @@ impl Monitor {
                     let key = if u < v { (sink, u, eu, v, ev) } else { (sink, v, ev, u, eu) };
                     let n = self.suspects.get(&key).copied().unwrap_or(0) + 1;
                     if n >= 3 {
+                        let at = |uav: u32| {
+                            self.routes.get(&uav).and_then(|(_, st)| st.iter().find(|(s, _)| *s == sink)).map(|x| x.1)
+                        };
                         found.push(format!(
-                            "node {sink} planned ahead for UAVs {} (epoch {}) and {} (epoch {}) at once",
-                            key.1, key.2, key.3, key.4
+                            "node {sink} planned ahead (now {now_min:.2} min) for UAVs {} (epoch {}, at {:.2?}) and {} (epoch {}, at {:.2?}) at once",
+                            key.1, key.2, at(key.1), key.3, key.4, at(key.3)
                         ));
                     }
                     still.insert(key, n);
