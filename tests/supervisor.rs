@@ -117,3 +117,40 @@ fn a_frozen_child_resumes_without_a_restart() {
     assert_eq!(summary["watchdog_restarts"]["total"], 0, "{stderr}");
     assert_eq!(summary["accounting_holds"], true);
 }
+
+#[test]
+fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
+    let dir = run_dir("squat");
+    let run = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture("policy.toml"), "--duration", "20s", "--quiet", "--run-dir"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    common::wait_on_files(&dir, deadline, "the run's start", || {
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()?;
+        (info["epoch_ns"].as_u64()? > 0).then_some(())
+    });
+    // The rogue kills the allocator and takes its one publisher.
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "squat"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = run.wait_with_output().unwrap();
+    drop(rogue.stdin.take());
+    let r = rogue.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&r.stdout);
+    assert!(said.contains("squat: holding the assignment publisher"), "{said}{}", String::from_utf8_lossy(&r.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("restart intensity exceeded") && stderr.contains("allocator"), "{stderr}");
+    let log = std::fs::read_to_string(dir.join("logs/allocator.log")).unwrap();
+    assert!(log.contains("cannot publish to `datamule/assignment`"), "{log}");
+    no_fixture_left(&dir);
+}

@@ -186,7 +186,16 @@ impl<'a> Picture<'a> {
 
     /// A readiness message.
     pub fn on_readiness(&mut self, r: &Readiness, recv_wall: u64) {
-        let Some(slot) = self.st.readiness.get_mut(r.sink as usize) else {
+        // Counts that cannot be true together, or a UAV that does not exist.
+        let consistent = u64::from(r.pending) <= r.buffered
+            && r.pending_bytes <= u64::from(r.pending) * datamule_wire::abi::MAX_READING_BYTES as u64
+            && r.buffered <= r.produced
+            && r.dropped <= r.produced
+            && (-1..self.problem.uavs.len() as i32).contains(&r.last_collected_by)
+            && !r.last_collected_at.is_nan()
+            && !r.oldest_pending_at.is_infinite();
+        let slot = self.st.readiness.get_mut(r.sink as usize).filter(|_| consistent);
+        let Some(slot) = slot else {
             self.st.dropped += 1;
             return;
         };
@@ -708,7 +717,7 @@ impl Picture<'_> {
 mod tests {
     use super::*;
     use datamule_planner::Scenario;
-    use datamule_wire::abi::WireNode;
+    use datamule_wire::abi::{Header, WireNode};
 
     fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {
         Telemetry::standing(u, seq, at)
@@ -733,6 +742,53 @@ mod tests {
             t.epoch = a.epoch;
             pic.on_telemetry(&t, 1_000);
         }
+    }
+
+    #[test]
+    fn out_of_range_numbers_never_reach_the_planner() {
+        let s = Scenario::default_scenario();
+        let p = &s.problem;
+        let mut pic = picture(p, RuntimeConfig::default());
+        let good = telemetry(0, 1, 0);
+        let bad: [fn(&mut Telemetry); 6] = [
+            |t| t.leg_remaining_m = f64::INFINITY,
+            |t| t.leg_remaining_m = 1e12,
+            |t| t.energy_used = -5.0,
+            |t| t.at = 10_000,
+            |t| t.path_index = -7,
+            |t| t.last_collected = 10_000,
+        ];
+        for (k, spoil) in bad.iter().enumerate() {
+            let mut t = Telemetry { header: Header { seq: 10 + k as u64, ..good.header }, ..good };
+            spoil(&mut t);
+            pic.on_telemetry(&t, 0);
+        }
+        assert_eq!(pic.dropped(), 6);
+        // None of them was taken: a genuine message with a lower sequence
+        // number than theirs is still new.
+        pic.on_telemetry(&Telemetry { header: Header { seq: 2, ..good.header }, ..good }, 0);
+        assert_eq!(pic.dropped(), 6);
+        let fine =
+            Readiness { sink: 0, pending: 1, pending_bytes: 256, buffered: 1, produced: 1, ..Readiness::default() };
+        let spoilt: [fn(&mut Readiness); 4] =
+            [|r| r.pending = 5, |r| r.buffered = 9, |r| r.last_collected_by = 99, |r| r.last_collected_at = f64::NAN];
+        for (k, spoil) in spoilt.iter().enumerate() {
+            let mut r =
+                Readiness { header: Header { seq: 1 + k as u64, ..Header::default() }, last_collected_by: -1, ..fine };
+            spoil(&mut r);
+            pic.on_readiness(&r, 0);
+        }
+        assert_eq!(pic.dropped(), 10);
+        pic.on_readiness(
+            &Readiness {
+                header: Header { seq: 9, ..Header::default() },
+                last_collected_by: -1,
+                last_collected_at: -1.0,
+                ..fine
+            },
+            0,
+        );
+        assert_eq!(pic.dropped(), 10, "a consistent readiness is taken");
     }
 
     #[test]

@@ -80,7 +80,7 @@ pub enum RogueError {
     RunDir(#[from] RunDirError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("unknown attack `{0}` (messages, deliveries or abi)")]
+    #[error("unknown attack `{0}` (messages, deliveries, squat or abi)")]
     Unknown(String),
     #[error("{0}")]
     Db(String),
@@ -109,6 +109,7 @@ pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
         }
         "messages" => messages(&node, &info),
         "deliveries" => deliveries(&node, dir),
+        "squat" => squat(&node, dir, &config),
         other => Err(RogueError::Unknown(other.to_owned())),
     }
 }
@@ -236,6 +237,55 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     report.cases.push(("delivery-as-uav", verdict));
     report.sent = report.cases.len() as u32;
     Ok(report)
+}
+
+/// `squat`: SIGKILL the allocator and take its one assignment publisher
+/// before the replacement does (cleaning the dead node's port itself, as
+/// the supervisor would), then hold it. The replacement must fail to start,
+/// loudly. Returns once it holds the port (the caller then waits for its
+/// standard input to close, keeping the port).
+fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config) -> Result<RogueReport, RogueError> {
+    let pid = |dir: &RunDir| {
+        datamule_wire::rundir::ChildrenFile::read(dir)
+            .and_then(|f| f.children.into_iter().find(|c| c.name == "allocator"))
+            .and_then(|c| c.pid)
+    };
+    let kill = |p: u32| {
+        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(p as i32), nix::sys::signal::Signal::SIGKILL);
+    };
+    let mut victim = pid(dir).ok_or_else(|| RogueError::Db("no allocator in children.json".into()))?;
+    kill(victim);
+    let factory = ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        // The dead allocator's node and port go first (as the supervisor
+        // cleans them before its restart).
+        let _ = Node::<ipc::Ipc>::list(config, |state| {
+            if let NodeState::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+        match ipc::publisher(&factory, ipc::ASSIGNMENT) {
+            Ok(p) => {
+                let mut report = RogueReport::default();
+                report.cases.push(("squat", format!("holding the assignment publisher (killed {victim})")));
+                // Kept for the process's life: the caller waits on stdin.
+                std::mem::forget(p);
+                return Ok(report);
+            }
+            Err(e) if Instant::now() >= deadline => return Err(e.into()),
+            // Not dead yet, or a replacement was quicker (kill it too: the
+            // race is the squatter's to win, so the test cannot flake).
+            Err(_) => match pid(dir) {
+                Some(p) if p != victim => {
+                    victim = p;
+                    kill(p);
+                }
+                _ => std::hint::spin_loop(),
+            },
+        }
+    }
 }
 
 /// Send one delivery (`readings` over `slice`) as UAV `uav`; the ack, if
