@@ -17,6 +17,11 @@ fn run_dir(tag: &str) -> PathBuf {
     d
 }
 
+/// `datamule run` of the small fixture for `duration` into `dir`.
+fn start_small(dir: &Path, duration: &str) -> Child {
+    start(&["run", &fixture("small-run.toml"), "--duration", duration, "--run-dir", dir.to_str().unwrap(), "--quiet"])
+}
+
 fn start(args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_datamule"))
         .args(args)
@@ -239,8 +244,7 @@ fn kill_each_role(solver: &str) {
 #[test]
 fn a_stopped_child_is_killed_by_the_watchdog_and_nothing_is_lost() {
     let dir = run_dir("watchdog");
-    let child =
-        start(&["run", &fixture("small-run.toml"), "--duration", "12s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let child = start_small(&dir, "12s");
     let deadline = Instant::now() + Duration::from_secs(60);
     let pid = wait_ready(&dir, "uav-0", deadline);
     common::wait_on_files(&dir, deadline, "a delivery", || (ledger_rows(&dir) > 0).then_some(()));
@@ -285,8 +289,7 @@ fn refused(dir: &Path, child: &str, kind: &str) -> u64 {
 #[test]
 fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
     let dir = run_dir("rogue");
-    let child =
-        start(&["run", &fixture("small-run.toml"), "--duration", "6s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let child = start_small(&dir, "6s");
     let deadline = Instant::now() + Duration::from_secs(60);
     for name in ["ledger", "allocator", "sink-0", "uav-0", "uav-1"] {
         wait_ready(&dir, name, deadline);
@@ -356,8 +359,7 @@ fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
 #[test]
 fn deliveries_from_another_process_are_refused_and_nothing_is_lost() {
     let dir = run_dir("forge");
-    let child =
-        start(&["run", &fixture("small-run.toml"), "--duration", "6s", "--run-dir", dir.to_str().unwrap(), "--quiet"]);
+    let child = start_small(&dir, "6s");
     // The attack needs a delivered reading and a buffered one.
     let deadline = Instant::now() + Duration::from_secs(60);
     common::wait_on_files(&dir, deadline, "a delivery", || (ledger_rows(&dir) > 0).then_some(()));

@@ -31,6 +31,18 @@ fn run_with(kind: &str, tag: &str) -> (Output, String, PathBuf) {
     (out, stderr, dir)
 }
 
+/// `datamule run` of fixture `scenario` for `duration` into `dir`, in the
+/// background, its stderr kept.
+fn spawn_run(scenario: &str, duration: &str, dir: &std::path::Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture(scenario), "--duration", duration, "--quiet", "--run-dir"])
+        .arg(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 /// The delays of "restart N in D ms" lines, in order.
 fn backoffs(stderr: &str) -> Vec<u64> {
     stderr.lines().filter_map(|l| l.split(" in ").last()?.strip_suffix(" ms")?.parse().ok()).collect()
@@ -86,14 +98,7 @@ fn a_frozen_child_resumes_without_a_restart() {
     // (EINTR), which iceoryx2 reports as `Interrupt`; children took it for
     // SIGINT and exited cleanly.
     let dir = run_dir("freeze");
-    let child = Command::new(env!("CARGO_BIN_EXE_datamule"))
-        .args(["run", &fixture("small-run.toml"), "--duration", "4s", "--quiet"])
-        .arg("--run-dir")
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_run("small-run.toml", "4s", &dir);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     let pid = common::wait_on_files(&dir, deadline, "every child ready", || {
         let v: serde_json::Value =
@@ -121,13 +126,7 @@ fn a_frozen_child_resumes_without_a_restart() {
 #[test]
 fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
     let dir = run_dir("squat");
-    let run = Command::new(env!("CARGO_BIN_EXE_datamule"))
-        .args(["run", &fixture("policy.toml"), "--duration", "20s", "--quiet", "--run-dir"])
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = spawn_run("policy.toml", "20s", &dir);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     common::wait_on_files(&dir, deadline, "the run's start", || {
         let info: serde_json::Value =

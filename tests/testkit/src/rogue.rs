@@ -148,54 +148,21 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     let _ = beats.send_copy(Heartbeat { header: stamp(1, 0), steps: 1 });
     report.cases.push(("heartbeat", "sent".into()));
     // The one-publisher services: the port itself is refused.
-    let refused_port = |e: IpcError| format!("port refused ({})", e.detail);
-    let assignment =
-        ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT).and_then(|f| ipc::publisher(&f, ipc::ASSIGNMENT));
-    report.cases.push((
-        "assignment-epoch",
-        match assignment {
-            Ok(p) => {
-                let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
-                a.n_stops = 1;
-                a.path[0] = Stop { node: 0, action: 2, ..Stop::default() };
-                let _ = connected(p).send_copy(a);
-                "sent".into()
-            }
-            Err(e) => refused_port(e),
-        },
-    ));
-    let control = ipc::open_pubsub::<Control>(node, ipc::CONTROL).and_then(|f| ipc::publisher(&f, ipc::CONTROL));
-    report.cases.push((
-        "control-drain",
-        match control {
-            Ok(p) => {
-                let c = Control {
-                    header: header(1, 0),
-                    phase: Phase::Drain as u32,
-                    epoch_ns: info.epoch_ns,
-                    scale: info.time_scale,
-                    ..Control::default()
-                };
-                let _ = connected(p).send_copy(c);
-                "sent".into()
-            }
-            Err(e) => refused_port(e),
-        },
-    ));
-    let watermark =
-        ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK).and_then(|f| ipc::publisher(&f, ipc::WATERMARK));
-    report.cases.push((
-        "watermark",
-        match watermark {
-            Ok(p) => {
-                let mut w = Watermarks { header: header(big, 0), count: 1, ..Watermarks::default() };
-                w.upto[0] = big;
-                let _ = connected(p).send_copy(w);
-                "sent".into()
-            }
-            Err(e) => refused_port(e),
-        },
-    ));
+    let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
+    a.n_stops = 1;
+    a.path[0] = Stop { node: 0, action: 2, ..Stop::default() };
+    report.cases.push(("assignment-epoch", send_if_port(node, ipc::ASSIGNMENT, a)));
+    let drain = Control {
+        header: header(1, 0),
+        phase: Phase::Drain as u32,
+        epoch_ns: info.epoch_ns,
+        scale: info.time_scale,
+        ..Control::default()
+    };
+    report.cases.push(("control-drain", send_if_port(node, ipc::CONTROL, drain)));
+    let mut w = Watermarks { header: header(big, 0), count: 1, ..Watermarks::default() };
+    w.upto[0] = big;
+    report.cases.push(("watermark", send_if_port(node, ipc::WATERMARK, w)));
     // Wake everyone so the messages are read at once.
     for name in
         [ipc::WAKE_ALLOCATOR.to_owned(), ipc::wake_uav(0)].into_iter().chain((0..info.sink_procs).map(ipc::wake_sinks))
@@ -285,6 +252,22 @@ fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config)
                 _ => std::hint::spin_loop(),
             },
         }
+    }
+}
+
+/// Send `msg` on `service` if this process can make a publisher there
+/// (`sent`), or say why it cannot (`port refused (...)`).
+fn send_if_port<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Ipc>,
+    service: &str,
+    msg: T,
+) -> String {
+    match ipc::open_pubsub::<T>(node, service).and_then(|f| ipc::publisher(&f, service)) {
+        Ok(p) => {
+            let _ = connected(p).send_copy(msg);
+            "sent".into()
+        }
+        Err(e) => format!("port refused ({})", e.detail),
     }
 }
 
