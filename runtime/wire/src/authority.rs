@@ -97,12 +97,17 @@ impl Roster {
     /// Whether a message from `node` claiming to come from `role`, at
     /// `incarnation` (None: the message carries none), is believed.
     pub fn allows(&mut self, node: &UniqueNodeId, role: Role, incarnation: Option<u32>) -> bool {
-        let pid = node.pid::<Ipc>().ok().and_then(|p| u32::try_from(p.value()).ok());
-        self.allows_pid(node.value(), pid, role, incarnation)
+        // The pid is decoded only for a node not judged yet.
+        let pid = || node.pid::<Ipc>().ok().and_then(|p| u32::try_from(p.value()).ok());
+        self.judged(node.value(), pid, role, incarnation)
     }
 
-    /// [`Roster::allows`] for node `id` of process `pid`.
+    /// [`Roster::allows`] for node `id` of process `pid` (tests).
     pub fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
+        self.judged(id, || pid, role, incarnation)
+    }
+
+    fn judged(&mut self, id: u128, pid: impl FnOnce() -> Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
         let stale = match self.verdicts.get(&id) {
             None => true,
             Some(Verdict::Stranger { seen }) => self.modified() != *seen,
@@ -110,7 +115,7 @@ impl Roster {
         };
         if stale {
             self.reload();
-            let v = self.judge(pid);
+            let v = self.judge(pid());
             self.verdicts.insert(id, v);
         }
         match (&self.verdicts[&id], role) {

@@ -74,6 +74,8 @@ pub struct Child {
     last_beat: Cell<Option<Instant>>,
     beats: Cell<u64>,
     steps: Cell<u64>,
+    /// The run's clock, once started (heartbeats before it say 0).
+    clock: Cell<Option<SimClock>>,
     roster: RefCell<Roster>,
     refusals: RefCell<Refusals>,
 }
@@ -86,12 +88,15 @@ impl Child {
     /// started ([`crate::authority`]).
     pub fn open(dir: &RunDir, role: Role, incarnation: u32) -> Result<Child, ChildSetupError> {
         let (node_name, wake) = match role {
-            Role::Supervisor | Role::Ledger => (format!("ledger-{incarnation}"), ipc::WAKE_LEDGER.to_owned()),
+            Role::Supervisor => {
+                return Err(ChildSetupError::NotListed { name: "supervisor".into(), incarnation, waited_ms: 0 })
+            }
+            Role::Ledger => (format!("ledger-{incarnation}"), ipc::WAKE_LEDGER.to_owned()),
             Role::Allocator => (format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR.to_owned()),
             Role::Sink(k) => (format!("sinks-{k}-{incarnation}"), ipc::wake_sinks(k)),
             Role::Uav(u) => (format!("uav-{u}-{incarnation}"), ipc::wake_uav(u)),
         };
-        let child_name = role.child_name().unwrap_or_else(|| "ledger".into());
+        let child_name = role.child_name().unwrap_or_default();
         let info = dir.read_info()?;
         let (scenario, cfg) = dir.scenario(&info)?;
         await_listed(dir, &child_name, incarnation, Duration::from_millis(cfg.start_timeout_ms))?;
@@ -117,6 +122,7 @@ impl Child {
             last_beat: Cell::new(None),
             beats: Cell::new(0),
             steps: Cell::new(0),
+            clock: Cell::new(None),
         })
     }
 
@@ -189,7 +195,7 @@ impl Child {
             Role::Uav(u) => u as u32,
             _ => 0,
         };
-        let now = if self.info.epoch_ns > 0 { self.info.clock().now() } else { 0.0 };
+        let now = self.clock.get().map_or(0.0, |c| c.now());
         let beat = Heartbeat {
             header: Header {
                 sender,
@@ -215,6 +221,7 @@ impl Child {
         self.report_ready();
         let c = ipc::await_start(&self.node, &self.wake, || self.controls())?;
         let start = Start { clock: SimClock { epoch_ns: c.epoch_ns, scale: c.scale }, phase: Phase::of(&c) };
+        self.clock.set(Some(start.clock));
         tracing::info!("{} started at t = {:.2} min ({:?})", self.name, start.clock.now(), start.phase);
         Some(start)
     }
