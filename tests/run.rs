@@ -357,7 +357,7 @@ fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
 }
 
 #[test]
-fn deliveries_from_another_process_are_refused_and_nothing_is_lost() {
+fn deliveries_from_another_process_are_refused_counted_across_a_crash_and_nothing_is_lost() {
     let dir = run_dir("forge");
     let child = start_small(&dir, "6s");
     // The attack needs a delivered reading and a buffered one.
@@ -373,9 +373,20 @@ fn deliveries_from_another_process_are_refused_and_nothing_is_lost() {
         let verdict = "status 2, accepted 0, duplicates 0, rejected 0, forged 0";
         assert!(stdout.contains(&format!("{case}: {verdict}")), "{case}: {stdout}");
     }
+    // The ledger's counts are on disk as they happen: SIGKILLed once they
+    // are, its refusals are still in the summary (its replacement goes on
+    // from them).
+    let state = dir.join("state");
+    common::wait_on_files(&state, deadline, "the ledger's refusals written", || {
+        (refused(&dir, "ledger", "unauthorised") == 5).then_some(())
+    });
+    let ledger = pid_of(&dir, "ledger").expect("the ledger runs");
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(ledger), nix::sys::signal::Signal::SIGKILL).unwrap();
+    wait_replaced(&dir, "ledger", ledger, deadline);
     // Nothing lost (the stolen reading stayed at its sink, and was flown
     // in later or is still buffered), and every row is genuine.
     let s = check_run(&dir, &finish(child));
+    assert_eq!(s["restarts"]["ledger"], 1, "{s}");
     assert_eq!(s["messages_refused"]["ledger"]["unauthorised"], 5, "{s}");
     assert_eq!(s["ledger_forged_refused"], 0, "{s}");
     assert_eq!(s["ledger_rejected"], 0, "{s}");
