@@ -79,7 +79,7 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
     let children = json(&dir.join("children.json"));
     for c in children["children"].as_array().unwrap() {
         if let Some(pid) = c["pid"].as_u64() {
-            assert!(!Path::new(&format!("/proc/{pid}")).exists() || is_zombie_free(pid), "{} still running", c["name"]);
+            assert!(is_gone(pid), "{} still running", c["name"]);
         }
     }
     let prefix = json(&dir.join("run.json"))["prefix"].as_str().unwrap().to_owned();
@@ -95,11 +95,9 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
 
 /// A pid that exists but is not ours any more (reused by another program)
 /// counts as gone; one of ours, running or a zombie nobody reaped, does
-/// not. (`comm` is kept for a zombie, whose `cmdline` is empty.)
-fn is_zombie_free(pid: u64) -> bool {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let comm = stat.split_once('(').and_then(|(_, rest)| rest.rsplit_once(')')).map_or("", |(c, _)| c);
-    !comm.starts_with("datamule")
+/// not.
+fn is_gone(pid: u64) -> bool {
+    !datamule_wire::authority::is_datamule_process(pid as u32)
 }
 
 #[test]
@@ -251,7 +249,7 @@ fn a_stopped_child_is_killed_by_the_watchdog_and_nothing_is_lost() {
     // Stopped, it neither exits nor beats: only the watchdog can tell.
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGSTOP).unwrap();
     let replacement = wait_replaced(&dir, "uav-0", pid, deadline);
-    assert!(!Path::new(&format!("/proc/{pid}")).exists() || is_zombie_free(pid as u64), "the stopped UAV was reaped");
+    assert!(is_gone(pid as u64), "the stopped UAV was reaped");
     let s = check_run(&dir, &finish(child));
     assert_ne!(replacement, pid);
     assert_eq!(s["watchdog_restarts"]["uav"], 1, "{s}");

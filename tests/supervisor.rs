@@ -53,8 +53,8 @@ fn no_fixture_left(dir: &std::path::Path) {
         serde_json::from_str(&std::fs::read_to_string(dir.join("children.json")).unwrap()).unwrap();
     for c in children["children"].as_array().unwrap() {
         if let Some(pid) = c["pid"].as_u64() {
-            let cmd = std::fs::read_to_string(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            assert!(!cmd.contains("datamule"), "{} (pid {pid}) outlived the run", c["name"]);
+            let ours = datamule_wire::authority::is_datamule_process(pid as u32);
+            assert!(!ours, "{} (pid {pid}) outlived the run", c["name"]);
         }
     }
 }

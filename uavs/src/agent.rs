@@ -16,17 +16,13 @@ use datamule_wire::abi::uav_to_allocator::{
     Telemetry, UavPhase, VIOLATION_BATTERY, VIOLATION_LATENESS, VIOLATION_MEMORY, VIOLATION_WAITING,
 };
 use datamule_wire::abi::{Header, Reading, NO_NODE};
-use datamule_wire::clock::{mono_ns, SimClock, Stamper};
+use datamule_wire::clock::{epoch_possible, mono_ns, SimClock, Stamper};
 use datamule_wire::nodes::{node_from_wire, node_to_wire};
 use datamule_wire::rundir::{write_json, RunDir};
 use serde::{Deserialize, Serialize};
 
 /// Slack on bound checks, scenario minutes (the planner's own tolerance).
 const EPS: f64 = 1e-6;
-/// An assignment's epoch may be ahead of the reader's monotonic clock by at
-/// most this (µs; one clock for the host, so only the gap between the
-/// allocator's reading and the send).
-const EPOCH_SLACK_US: u64 = 5_000_000;
 
 /// Flown against planned, kept across restarts (in [`UavSaved`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -435,10 +431,7 @@ impl<'a> Agent<'a> {
         if a.uav as usize != self.u {
             return;
         }
-        // Epochs are microseconds of the host's monotonic clock at the
-        // plan: one from the future is a forgery, which would otherwise
-        // make every real assignment after it look old.
-        if a.epoch < self.epoch || a.epoch > read_ns / 1_000 + EPOCH_SLACK_US {
+        if a.epoch < self.epoch || !epoch_possible(a.epoch, read_ns) {
             self.saved.dropped_messages += 1;
             return;
         }

@@ -562,7 +562,7 @@ impl<'a> Picture<'a> {
             paths = plan.routes.iter().map(full).collect();
         }
         let round = self.st.round.unwrap_or(0);
-        self.st.epoch = (wall / 1_000).max(self.st.epoch + 1);
+        self.st.epoch = datamule_wire::clock::epoch_at(wall).max(self.st.epoch + 1);
         // Z of what the fleet will fly: the plan and the committed prefixes.
         let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
         let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };

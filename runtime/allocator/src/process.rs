@@ -12,7 +12,7 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::Header;
 use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
-use datamule_wire::clock::{mono_ns, SimClock};
+use datamule_wire::clock::{epoch_possible, mono_ns, SimClock};
 use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
 use datamule_wire::refusals::{Follow, MALFORMED};
 use datamule_wire::rundir::{RunDir, RunDirError};
@@ -173,8 +173,6 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
 fn ahead_min(clock: &SimClock) -> f64 {
     clock.scale
 }
-/// How far ahead of the receiver's monotonic clock an epoch may be (µs).
-const EPOCH_AHEAD_US: u64 = 5_000_000;
 
 /// Readiness that speaks of a hand-over or a reading in the future is a
 /// lie (a fresh `last_collected_at` would keep the sink from being visited).
@@ -185,7 +183,7 @@ fn readiness_in_time(r: &Readiness, clock: &SimClock) -> bool {
 
 /// Telemetry whose times or epoch are in the future is a lie.
 fn telemetry_in_time(t: &Telemetry, clock: &SimClock) -> bool {
-    t.at_time <= clock.now() + ahead_min(clock) && t.epoch <= mono_ns() / 1_000 + EPOCH_AHEAD_US
+    t.at_time <= clock.now() + ahead_min(clock) && epoch_possible(t.epoch, mono_ns())
 }
 
 fn run_replay(

@@ -99,13 +99,6 @@ impl std::fmt::Debug for Monitor {
     }
 }
 
-/// Whether `pid` is a process of ours (running, stopped, or a zombie not
-/// reaped).
-fn ours(pid: i32) -> bool {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    stat.split_once('(').and_then(|(_, r)| r.rsplit_once(')')).is_some_and(|(comm, _)| comm.starts_with("datamule"))
-}
-
 /// splitmix64: a seeded, dependency-free schedule; the same seed gives the
 /// same sequence of victims on every machine.
 fn next(state: &mut u64) -> u64 {
@@ -245,7 +238,7 @@ impl Monitor {
             if f.since.elapsed() >= f.length {
                 // Past the watchdog, the supervisor has killed and reaped
                 // it: its pid is gone (or another program's).
-                if f.long && ours(f.pid) {
+                if f.long && datamule_wire::authority::is_datamule_process(f.pid as u32) {
                     self.violation(format!(
                         "{} stayed stopped {} ms, past the watchdog, and was not restarted",
                         f.name,

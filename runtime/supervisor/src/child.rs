@@ -36,6 +36,18 @@ pub enum Role {
 }
 
 impl Role {
+    /// Child `index` of this role, as receivers name the sender they check
+    /// (`children.json`'s names come from it).
+    pub fn of(self, index: usize) -> datamule_wire::authority::Role {
+        use datamule_wire::authority::Role as Sender;
+        match self {
+            Role::Ledger => Sender::Ledger,
+            Role::Allocator => Sender::Allocator,
+            Role::Sink => Sender::Sink(index),
+            Role::Uav => Sender::Uav(index),
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Role::Ledger => "ledger",
@@ -87,10 +99,7 @@ pub struct Supervised {
 
 impl Supervised {
     pub fn new(role: Role, index: usize) -> Self {
-        let name = match role {
-            Role::Ledger | Role::Allocator => role.name().to_owned(),
-            _ => format!("{}-{index}", role.name()),
-        };
+        let name = role.of(index).child_name().unwrap_or_default();
         Supervised {
             role,
             index,

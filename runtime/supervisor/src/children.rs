@@ -106,10 +106,7 @@ impl Children {
     /// The child that process `pid` is (or runs under, with a launch
     /// prefix that forks).
     pub(crate) fn slot_of(&self, pid: u32) -> Option<usize> {
-        self.list.iter().position(|c| c.pid() == Some(pid)).or_else(|| {
-            let up = datamule_wire::authority::ancestors(pid);
-            self.list.iter().position(|c| c.pid().is_some_and(|me| up.contains(&me)))
-        })
+        datamule_wire::authority::by_pid_or_ancestor(pid, |p| self.list.iter().position(|c| c.pid() == Some(p)))
     }
 
     /// Whether process `pid` was a child that has since died (its last
@@ -147,10 +144,13 @@ impl Children {
     }
 
     fn spawn(&mut self, slot: usize) -> Result<(), SupervisorError> {
-        // What a dead predecessor left (its node, its ports) goes first: a
-        // service with one publisher takes the replacement's, and a squatter
-        // on it makes the replacement fail to start, loudly.
-        crate::domain::clean_stale(&self.ipc_config);
+        // A restart: what the dead predecessor left (its node, its ports)
+        // goes first, so a service with one publisher takes the
+        // replacement's, and a squatter on it makes the replacement fail to
+        // start, loudly. (A first start has no predecessor.)
+        if self.list[slot].incarnation > 0 {
+            datamule_wire::ipc::remove_dead_nodes(&self.ipc_config);
+        }
         let c = &mut self.list[slot];
         c.spawn(slot, &self.exe, &self.dir.root, self.console.clone(), &self.ready_tx)
             .map_err(|source| SupervisorError::Spawn { name: c.name.clone(), source })?;
@@ -237,8 +237,8 @@ impl Children {
         self.drain_ready();
         let now = Instant::now();
         let watchdog = Duration::from_millis(self.cfg.watchdog_ms);
+        let watch_from = self.watch_from;
         for slot in 0..self.list.len() {
-            let watch_from = self.watch_from;
             let c = &mut self.list[slot];
             let failed = if c.ready {
                 match c.process.as_mut().map(Child::try_wait) {

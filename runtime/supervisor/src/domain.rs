@@ -4,8 +4,6 @@
 use std::path::PathBuf;
 
 use datamule_wire::clock::wall_ns;
-use datamule_wire::ipc::Ipc;
-use iceoryx2::prelude::*;
 
 /// A new iceoryx2 prefix, unique on this host.
 pub fn fresh_prefix() -> String {
@@ -32,19 +30,9 @@ pub fn remove_shm(prefix: &str) -> usize {
     shm_entries(prefix).into_iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
 }
 
-/// Remove what dead nodes of this run left behind.
-pub fn clean_stale(config: &iceoryx2::config::Config) {
-    let _ = Node::<Ipc>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
-        }
-        CallbackProgression::Continue
-    });
-}
-
 /// Clean a finished run's domain: dead nodes' resources, then everything
 /// under its prefix. Returns how many entries the second step removed.
 pub fn clean(config: &iceoryx2::config::Config, prefix: &str) -> usize {
-    clean_stale(config);
+    datamule_wire::ipc::remove_dead_nodes(config);
     remove_shm(prefix)
 }

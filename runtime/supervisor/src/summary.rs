@@ -190,10 +190,12 @@ pub struct Summary {
 
 /// Every child's refusal counts (those that refused anything).
 fn refusals(dir: &RunDir, p: &Problem, sink_procs: usize) -> BTreeMap<String, BTreeMap<String, u64>> {
-    ["ledger".to_owned(), "allocator".to_owned()]
+    use datamule_wire::authority::Role;
+    [Role::Ledger, Role::Allocator]
         .into_iter()
-        .chain((0..sink_procs).map(|k| format!("sink-{k}")))
-        .chain((0..p.uavs.len()).map(|u| format!("uav-{u}")))
+        .chain((0..sink_procs).map(Role::Sink))
+        .chain((0..p.uavs.len()).map(Role::Uav))
+        .filter_map(Role::child_name)
         .map(|name| {
             let counts = datamule_wire::refusals::Refusals::read(dir, &name);
             (name, counts)

@@ -41,6 +41,14 @@ pub enum Role {
 }
 
 impl Role {
+    /// Its index within its role (0 for the roles of one process).
+    pub fn index(self) -> usize {
+        match self {
+            Role::Sink(i) | Role::Uav(i) => i,
+            _ => 0,
+        }
+    }
+
     /// Its name in `children.json` (none for the supervisor).
     pub fn child_name(self) -> Option<String> {
         match self {
@@ -83,8 +91,9 @@ impl Roster {
         Roster { path: dir.children(), supervisor_pid, children: Vec::new(), loaded: None, verdicts: HashMap::new() }
     }
 
-    /// A roster of fixed children (tests).
-    pub fn fixed(supervisor_pid: u32, children: Vec<ChildRecord>) -> Self {
+    /// A roster of fixed children.
+    #[cfg(test)]
+    fn fixed(supervisor_pid: u32, children: Vec<ChildRecord>) -> Self {
         Roster {
             path: PathBuf::new(),
             supervisor_pid,
@@ -102,8 +111,9 @@ impl Roster {
         self.judged(node.value(), pid, role, incarnation)
     }
 
-    /// [`Roster::allows`] for node `id` of process `pid` (tests).
-    pub fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
+    /// [`Roster::allows`] for node `id` of process `pid`.
+    #[cfg(test)]
+    fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
         self.judged(id, || pid, role, incarnation)
     }
 
@@ -159,12 +169,24 @@ impl Roster {
                 c.former.iter().find(|(f, _)| *f == p).map(|&(_, inc)| (c.name.clone(), inc))
             })
         };
-        let found = find(pid).or_else(|| ancestors(pid).into_iter().find_map(find));
-        match found {
+        match by_pid_or_ancestor(pid, find) {
             Some((name, incarnation)) => Verdict::Child { name, incarnation },
             None => Verdict::Stranger { seen: self.loaded },
         }
     }
+}
+
+/// What `find` says of process `pid`, or else of its nearest ancestor it
+/// knows (a child under a launch prefix that forks is the recorded pid's
+/// descendant). The ancestors are read only if `pid` itself is unknown.
+pub fn by_pid_or_ancestor<T>(pid: u32, mut find: impl FnMut(u32) -> Option<T>) -> Option<T> {
+    find(pid).or_else(|| ancestors(pid).into_iter().find_map(find))
+}
+
+/// Whether `pid` is a datamule process (running, stopped, or a zombie not
+/// reaped: its command name is kept when its command line is not).
+pub fn is_datamule_process(pid: u32) -> bool {
+    proc_stat(pid).is_some_and(|(comm, _)| comm.starts_with("datamule"))
 }
 
 /// The parent, grandparent, ... of `pid` (at most 8, stopping at init).
@@ -183,10 +205,16 @@ pub fn ancestors(pid: u32) -> Vec<u32> {
 }
 
 fn parent_of(pid: u32) -> Option<u32> {
+    proc_stat(pid).map(|(_, ppid)| ppid)
+}
+
+/// `/proc/PID/stat`'s command name and parent pid.
+fn proc_stat(pid: u32) -> Option<(String, u32)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // `pid (comm) state ppid ...`; comm may hold spaces and parentheses.
-    let rest = &stat[stat.rfind(')')? + 1..];
-    rest.split_whitespace().nth(1)?.parse().ok()
+    let (open, close) = (stat.find('(')?, stat.rfind(')')?);
+    let ppid = stat[close + 1..].split_whitespace().nth(1)?.parse().ok()?;
+    Some((stat[open + 1..close].to_owned(), ppid))
 }
 
 /// Whether this process is `children.json`'s `name` at `incarnation` (or a

@@ -40,6 +40,8 @@ pub enum ChildSetupError {
     Key(#[from] crate::seal::KeyError),
     #[error("children.json does not list this process as {name} (incarnation {incarnation}) within {waited_ms} ms: started by hand, or by another supervisor?")]
     NotListed { name: String, incarnation: u32, waited_ms: u64 },
+    #[error("the supervisor is not one of its own children")]
+    NotAChild,
 }
 
 /// What the supervisor's start tells a child.
@@ -73,7 +75,6 @@ pub struct Child {
     beat_every: Duration,
     last_beat: Cell<Option<Instant>>,
     beats: Cell<u64>,
-    steps: Cell<u64>,
     /// The run's clock, once started (heartbeats before it say 0).
     clock: Cell<Option<SimClock>>,
     roster: RefCell<Roster>,
@@ -88,9 +89,7 @@ impl Child {
     /// started ([`crate::authority`]).
     pub fn open(dir: &RunDir, role: Role, incarnation: u32) -> Result<Child, ChildSetupError> {
         let (node_name, wake) = match role {
-            Role::Supervisor => {
-                return Err(ChildSetupError::NotListed { name: "supervisor".into(), incarnation, waited_ms: 0 })
-            }
+            Role::Supervisor => return Err(ChildSetupError::NotAChild),
             Role::Ledger => (format!("ledger-{incarnation}"), ipc::WAKE_LEDGER.to_owned()),
             Role::Allocator => (format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR.to_owned()),
             Role::Sink(k) => (format!("sinks-{k}-{incarnation}"), ipc::wake_sinks(k)),
@@ -121,7 +120,6 @@ impl Child {
             heartbeat,
             last_beat: Cell::new(None),
             beats: Cell::new(0),
-            steps: Cell::new(0),
             clock: Cell::new(None),
         })
     }
@@ -190,21 +188,15 @@ impl Child {
             return;
         }
         self.beats.set(self.beats.get() + 1);
-        let sender = match self.role {
-            Role::Sink(k) => k as u32,
-            Role::Uav(u) => u as u32,
-            _ => 0,
-        };
         let now = self.clock.get().map_or(0.0, |c| c.now());
         let beat = Heartbeat {
             header: Header {
-                sender,
+                sender: self.role.index() as u32,
                 incarnation: self.incarnation,
                 seq: self.beats.get(),
                 sim_time: now,
                 mono_ns: mono_ns(),
             },
-            steps: self.steps.get(),
         };
         let _ = self.heartbeat.send_copy(beat);
         self.last_beat.set(Some(Instant::now()));
@@ -264,7 +256,6 @@ impl Child {
                 continue;
             }
             let result = step(wake);
-            self.steps.set(self.steps.get() + 1);
             self.refusals.borrow_mut().flush();
             result?;
         }
@@ -272,14 +263,21 @@ impl Child {
 }
 
 /// Wait until `children.json` lists this process as `name` at
-/// `incarnation`. The supervisor rewrites it just after the fork, so this
-/// is nearly always true at the first look; the file is looked at again
-/// every millisecond up to `timeout` (a bounded start-up check, not a
-/// message wait).
+/// `incarnation`. The supervisor rewrites it just after the fork, so it is
+/// usually there at the first look (in one `cargo test --workspace`, 2 of
+/// 125 child starts needed a second look, 2 ms later; a start that needs
+/// more than one logs how many). The file is looked at again every
+/// millisecond up to `timeout`: a bounded start-up check, not a message
+/// wait.
 fn await_listed(dir: &RunDir, name: &str, incarnation: u32, timeout: Duration) -> Result<(), ChildSetupError> {
     let start = Instant::now();
+    let mut looks = 0u32;
     loop {
+        looks += 1;
         if ChildrenFile::read(dir).is_some_and(|f| authority::lists_me(&f, name, incarnation)) {
+            if looks > 1 {
+                tracing::info!("children.json listed {name} after {looks} looks, {:?}", start.elapsed());
+            }
             return Ok(());
         }
         if start.elapsed() >= timeout {

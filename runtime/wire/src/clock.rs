@@ -23,6 +23,24 @@ pub fn mono_ns() -> u64 {
         .map_or(0, |t| (t.tv_sec() as u64).saturating_mul(1_000_000_000) + t.tv_nsec() as u64)
 }
 
+/// A plan epoch made at monotonic instant `mono_ns`: its microseconds.
+/// Epochs so rise across allocator restarts, whatever the wall clock does.
+pub fn epoch_at(mono_ns: u64) -> u64 {
+    mono_ns / 1_000
+}
+
+/// How far an epoch may be ahead of a reader's monotonic clock (µs): one
+/// clock for the host, so only the gap between the allocator's reading
+/// and the read.
+pub const EPOCH_AHEAD_US: u64 = 5_000_000;
+
+/// Whether `epoch`, read at monotonic instant `mono_ns`, could have been
+/// made by then: one from the future is a forgery (it would make every
+/// real epoch after it look old).
+pub fn epoch_possible(epoch: u64, mono_ns: u64) -> bool {
+    epoch <= epoch_at(mono_ns) + EPOCH_AHEAD_US
+}
+
 /// The run's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimClock {

@@ -145,7 +145,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     let _ = readiness.send_copy(fresh);
     report.cases.push(("readiness-fresh", "sent".into()));
     let beats = connected(ipc::publisher(&ipc::open_pubsub::<Heartbeat>(node, ipc::HEARTBEAT)?, ipc::HEARTBEAT)?);
-    let _ = beats.send_copy(Heartbeat { header: stamp(1, 0), steps: 1 });
+    let _ = beats.send_copy(Heartbeat { header: stamp(1, 0) });
     report.cases.push(("heartbeat", "sent".into()));
     // The one-publisher services: the port itself is refused.
     let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
@@ -227,12 +227,7 @@ fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config)
     loop {
         // The dead allocator's node and port go first (as the supervisor
         // cleans them before its restart).
-        let _ = Node::<ipc::Ipc>::list(config, |state| {
-            if let NodeState::Dead(view) = state {
-                let _ = view.try_remove_stale_resources();
-            }
-            CallbackProgression::Continue
-        });
+        ipc::remove_dead_nodes(config);
         match ipc::publisher(&factory, ipc::ASSIGNMENT) {
             Ok(p) => {
                 let mut report = RogueReport::default();

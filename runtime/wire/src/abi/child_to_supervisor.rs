@@ -13,8 +13,7 @@ use super::Header;
 #[repr(C)]
 #[type_name("datamule.v6.Heartbeat")]
 pub struct Heartbeat {
+    /// Sent from the child's loop between steps, so a beat says the loop
+    /// goes round, not merely that the process exists.
     pub header: Header,
-    /// Steps the child has taken since it started (it is not merely
-    /// alive: its loop goes round).
-    pub steps: u64,
 }

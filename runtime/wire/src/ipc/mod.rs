@@ -78,6 +78,17 @@ pub(crate) fn err(action: &'static str, service: &str, e: impl Debug) -> IpcErro
     IpcError::new(action, service, e)
 }
 
+/// Remove what dead nodes of a run left behind (their node entries and
+/// ports): a service with one publisher then takes a new one.
+pub fn remove_dead_nodes(config: &Config) {
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
 /// The iceoryx2 configuration of a run: the default with the run's prefix.
 pub fn run_config(prefix: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
