@@ -82,7 +82,7 @@ pub fn run_watched<'w>(
         drain_timeout,
     };
     let result = flight.fly();
-    let refused_telemetry = flight.refused;
+    let refused = flight.refused;
     if let Some(w) = watcher {
         w.before_stop(&children.list);
     }
@@ -100,9 +100,9 @@ pub fn run_watched<'w>(
     summary.throughput_bytes_per_s = summary.bytes.delivered as f64 / summary.wall_seconds.max(1e-9);
     summary.restarts = restarts_by_role(&children);
     summary.watchdog_restarts = children.watchdog_kills();
-    if refused_telemetry > 0 {
+    if refused > 0 {
         let own = summary.messages_refused.entry("supervisor".into()).or_default();
-        own.insert(datamule_wire::refusals::UNAUTHORISED.into(), refused_telemetry);
+        own.insert(datamule_wire::refusals::UNAUTHORISED.into(), refused);
     }
     summary.conformance.solver = cfg.solver.name().to_owned();
     // The drain round is planned but not flown.
