@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use datamule_planner::plan_json::PlanJson;
 use datamule_planner::rounds::{run_rounds, Rounds};
+use datamule_planner::scenario::GeoFrame;
 use datamule_planner::{PlanState, Scenario, Search, Solver, SolverKind};
+use datamule_report::export::{self, geojson, qgc};
 use datamule_report::{map, table};
 
 #[derive(Debug, clap::Args)]
@@ -39,6 +41,19 @@ pub struct PlanArgs {
     /// Write a map of the network and the first round's routes as SVG.
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
+    /// Write the first round as QGroundControl missions: DIR/<uav>.plan, one per UAV that flies.
+    #[arg(long, value_name = "DIR")]
+    pub export_qgc: Option<PathBuf>,
+    /// Write the network and the first round's routes as GeoJSON.
+    #[arg(long, value_name = "FILE")]
+    pub geojson: Option<PathBuf>,
+    /// (exports of a scenario in metres) Latitude and longitude of its (0, 0), degrees.
+    #[arg(long, value_name = "LAT,LON", value_parser = parse_origin, allow_hyphen_values = true)]
+    pub origin: Option<(f64, f64)>,
+}
+
+fn parse_origin(s: &str) -> Result<(f64, f64), String> {
+    export::parse_origin(s).map_err(|e| e.to_string())
 }
 
 /// The scenario at `path`, or the built-in one.
@@ -78,6 +93,7 @@ pub fn plan(args: PlanArgs) -> Result<()> {
     let scenario = load(&args.scenario)?;
     let problem = &scenario.problem;
     let solver = solver(&args)?;
+    let frame = export_frame(&args, &scenario)?;
     let started = Instant::now();
     let rounds = match &args.start {
         None => run_rounds(problem, solver.as_ref(), args.rounds as usize)?,
@@ -98,6 +114,10 @@ pub fn plan(args: PlanArgs) -> Result<()> {
         std::fs::write(path, map::render(problem, &rounds.plans[0], &title))
             .with_context(|| format!("cannot write the map to {}", path.display()))?;
     }
+    let exported = match frame {
+        Some(frame) => write_exports(&args, &scenario, &frame, &rounds)?,
+        None => Vec::new(),
+    };
     if args.json {
         let json = PlanJson::new(problem, solver.name(), &rounds.plans, rounds.period, elapsed_us);
         println!("{}", serde_json::to_string_pretty(&json)?);
@@ -128,7 +148,65 @@ pub fn plan(args: PlanArgs) -> Result<()> {
     if let Some(path) = &args.svg {
         println!("map written to {}", path.display());
     }
+    for line in exported {
+        println!("{line}");
+    }
     Ok(())
+}
+
+/// The frame the exports asked for use (None: no export asked for), known
+/// before anything is planned so a missing `--origin` fails at once.
+fn export_frame(args: &PlanArgs, scenario: &Scenario) -> Result<Option<GeoFrame>> {
+    if args.export_qgc.is_none() && args.geojson.is_none() {
+        anyhow::ensure!(args.origin.is_none(), "--origin is an option of --export-qgc and --geojson");
+        return Ok(None);
+    }
+    let what = if args.export_qgc.is_some() { "--export-qgc" } else { "--geojson" };
+    Ok(Some(export::frame(scenario, args.origin, what)?))
+}
+
+/// Write the QGroundControl missions and the GeoJSON the arguments ask for
+/// (the first round); what was written, one line each.
+fn write_exports(args: &PlanArgs, scenario: &Scenario, frame: &GeoFrame, rounds: &Rounds) -> Result<Vec<String>> {
+    let mut written = Vec::new();
+    let problem = &scenario.problem;
+    let state = PlanState::round_start_at(problem, &rounds.starts[0]);
+    let flights = export::flights(problem, &state, &rounds.plans[0])?;
+    if let Some(dir) = &args.export_qgc {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let missions = qgc::missions(problem, &state, &flights, frame, scenario.export.altitude_m);
+        let mut names = std::collections::HashSet::new();
+        for (u, doc) in &missions {
+            let id = &problem.uavs[*u].id;
+            let stem = qgc::file_stem(id);
+            anyhow::ensure!(
+                names.insert(stem.clone()),
+                "UAV ids {id:?} and another give the same file name {stem}.plan"
+            );
+            let path = dir.join(format!("{stem}.plan"));
+            std::fs::write(&path, serde_json::to_string_pretty(doc)? + "\n")
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        let idle = problem.uavs.len() - missions.len();
+        written.push(format!(
+            "{} QGroundControl mission{} written to {}{}",
+            missions.len(),
+            if missions.len() == 1 { "" } else { "s" },
+            dir.display(),
+            if idle > 0 {
+                format!(" ({idle} UAV{} stay at base: no mission)", if idle == 1 { "" } else { "s" })
+            } else {
+                String::new()
+            }
+        ));
+    }
+    if let Some(path) = &args.geojson {
+        let fc = geojson::collection(problem, &rounds.plans[0], &flights, frame);
+        std::fs::write(path, serde_json::to_string_pretty(&fc)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        written.push(format!("GeoJSON ({} features) written to {}", fc.features.len(), path.display()));
+    }
+    Ok(written)
 }
 
 /// `37 us`, `4.21 ms`, `1.02 s`.

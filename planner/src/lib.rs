@@ -13,6 +13,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cost;
+pub mod flight;
 pub mod graph;
 pub mod model;
 pub mod node;

@@ -3,6 +3,7 @@
 //! §4 experiments as pure functions from a network to a CSV table,
 //! figures and a printed summary.
 //!
+//! [`export`] writes QGroundControl missions and GeoJSON maps of a round.
 //! [`model`] writes the resolved problem for solvers outside datamule.
 //!
 //! Everything here is computed from the planner's [`RoundPlan`]s; no
@@ -14,6 +15,7 @@
 #![forbid(unsafe_code)]
 
 pub mod experiments;
+pub mod export;
 pub mod map;
 pub mod model;
 pub mod plot;

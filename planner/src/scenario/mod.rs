@@ -8,7 +8,7 @@
 //! line and column for syntax and type errors, and the field path otherwise.
 //! This module reads no files itself except in [`Scenario::load`].
 
-mod geo;
+pub mod geo;
 mod locate;
 pub mod raw;
 mod validate;
@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 use crate::model::Problem;
+pub use geo::GeoFrame;
 pub use raw::RawScenario;
 pub use validate::{FieldPath, Seg};
 
@@ -42,6 +43,24 @@ pub struct Scenario {
     pub raw: RawScenario,
     /// Where it came from, for messages.
     pub source: String,
+    /// The east-north-up frame of a geographic scenario (positions written
+    /// as `geo`): its positions map back to latitude and longitude.
+    pub geo: Option<GeoFrame>,
+    /// The `[export]` settings.
+    pub export: Export,
+}
+
+/// The `[export]` table: settings of missions and maps written for other tools.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Export {
+    /// Flight altitude, metres above the home position (default 30).
+    pub altitude_m: f64,
+}
+
+impl Default for Export {
+    fn default() -> Self {
+        Export { altitude_m: 30.0 }
+    }
 }
 
 /// One broken rule, located.
@@ -158,7 +177,9 @@ impl Scenario {
     /// problems; pass "" when there is no file).
     pub fn from_raw(raw: RawScenario, text: &str, label: &str, format: Format) -> Result<Scenario, ScenarioLoadError> {
         match validate::build(&raw) {
-            Ok(problem) => Ok(Scenario { problem, raw, source: label.to_owned() }),
+            Ok(validate::Built { problem, geo, export }) => {
+                Ok(Scenario { problem, raw, source: label.to_owned(), geo, export })
+            }
             Err(issues) => {
                 let locator = match format {
                     Format::Toml => locate::TomlLocator::new(text),

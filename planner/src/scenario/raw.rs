@@ -20,6 +20,15 @@ pub struct RawScenario {
     pub generate: Option<RawGenerate>,
     /// The runtime's own table (its fields are the runtime's to define).
     pub runtime: Option<serde_json::Value>,
+    /// Settings of the exports (QGroundControl missions, GeoJSON).
+    pub export: Option<RawExport>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExport {
+    /// Flight altitude of exported missions, metres above home.
+    pub altitude_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]

@@ -13,7 +13,9 @@ use std::fmt;
 mod links;
 mod nodes;
 
+use super::geo::GeoFrame;
 use super::raw::RawScenario;
+use super::Export;
 use crate::graph::Metric;
 use crate::model::{Base, Node, Pos, Problem, Sink, Uav, Weights};
 
@@ -108,8 +110,17 @@ struct Placed {
     path: FieldPath,
 }
 
+/// What a valid scenario builds: the problem, and what exports need.
+#[derive(Debug)]
+pub struct Built {
+    pub problem: Problem,
+    /// The frame of a geographic scenario's positions.
+    pub geo: Option<GeoFrame>,
+    pub export: Export,
+}
+
 /// Validate and build. On failure, every issue found.
-pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
+pub fn build(raw: &RawScenario) -> Result<Built, Vec<Issue>> {
     let mut c = Checker::default();
     let name = raw.name.clone().unwrap_or_else(|| "unnamed".to_owned());
     let weights = weights(&mut c, raw);
@@ -117,7 +128,8 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
     let bp = FieldPath::key("bounds");
     let max_wait = c.opt(bp.field("max_wait"), "max_wait", bounds.max_wait, 0.0);
     let max_late = c.opt(bp.field("max_late"), "max_late", bounds.max_late, 0.0);
-    let Some(nodes::Nodes { bases, sinks, capacities }) = nodes::place(&mut c, raw, max_wait, max_late) else {
+    let export = export(&mut c, raw);
+    let Some(nodes::Nodes { bases, sinks, capacities, geo }) = nodes::place(&mut c, raw, max_wait, max_late) else {
         return Err(c.issues);
     };
     unique_ids(&mut c, raw, &bases, &sinks);
@@ -136,7 +148,18 @@ pub fn build(raw: &RawScenario) -> Result<Problem, Vec<Issue>> {
         return Err(c.issues);
     }
     let sinks: Vec<Sink> = sinks.into_iter().map(|(s, _)| s).collect();
-    Ok(Problem::assemble(name, weights, bases, sinks, uavs, metric))
+    Ok(Built { problem: Problem::assemble(name, weights, bases, sinks, uavs, metric), geo, export })
+}
+
+/// The `[export]` table, defaults filled in.
+fn export(c: &mut Checker, raw: &RawScenario) -> Export {
+    let mut out = Export::default();
+    if let Some(a) = raw.export.as_ref().and_then(|e| e.altitude_m) {
+        if c.number(FieldPath::key("export").field("altitude_m"), "altitude_m", a, 0.0, true) {
+            out.altitude_m = a;
+        }
+    }
+    out
 }
 
 /// The Eq. 1 weights, with their defaults.

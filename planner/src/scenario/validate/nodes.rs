@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::{Checker, FieldPath, Placed};
 use crate::model::{Pos, Sink};
-use crate::scenario::geo;
+use crate::scenario::geo::{self, GeoFrame};
 use crate::scenario::raw::RawScenario;
 
 /// The nodes of a scenario before the graph exists.
@@ -15,6 +15,8 @@ pub(super) struct Nodes {
     pub sinks: Vec<(Sink, FieldPath)>,
     /// Each base's `capacity` as written (None: its degree in P).
     pub capacities: Vec<Option<i64>>,
+    /// The east-north-up frame geographic positions were projected to.
+    pub geo: Option<GeoFrame>,
 }
 
 /// Place the scenario's nodes; None when they cannot be placed at all
@@ -34,8 +36,9 @@ pub(super) fn place(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, m
 }
 
 /// Every base's and sink's position (bases first): all `pos` or all
-/// `geo`, never mixed; geographic ones projected once all are valid.
-fn positions(c: &mut Checker, raw: &RawScenario) -> Vec<Pos> {
+/// `geo`, never mixed; geographic ones projected once all are valid, with
+/// the frame they were projected to.
+fn positions(c: &mut Checker, raw: &RawScenario) -> (Option<GeoFrame>, Vec<Pos>) {
     let mut geo_pts: Vec<[f64; 3]> = Vec::new();
     let mut kinds: Vec<(bool, FieldPath)> = Vec::new();
     let mut raw_pos: Vec<Pos> = Vec::new();
@@ -103,14 +106,15 @@ fn positions(c: &mut Checker, raw: &RawScenario) -> Vec<Pos> {
     }
     let all_geo = kinds.first().is_some_and(|k| k.0) && c.issues.is_empty();
     if all_geo {
-        geo::project(&geo_pts)
+        let (frame, pos) = geo::project(&geo_pts);
+        (Some(frame), pos)
     } else {
-        raw_pos
+        (None, raw_pos)
     }
 }
 
 fn explicit(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late: Option<f64>) -> Nodes {
-    let positions = positions(c, raw);
+    let (geo, positions) = positions(c, raw);
     let nb = raw.base.len();
     let bases = raw
         .base
@@ -145,7 +149,7 @@ fn explicit(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late:
             (sink, p)
         })
         .collect();
-    Nodes { bases, sinks, capacities }
+    Nodes { bases, sinks, capacities, geo }
 }
 
 fn generate(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late: Option<f64>) -> Option<Nodes> {
@@ -210,5 +214,5 @@ fn generate(c: &mut Checker, raw: &RawScenario, max_wait: Option<f64>, max_late:
         })
         .collect();
     let capacities = vec![None; bases.len()];
-    Some(Nodes { bases, sinks, capacities })
+    Some(Nodes { bases, sinks, capacities, geo: None })
 }
