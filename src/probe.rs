@@ -45,7 +45,19 @@ pub enum ProbeCommand {
         #[arg(long)]
         once: bool,
     },
+    /// Serve a live map of the run in the browser (Ctrl-C to stop).
+    Web {
+        /// Port to listen on (0: any free one; the address is printed).
+        #[arg(long, default_value_t = 8642)]
+        port: u16,
+        /// Address to listen on. The default serves this machine only; give 0.0.0.0 to
+        /// share the map on the network (it has no authentication).
+        #[arg(long, default_value = "127.0.0.1")]
+        bind: std::net::IpAddr,
+    },
     /// Record the allocator's inputs and decisions to FILE, until the run ends (or Ctrl-C).
+    /// FILE.mcap: as MCAP for Foxglove (recorded natively beside it, then exported); any other
+    /// name: datamule's own format, which `probe replay` reads.
     Record {
         file: PathBuf,
         /// Stop after this many seconds.
@@ -54,6 +66,18 @@ pub enum ProbeCommand {
         /// Overwrite FILE if it exists.
         #[arg(long)]
         force: bool,
+    },
+    /// Write a recording as MCAP (JSON messages with JSON Schemas; on a geographic scenario
+    /// also foxglove.LocationFix and foxglove.GeoJSON for Foxglove's Map panel).
+    Export {
+        recording: PathBuf,
+        out: PathBuf,
+        /// Overwrite OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        /// Print what was written as JSON (messages per topic).
+        #[arg(long)]
+        json: bool,
     },
     /// Replay a recording into a fresh allocator and check it decides what it decided live.
     Replay {
@@ -72,7 +96,7 @@ pub enum ProbeCommand {
 }
 
 pub fn probe(args: ProbeArgs) -> Result<()> {
-    use datamule_probe::{self as probe, record, replay};
+    use datamule_probe::{self as probe, export, record, replay};
     if let ProbeCommand::Replay { file, keep_dir, realtime, json } = &args.what {
         if let (Some(d), false) = (keep_dir, *json) {
             println!("replaying into {} (attach probes with --run-dir {})", d.display(), d.display());
@@ -98,6 +122,16 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
             }
             Some(d) => Err(anyhow::anyhow!("the replayed allocator decided differently: {d}")),
         };
+    }
+    if let ProbeCommand::Export { recording, out, force, json } = &args.what {
+        refuse_existing(out, *force)?;
+        let stats = export::export(recording, out)?;
+        if *json {
+            println!("{}", serde_json::to_string_pretty(&stats)?);
+        } else {
+            print_export(&stats, out);
+        }
+        return Ok(());
     }
     let dir = probe::find_run(args.run_dir.as_deref())?;
     match args.what {
@@ -130,12 +164,18 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
                 break;
             }
         },
+        ProbeCommand::Web { port, bind } => {
+            let root = dir.root.display().to_string();
+            probe::web::serve(&dir, std::net::SocketAddr::new(bind, port), |addr| {
+                println!("live map of {root} at http://{addr}/ (Ctrl-C to stop)");
+            })?;
+        }
         ProbeCommand::Record { file, seconds, force } => {
-            if file.exists() && !force {
-                anyhow::bail!("{} exists; give --force to overwrite it", file.display());
-            }
+            refuse_existing(&file, force)?;
+            let mcap = file.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+            let native = if mcap { file.with_extension("mcap.native") } else { file.clone() };
             let bar = indicatif::ProgressBar::new_spinner();
-            let stats = record::record(&dir, &file, seconds, |s| {
+            let stats = record::record(&dir, &native, seconds, |s| {
                 bar.set_message(format!(
                     "{:.0} s: {} records ({} steps, {} decisions), {} chunks lost",
                     s.seconds, s.records, s.steps, s.decisions, s.lost_chunks
@@ -160,8 +200,28 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
             if stats.records == 0 {
                 anyhow::bail!("nothing recorded: the allocator never sent a snapshot (is it running?)");
             }
+            if mcap {
+                let exported = export::export(&native, &file)?;
+                std::fs::remove_file(&native)?;
+                print_export(&exported, &file);
+            }
         }
-        ProbeCommand::Replay { .. } => unreachable!("handled above"),
+        ProbeCommand::Replay { .. } | ProbeCommand::Export { .. } => unreachable!("handled above"),
     }
     Ok(())
+}
+
+fn refuse_existing(file: &std::path::Path, force: bool) -> Result<()> {
+    if file.exists() && !force {
+        anyhow::bail!("{} exists; give --force to overwrite it", file.display());
+    }
+    Ok(())
+}
+
+fn print_export(stats: &datamule_probe::export::ExportStats, out: &std::path::Path) {
+    let topics: Vec<String> = stats.topics.iter().map(|(t, n)| format!("{t} {n}")).collect();
+    println!("MCAP written to {}: {} messages ({})", out.display(), stats.messages, topics.join(", "));
+    if !stats.geo {
+        println!("(positions in metres: no map topics; a scenario with `geo` positions adds them)");
+    }
 }

@@ -123,5 +123,46 @@ fn probes_attach_to_a_live_run() {
     assert_ne!(prefix(&keep), prefix(&dir), "a replay gets its own iceoryx2 prefix");
     assert!(keep.join("logs/allocator.log").exists());
     let _ = std::fs::remove_dir_all(&keep);
+
+    // The same recording as MCAP: every record is a message, in order, on
+    // its topic, with what it carried (read with the `mcap` crate).
+    let mcap_file = dir.with_extension("export.mcap");
+    let _ = std::fs::remove_file(&mcap_file);
+    let export = datamule(&["probe", "export", recording.to_str().unwrap(), mcap_file.to_str().unwrap()]);
+    assert!(export.status.success(), "{}", String::from_utf8_lossy(&export.stderr));
+    assert!(text(&export).contains("positions in metres: no map topics"), "{}", text(&export));
+    let native = datamule_probe::record::read(&recording).unwrap();
+    let bytes = std::fs::read(&mcap_file).unwrap();
+    let messages: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).collect();
+    assert_eq!(messages.len(), native.records.len());
+    let mut last_log_time = 0;
+    for (m, r) in messages.iter().zip(&native.records) {
+        use datamule_allocator::record::Record;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let (topic, seq) = match r {
+            Record::Telemetry { msg, .. } => ("/telemetry", Some(msg.header.seq)),
+            Record::Readiness { msg, .. } => ("/readiness", Some(msg.header.seq)),
+            Record::Control(c) => ("/control", Some(c.header.seq)),
+            Record::Decision(a) => {
+                assert_eq!(v["epoch"], a.epoch);
+                ("/assignment", None)
+            }
+            Record::Step { now, .. } => {
+                // (serde_json's default float parsing may miss the last bit)
+                assert!((v["now"].as_f64().unwrap() - now).abs() < 1e-12);
+                ("/allocator/step", None)
+            }
+            Record::Snapshot(_) => ("/allocator/snapshot", None),
+            Record::Gap { .. } => ("/allocator/gap", None),
+            Record::End => ("/allocator/end", None),
+        };
+        assert_eq!(m.channel.topic, topic);
+        if let Some(seq) = seq {
+            assert_eq!(v["header"]["seq"], seq);
+        }
+        assert!(m.log_time >= last_log_time, "log times in order");
+        last_log_time = m.log_time;
+    }
+    let _ = std::fs::remove_file(&mcap_file);
     let _ = std::fs::remove_file(&recording);
 }

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod cdp;
+
 /// A test-only executable of the `datamule-testkit` crate, which is built
 /// beside `datamule` by `cargo test --workspace` (its own tests need it).
 pub fn testkit_bin(name: &str) -> PathBuf {

@@ -30,27 +30,17 @@ fn feature(geometry: Geometry, properties: Value) -> Feature {
     Feature { geometry: Some(geometry), properties: Some(properties), ..Feature::default() }
 }
 
+/// The network alone: a Point per base and per sink (`visited` and `uav`
+/// left out: no plan).
+pub fn network(problem: &Problem, frame: &GeoFrame) -> FeatureCollection {
+    with_name(problem, nodes(problem, frame, None))
+}
+
 /// The network and `plan`'s flights as a FeatureCollection.
 pub fn collection(problem: &Problem, plan: &RoundPlan, flights: &[Flight], frame: &GeoFrame) -> FeatureCollection {
-    let mut features = Vec::new();
-    for (b, base) in problem.bases.iter().enumerate() {
-        features.push(feature(
-            Geometry::new_point(position(problem, frame, Node::Base(b))),
-            json!({ "kind": "base", "id": base.id, "name": base.name, "capacity": base.capacity }),
-        ));
-    }
     let collector: HashMap<usize, &str> =
         plan.routes.iter().flat_map(|r| r.collect.iter().map(move |&s| (s, problem.uavs[r.uav].id.as_str()))).collect();
-    for (s, sink) in problem.sinks.iter().enumerate() {
-        features.push(feature(
-            Geometry::new_point(position(problem, frame, Node::Sink(s))),
-            json!({
-                "kind": "sink", "id": sink.id, "name": sink.name, "revisit": sink.revisit,
-                "service": sink.service, "max_wait": sink.max_wait, "max_late": sink.max_late,
-                "visited": collector.contains_key(&s), "uav": collector.get(&s),
-            }),
-        ));
-    }
+    let mut features = nodes(problem, frame, Some(&collector));
     for f in flights {
         let route = &plan.routes[f.uav];
         let uav = &problem.uavs[f.uav].id;
@@ -77,10 +67,40 @@ pub fn collection(problem: &Problem, plan: &RoundPlan, flights: &[Flight], frame
             ));
         }
     }
+    let mut fc = with_name(problem, features);
+    if let Some(m) = fc.foreign_members.as_mut() {
+        m.insert("unvisited".into(), json!(plan.unvisited.iter().map(|&s| &problem.sinks[s].id).collect::<Vec<_>>()));
+    }
+    fc
+}
+
+/// Bases and sinks as Points; with a plan, who collects each sink.
+fn nodes(problem: &Problem, frame: &GeoFrame, collector: Option<&HashMap<usize, &str>>) -> Vec<Feature> {
+    let mut features = Vec::new();
+    for (b, base) in problem.bases.iter().enumerate() {
+        features.push(feature(
+            Geometry::new_point(position(problem, frame, Node::Base(b))),
+            json!({ "kind": "base", "id": base.id, "name": base.name, "capacity": base.capacity }),
+        ));
+    }
+    for (s, sink) in problem.sinks.iter().enumerate() {
+        let mut props = json!({
+            "kind": "sink", "id": sink.id, "name": sink.name, "revisit": sink.revisit,
+            "service": sink.service, "max_wait": sink.max_wait, "max_late": sink.max_late,
+        });
+        if let Some(c) = collector {
+            props["visited"] = json!(c.contains_key(&s));
+            props["uav"] = json!(c.get(&s));
+        }
+        features.push(feature(Geometry::new_point(position(problem, frame, Node::Sink(s))), props));
+    }
+    features
+}
+
+fn with_name(problem: &Problem, features: Vec<Feature>) -> FeatureCollection {
     let mut fc = FeatureCollection::new(features);
     let mut members = JsonObject::new();
     members.insert("name".into(), json!(problem.name));
-    members.insert("unvisited".into(), json!(plan.unvisited.iter().map(|&s| &problem.sinks[s].id).collect::<Vec<_>>()));
     fc.foreign_members = Some(members);
     fc
 }

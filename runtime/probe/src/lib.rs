@@ -9,10 +9,12 @@
 //!
 //! - [`message`]: a subscription to any topic and what it receives, typed;
 //! - [`list`], [`echo`], [`rate`], [`latency`], [`status`]: the probes;
+//! - [`web`]: `probe web`, a live map in the browser;
 //! - [`record`], [`replay`]: `probe record` and `probe replay` of the
-//!   allocator's journal.
+//!   allocator's journal; [`export`]: a recording as MCAP.
 
 pub mod echo;
+pub mod export;
 pub mod latency;
 pub mod list;
 pub mod message;
@@ -20,6 +22,7 @@ pub mod rate;
 pub mod record;
 pub mod replay;
 pub mod status;
+pub mod web;
 
 use std::path::{Path, PathBuf};
 
@@ -50,6 +53,8 @@ pub enum ProbeError {
     Ambiguous(String),
     #[error("unknown topic `{0}` (one of telemetry, readiness, assignment, watermark, control)")]
     Topic(String),
+    #[error("probe web: {0}")]
+    Web(String),
 }
 
 /// Whether a run is still going: its supervisor lives and no summary yet.
