@@ -74,8 +74,10 @@ const MARKERS: &str = "JSON.parse(JSON.stringify([...document.querySelectorAll('
 #[test]
 fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     if chromium().is_none() {
-        // .ci/run installs it; a developer machine without it says so.
-        panic!("chromium is not installed: `apt-get install chromium` (.ci/run does this)");
+        // .ci/run installs it first; on a machine without it, the test does.
+        let script = format!("{}/scripts/install-chromium.sh", env!("CARGO_MANIFEST_DIR"));
+        let ok = Command::new(&script).status().is_ok_and(|s| s.success());
+        assert!(ok && chromium().is_some(), "chromium is not installed and {script} could not install it");
     }
     let deadline = Instant::now() + Duration::from_secs(120);
     let dir = std::env::temp_dir().join(format!("datamule-web-{}", std::process::id()));
