@@ -6,7 +6,7 @@
 //! loads), show both UAVs, show them move (two screenshots differ), and
 //! show exactly what the UAVs sent: every position on the page is the one
 //! `probe echo telemetry` received in the telemetry sample of the same
-//! sender, incarnation and sequence number.
+//! sender, incarnation and sequence number, and none of a rogue's forgeries.
 
 mod common;
 
@@ -138,6 +138,24 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     );
     let first = markers(&b.eval(MARKERS, deadline));
     let shot1 = b.screenshot(&work.join("live-1.png"), deadline);
+    // A rogue process of the same user sends forged telemetry (UAV 0 at an
+    // incarnation never started, and out of range) and other forgeries:
+    // the map counts them as refused and never draws them.
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", d, "--attack", "messages"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    b.eval(
+        "new Promise(done => { const ok = () => { const td = document.querySelector('tr[data-counter=refused] td.num');
+           if (td && Number(td.textContent) >= 2) done(true); };
+           ok(); new MutationObserver(ok).observe(document.body, {subtree: true, childList: true, characterData: true}); })",
+        deadline,
+    );
+    drop(rogue.stdin.take());
+    assert!(rogue.wait().unwrap().success());
     // Then until one of them has moved by more than a metre.
     let moved = format!(
         "new Promise(done => {{ const start = {MARKERS};
@@ -158,6 +176,7 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     };
     assert_eq!(uavs(&first), vec![0, 1]);
     assert_eq!(uavs(&second), vec![0, 1]);
+    assert!(second.keys().all(|k| k.1 == 0), "only the UAVs' own telemetry (incarnation 0) is drawn: {second:?}");
     let pos_of = |m: &Markers, u: u64| *m.iter().find(|(k, _)| k.0 == u).unwrap().1;
     assert!((0..2).any(|u| {
         let (a, c) = (pos_of(&first, u), pos_of(&second, u));

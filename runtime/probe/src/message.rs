@@ -12,7 +12,8 @@ use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_wire::abi::Header;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, Subscriber};
-use iceoryx2::prelude::Node;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::prelude::{Node, PayloadHeader};
 use serde_json::{json, Value};
 
 use crate::ProbeError;
@@ -151,10 +152,19 @@ impl Tap {
 
     /// Everything received since the last call, with its receipt time.
     pub fn drain(&self, out: &mut Vec<Received>) {
+        self.drain_if(out, |_, _| true);
+    }
+
+    /// What `accept` takes of everything received since the last call
+    /// (copied out of shared memory first), given the sample's sender node.
+    pub fn drain_if(&self, out: &mut Vec<Received>, mut accept: impl FnMut(&UniqueNodeId, &Message) -> bool) {
         macro_rules! take {
             ($s:expr, $wrap:expr) => {
                 while let Ok(Some(m)) = $s.receive() {
-                    out.push((mono_ns(), $wrap(*m.payload())));
+                    let msg = $wrap(*m.payload());
+                    if accept(&m.header().node_id(), &msg) {
+                        out.push((mono_ns(), msg));
+                    }
                 }
             };
         }

@@ -1,6 +1,7 @@
 //! What the live map shows, gathered by the read-only probes: the latest
 //! telemetry of every UAV, readiness of every sink and assignment of every
-//! UAV (subscribed like `probe echo`), the ledger's row count (read-only
+//! UAV (subscribed like `probe echo`, believed only from the process the
+//! supervisor started for the sender they name, and of the right shape), the ledger's row count (read-only
 //! SQLite), the children's restarts (`children.json`) and, once the run
 //! has ended, the summary's lost readings, turned into one
 //! JSON document a few times a second.
@@ -13,8 +14,10 @@ use datamule_planner::Problem;
 use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_wire::authority::{Role, Roster};
 use datamule_wire::nodes::node_from_wire;
 use datamule_wire::rundir::{read_json, ChildrenFile, RunDir, RunInfo};
+use iceoryx2::identifiers::UniqueNodeId;
 use serde_json::{json, Value};
 
 use crate::message::{phase_name, Message, Received, Tap};
@@ -64,6 +67,9 @@ pub struct Live {
     /// sampled at different instants.
     lost: Option<u64>,
     restarts: u64,
+    /// Messages not believed (not from the process the supervisor started
+    /// for the sender they name, or out of shape), dropped.
+    refused: u64,
 }
 
 impl Live {
@@ -76,6 +82,7 @@ impl Live {
             delivered: None,
             lost: None,
             restarts: 0,
+            refused: 0,
         }
     }
 
@@ -153,7 +160,8 @@ impl Live {
             "now": now, "live": live, "phase": if self.drain { "drain" } else { "run" },
             "uavs": uavs, "sinks": sinks,
             "counters": {"produced": produced, "delivered": self.delivered, "buffered": buffered, "carried": carried,
-                         "dropped": dropped, "lost": self.lost, "restarts": self.restarts},
+                         "dropped": dropped, "lost": self.lost, "restarts": self.restarts,
+                         "refused": self.refused},
         })
     }
 
@@ -175,6 +183,46 @@ impl Live {
     }
 }
 
+/// What the map believes: a message of the right shape from the process
+/// the supervisor started for the sender it names (as the allocator
+/// checks them), so a stranger cannot move a UAV on the map.
+struct Belief {
+    roster: Roster,
+    per_proc: usize,
+    uavs: usize,
+    sinks: usize,
+}
+
+impl Belief {
+    fn believes(&mut self, node: &UniqueNodeId, m: &Message) -> bool {
+        let (role, incarnation) = match m {
+            Message::Telemetry(t) => {
+                let u = t.uav as usize;
+                if u >= self.uavs || t.header.sender != t.uav || !t.pos.iter().all(|x| x.is_finite()) {
+                    return false;
+                }
+                (Role::Uav(u), Some(t.header.incarnation))
+            }
+            Message::Readiness(r) => {
+                let k = r.header.sender as usize;
+                if r.sink as usize >= self.sinks || r.sink as usize / self.per_proc != k {
+                    return false;
+                }
+                (Role::Sink(k), Some(r.header.incarnation))
+            }
+            Message::Assignment(a) => {
+                if a.uav as usize >= self.uavs {
+                    return false;
+                }
+                (Role::Allocator, Some(a.header.incarnation))
+            }
+            Message::Control(_) => (Role::Supervisor, None),
+            Message::Watermark(w) => (Role::Ledger, Some(w.header.incarnation)),
+        };
+        self.roster.allows(node, role, incarnation)
+    }
+}
+
 /// Follow the run at `dir`, calling `publish` with the page's state every
 /// [`PUBLISH_EVERY`] while it runs and once more when it ends; then wait.
 /// Returns when the process is asked to stop (SIGINT or SIGTERM, which
@@ -187,12 +235,22 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
         .collect::<Result<Vec<_>, _>>()?;
     let clock = info.clock();
     let mut live = Live::new(p);
+    let mut belief = Belief {
+        roster: Roster::new(dir, info.supervisor_pid),
+        per_proc: info.runtime.sinks_per_process.max(1),
+        uavs: p.uavs.len(),
+        sinks: p.sinks.len(),
+    };
     let mut got: Vec<Received> = Vec::new();
     let mut files_at = Instant::now() - FILES_EVERY;
     let mut published = Instant::now() - PUBLISH_EVERY;
     loop {
         for t in &taps {
-            t.drain(&mut got);
+            t.drain_if(&mut got, |node, m| {
+                let ok = belief.believes(node, m);
+                live.refused += u64::from(!ok);
+                ok
+            });
         }
         for (_, m) in got.drain(..) {
             live.take(m);

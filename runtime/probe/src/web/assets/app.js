@@ -127,7 +127,7 @@ function render(state) {
   const c = state.counters;
   const rows = [["produced", c.produced], ["delivered", c.delivered], ["buffered at sinks", c.buffered],
                 ["carried by UAVs", c.carried], ["dropped (buffers full)", c.dropped], ["lost", c.lost == null ? "at the end" : c.lost],
-                ["restarts", c.restarts]];
+                ["restarts", c.restarts], ["refused messages", c.refused]];
   const table = document.getElementById("counters");
   table.replaceChildren();
   for (const [name, v] of rows) {
