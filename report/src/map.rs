@@ -66,14 +66,17 @@ pub fn render(problem: &Problem, plan: &RoundPlan, title: &str) -> String {
     s
 }
 
+/// The links of P a map draws: all of them but the sink-sink links of a
+/// complete P (they would cover the map). The live map draws the same.
+pub fn drawn_links(problem: &Problem) -> impl Iterator<Item = (Node, Node)> + '_ {
+    let metric = &problem.metric;
+    metric.links().filter(move |(a, b)| !(matches!((a, b), (Node::Sink(_), Node::Sink(_))) && metric.is_complete()))
+}
+
 /// The links of P, in grey (complete sink-sink links left out).
 fn links(s: &mut String, frame: &Frame<'_>) {
-    let metric = &frame.problem.metric;
     let _ = writeln!(s, r##"<g stroke="#cccccc" stroke-width="0.8">"##);
-    for (a, b) in metric.links() {
-        if matches!((a, b), (Node::Sink(_), Node::Sink(_))) && metric.is_complete() {
-            continue;
-        }
+    for (a, b) in drawn_links(frame.problem) {
         let ((ax, ay), (bx, by)) = (frame.at(a), frame.at(b));
         let _ = writeln!(s, r#"<line x1="{ax:.1}" y1="{ay:.1}" x2="{bx:.1}" y2="{by:.1}"/>"#);
     }

@@ -38,6 +38,12 @@ fn geodetic(v: Vector3<f64>) -> [f64; 3] {
     [lat.to_degrees(), lon.to_degrees(), alt]
 }
 
+/// Whether `lat`, `lon` are a latitude in [-90, 90] and a longitude in
+/// [-180, 180] (degrees; NaN is neither).
+pub fn on_earth(lat: f64, lon: f64) -> bool {
+    (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon)
+}
+
 /// A local east-north-up frame: metres east (x), north (y) and up (z) of a
 /// reference latitude and longitude at altitude 0.
 #[derive(Debug, Clone, Copy, PartialEq)]

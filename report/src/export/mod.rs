@@ -10,7 +10,7 @@ pub mod qgc;
 
 use datamule_planner::flight::{flown_path, Waypoint};
 use datamule_planner::model::{Node, Problem};
-use datamule_planner::scenario::GeoFrame;
+use datamule_planner::scenario::geo::{self, GeoFrame};
 use datamule_planner::{PlanState, RoundPlan, Scenario};
 use thiserror::Error;
 
@@ -24,7 +24,7 @@ pub enum ExportError {
     NoOrigin { file: String, what: &'static str },
     #[error("{file}: positions are already geographic (`geo`): --origin is only for scenarios in metres")]
     OriginNotNeeded { file: String },
-    #[error("--origin: {0}")]
+    #[error("{0}")]
     BadOrigin(String),
     #[error("UAV {uav}: P does not connect two consecutive nodes of its route")]
     Unconnected { uav: String },
@@ -35,7 +35,7 @@ pub fn parse_origin(s: &str) -> Result<(f64, f64), ExportError> {
     let bad = || ExportError::BadOrigin(format!("expected LAT,LON in degrees (e.g. -33.92,18.42), got {s:?}"));
     let (a, b) = s.split_once(',').ok_or_else(bad)?;
     let (lat, lon): (f64, f64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
-    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
+    if !geo::on_earth(lat, lon) {
         return Err(ExportError::BadOrigin(format!("latitude in [-90, 90] and longitude in [-180, 180], got {s:?}")));
     }
     Ok((lat, lon))

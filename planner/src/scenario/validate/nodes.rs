@@ -78,7 +78,7 @@ fn positions(c: &mut Checker, raw: &RawScenario) -> (Option<GeoFrame>, Vec<Pos>)
                 }
                 xyz[k] = x;
             }
-            if is_geo && (!(-90.0..=90.0).contains(&xyz[0]) || !(-180.0..=180.0).contains(&xyz[1])) {
+            if is_geo && !geo::on_earth(xyz[0], xyz[1]) {
                 c.fail(
                     field.clone(),
                     format!(

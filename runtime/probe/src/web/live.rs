@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use datamule_ledger::db as ledger;
 use datamule_planner::model::Node;
 use datamule_planner::Problem;
+use datamule_report::map::drawn_links;
 use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -35,10 +36,7 @@ pub fn network(p: &Problem, geo: bool) -> Value {
         let q = p.pos(n);
         [q.x, q.y]
     };
-    let links: Vec<[f64; 4]> = p
-        .metric
-        .links()
-        .filter(|(a, b)| !(matches!((a, b), (Node::Sink(_), Node::Sink(_))) && p.metric.is_complete()))
+    let links: Vec<[f64; 4]> = drawn_links(p)
         .map(|(a, b)| {
             let (a, b) = (xy(a), xy(b));
             [a[0], a[1], b[0], b[1]]
