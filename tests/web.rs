@@ -117,7 +117,7 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     // one it receives too.
     let mut echo = Stopped(
         datamule()
-            .args(["probe", "echo", "telemetry", "--count", "400", "--json", "--run-dir", d])
+            .args(["probe", "echo", "telemetry", "--count", "100000", "--json", "--run-dir", d])
             .stdout(Stdio::piped())
             .spawn()
             .unwrap(),
