@@ -21,7 +21,7 @@ use datamule_wire::rundir::RunDir;
 use tokio_stream::wrappers::WatchStream;
 use tokio_stream::StreamExt;
 
-use crate::ProbeError;
+use crate::{is_live, ProbeError};
 
 const INDEX_HTML: &str = include_str!("assets/index.html");
 const APP_JS: &str = include_str!("assets/app.js");
@@ -39,11 +39,14 @@ struct Shared {
 /// After the run ends the page keeps its last state, marked ended.
 pub fn serve(dir: &RunDir, addr: SocketAddr, ready: impl FnOnce(SocketAddr)) -> Result<(), ProbeError> {
     let info = dir.read_info()?;
+    if !is_live(dir, &info) {
+        return Err(ProbeError::Web(format!("the run in {} is not running: nothing to follow", dir.root.display())));
+    }
     let (scenario, _) = dir.scenario(&info)?;
     let network = live::network(&scenario.problem, scenario.geo.is_some()).to_string();
     let (tx, rx) = tokio::sync::watch::channel(Arc::new(String::from("{}")));
     // The follower ends when the process is asked to stop; so does the server.
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<Result<(), ProbeError>>();
     let follower = {
         let dir = dir.clone();
         let problem = scenario.problem.clone();
@@ -53,10 +56,7 @@ pub fn serve(dir: &RunDir, addr: SocketAddr, ready: impl FnOnce(SocketAddr)) -> 
                 let r = live::follow(&dir, &problem, |state| {
                     tx.send_replace(Arc::new(state.to_string()));
                 });
-                if let Err(e) = r {
-                    tracing::error!("the live map stopped following the run: {e}");
-                }
-                let _ = stop_tx.send(());
+                let _ = stop_tx.send(r);
             })
             .map_err(|e| ProbeError::Web(format!("cannot start the follower thread: {e}")))?
     };
@@ -83,10 +83,12 @@ pub fn serve(dir: &RunDir, addr: SocketAddr, ready: impl FnOnce(SocketAddr)) -> 
         // Not a graceful shutdown: the event streams never end by themselves.
         tokio::select! {
             r = axum::serve(listener, app) => r.map_err(|e| ProbeError::Web(format!("server: {e}"))),
-            _ = stop_rx => Ok(()),
+            r = stop_rx => r.unwrap_or(Ok(())),
         }
     });
-    let _ = follower.join();
+    // Not joined: when the server fails (the port is taken, say) the
+    // follower is still waiting for a signal; the process ends anyway.
+    drop(follower);
     r
 }
 
