@@ -271,6 +271,10 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     }
 
     assert!(run.0.wait().unwrap().success());
+    // A run that has ended has nothing to follow: refused, exit 1.
+    let after = datamule().args(["probe", "web", "--port", "0", "--run-dir", d]).output().unwrap();
+    assert_eq!(after.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&after.stderr).contains("is not running"), "{after:?}");
     let _ = std::fs::remove_dir_all(&dir);
     // DATAMULE_SCREENSHOTS=DIR keeps the two screenshots (the README's picture).
     if let Some(keep) = std::env::var_os("DATAMULE_SCREENSHOTS") {
