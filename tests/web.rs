@@ -156,13 +156,17 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
     );
     drop(rogue.stdin.take());
     assert!(rogue.wait().unwrap().success());
-    // Then until one of them has moved by more than a metre.
+    // Then a few seconds later (one scenario minute on the page's own
+    // clock: 3 s at the fixture's time scale), once one of them has moved
+    // by more than a metre.
     let moved = format!(
         "new Promise(done => {{ const start = {MARKERS};
+           const t0 = Number(document.getElementById('clock').dataset.now);
            const ok = () => {{ const now = {MARKERS};
-             if (now.length === 2 && now.some(m => start.some(s => s.uav === m.uav &&
+             const t = Number(document.getElementById('clock').dataset.now);
+             if (t >= t0 + 1 && now.length === 2 && now.some(m => start.some(s => s.uav === m.uav &&
                  Math.hypot(m.x - s.x, m.y - s.y) > 1))) done(true); }};
-           new MutationObserver(ok).observe(document.body, {{subtree: true, childList: true}}); }})"
+           new MutationObserver(ok).observe(document.body, {{subtree: true, childList: true, attributes: true}}); }})"
     );
     b.eval(&moved, deadline);
     let second = markers(&b.eval(MARKERS, deadline));

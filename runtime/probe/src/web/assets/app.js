@@ -74,7 +74,9 @@ function sinkColour(s, revisit) {
 
 function render(state) {
   if (!net || !state.uavs) return;
-  document.getElementById("clock").textContent = `t = ${state.now.toFixed(2)} min`;
+  const clock = document.getElementById("clock");
+  clock.textContent = `t = ${state.now.toFixed(2)} min`;
+  clock.dataset.now = state.now;
   const badge = document.getElementById("run-state");
   badge.textContent = state.live ? (state.phase === "drain" ? "draining" : "running") : "ended";
   badge.className = "badge" + (state.live ? (state.phase === "drain" ? " drain" : "") : " ended");
