@@ -35,6 +35,17 @@ pub enum Format {
     Json,
 }
 
+impl Format {
+    /// The format a file name says (`.toml` or `.json`, any case).
+    pub fn of(path: &Path) -> Option<Format> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case("toml") => Some(Format::Toml),
+            Some(e) if e.eq_ignore_ascii_case("json") => Some(Format::Json),
+            _ => None,
+        }
+    }
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -136,11 +147,7 @@ impl fmt::Display for ScenarioIssue {
 impl Scenario {
     /// Load a scenario file; the format follows the extension.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioLoadError> {
-        let format = match path.extension().and_then(|e| e.to_str()) {
-            Some(e) if e.eq_ignore_ascii_case("toml") => Format::Toml,
-            Some(e) if e.eq_ignore_ascii_case("json") => Format::Json,
-            _ => return Err(ScenarioLoadError::UnknownFormat { path: path.to_owned() }),
-        };
+        let format = Format::of(path).ok_or_else(|| ScenarioLoadError::UnknownFormat { path: path.to_owned() })?;
         let text = std::fs::read_to_string(path)
             .map_err(|source| ScenarioLoadError::Read { path: path.to_owned(), source })?;
         Self::parse(&text, &path.display().to_string(), format)

@@ -120,7 +120,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             if !child.believe(&s.header().node_id(), Role::Sink(k), Some(msg.header.incarnation)) {
                 continue;
             }
-            if msg.sink as usize / per_proc != k || !readiness_in_time(&msg, &clock) {
+            if !msg.from_its_host(per_proc) || !readiness_in_time(&msg, &clock) {
                 tracing::warn!(
                     "refused readiness of sink {} from sink process {k}: not its sink, or in the future",
                     msg.sink
@@ -135,7 +135,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             if !child.believe(&s.header().node_id(), Role::Uav(msg.uav as usize), Some(msg.header.incarnation)) {
                 continue;
             }
-            if msg.header.sender != msg.uav || !telemetry_in_time(&msg, &clock) {
+            if !msg.from_its_uav() || !telemetry_in_time(&msg, &clock) {
                 tracing::warn!("refused telemetry of UAV {}: another sender's, or in the future", msg.uav);
                 child.refuse(MALFORMED, 1);
                 continue;

@@ -26,7 +26,7 @@ use std::path::Path;
 
 use datamule_allocator::record::Record;
 use datamule_planner::scenario::{Format, GeoFrame};
-use datamule_planner::Scenario;
+use datamule_planner::{Scenario, ScenarioLoadError};
 use datamule_report::export::geojson;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::rundir::RunInfo;
@@ -49,23 +49,24 @@ pub struct ExportStats {
 
 /// Export the recording at `rec` to `out` (MCAP).
 pub fn export(rec: &Path, out: &Path) -> Result<ExportStats, RecordingError> {
-    write(&read(rec)?, out)
+    let r = read(rec)?;
+    let scenario = scenario_of(&r).map_err(|source| RecordingError::Scenario { path: rec.to_owned(), source })?;
+    write(&r, &scenario, out)
 }
 
 fn mcap_err(out: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
     move |e| RecordingError::Io { path: out.to_owned(), source: std::io::Error::other(e) }
 }
 
-/// The scenario the recording was made on (its text is in the header).
-pub fn scenario_of(r: &Recording) -> Result<Scenario, RecordingError> {
-    let format = if r.info.scenario_file.ends_with(".json") { Format::Json } else { Format::Toml };
+/// The scenario the recording was made on (its text is in the header; the
+/// run directory names it `scenario.toml` or `scenario.json`).
+pub fn scenario_of(r: &Recording) -> Result<Scenario, ScenarioLoadError> {
+    let format = Format::of(Path::new(&r.info.scenario_file)).unwrap_or(Format::Toml);
     Scenario::parse(&r.header.scenario_text, &r.info.scenario_file, format)
-        .map_err(|e| RecordingError::Allocator(format!("the recording's scenario: {e}")))
 }
 
-/// Write `r` to `out` as MCAP.
-pub fn write(r: &Recording, out: &Path) -> Result<ExportStats, RecordingError> {
-    let scenario = scenario_of(r)?;
+/// Write `r`, made on `scenario`, to `out` as MCAP.
+pub fn write(r: &Recording, scenario: &Scenario, out: &Path) -> Result<ExportStats, RecordingError> {
     let file = std::fs::File::create(out).map_err(io(out))?;
     let opts = mcap::WriteOptions::new().compression(None).profile("").library("datamule");
     let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err(out))?;
@@ -73,24 +74,22 @@ pub fn write(r: &Recording, out: &Path) -> Result<ExportStats, RecordingError> {
     let mut stats = ExportStats { geo: scenario.geo.is_some(), ..ExportStats::default() };
     let mut clock = LogClock::new(&r.info);
     let problem = &scenario.problem;
-    let mut first = true;
+    // The network once, at the first record's time.
+    if let (Some(frame), Some(first)) = (&scenario.geo, r.records.first()) {
+        let fc = geojson::network(problem, frame);
+        let msg = json!({ "geojson": serde_json::to_string(&fc).expect("GeoJSON serialises") });
+        let t = LogClock::new(&r.info).at(first);
+        channels.put(&mut w, "/network", &FOXGLOVE_GEOJSON, &msg, t, &mut stats).map_err(mcap_err(out))?;
+    }
     for rec in &r.records {
         let t = clock.at(rec);
-        if first {
-            first = false;
-            if let Some(frame) = &scenario.geo {
-                let fc = geojson::network(problem, frame);
-                let msg = json!({ "geojson": serde_json::to_string(&fc).expect("GeoJSON serialises") });
-                channels.put(&mut w, "/network", &FOXGLOVE_GEOJSON, &msg, t, &mut stats).map_err(mcap_err(out))?;
-            }
-        }
         let (topic, schema, msg) = topic_of(rec);
         channels.put(&mut w, topic, schema, &msg, t, &mut stats).map_err(mcap_err(out))?;
         if let (Record::Telemetry { msg, .. }, Some(frame)) = (rec, &scenario.geo) {
-            if let Some(id) = problem.uavs.get(msg.uav as usize).map(|u| u.id.clone()) {
-                let fix = location_fix(frame, msg, t, &id);
+            if let Some(uav) = problem.uavs.get(msg.uav as usize) {
+                let fix = location_fix(frame, msg, t, &uav.id);
                 channels
-                    .put(&mut w, &format!("/uav/{id}/fix"), &FOXGLOVE_LOCATION_FIX, &fix, t, &mut stats)
+                    .put(&mut w, &format!("/uav/{}/fix", uav.id), &FOXGLOVE_LOCATION_FIX, &fix, t, &mut stats)
                     .map_err(mcap_err(out))?;
             }
         }

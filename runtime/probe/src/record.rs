@@ -42,6 +42,8 @@ pub enum RecordingError {
     Info { path: PathBuf, source: serde_json::Error },
     #[error("replay allocator: {0}")]
     Allocator(String),
+    #[error("{path}: the recording's scenario: {source}")]
+    Scenario { path: PathBuf, source: datamule_planner::ScenarioLoadError },
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {

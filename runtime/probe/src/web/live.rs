@@ -1,10 +1,10 @@
 //! What the live map shows, gathered by the read-only probes: the latest
 //! telemetry of every UAV, readiness of every sink and assignment of every
-//! UAV (subscribed like `probe echo`, believed only from the process the
-//! supervisor started for the sender they name, and of the right shape), the ledger's row count (read-only
-//! SQLite), the children's restarts (`children.json`) and, once the run
-//! has ended, the summary's lost readings, turned into one
-//! JSON document a few times a second.
+//! UAV (subscribed like `probe echo`, believed only when of the right shape
+//! and from the process the supervisor started for the sender they name),
+//! the ledger's row count (read-only SQLite), the children's restarts
+//! (`children.json`) and, once the run has ended, the summary's lost
+//! readings, turned into one JSON document a few times a second.
 
 use std::time::{Duration, Instant};
 
@@ -19,6 +19,7 @@ use datamule_wire::authority::{Role, Roster};
 use datamule_wire::nodes::node_from_wire;
 use datamule_wire::rundir::{read_json, ChildrenFile, RunDir, RunInfo};
 use iceoryx2::identifiers::UniqueNodeId;
+use rusqlite::Connection;
 use serde_json::{json, Value};
 
 use crate::message::{phase_name, Message, Received, Tap};
@@ -32,10 +33,7 @@ const FILES_EVERY: Duration = Duration::from_secs(1);
 /// The network, drawn once: bases, sinks, the links of P (sink-sink links
 /// of a complete P left out, as on the SVG map), the UAVs.
 pub fn network(p: &Problem, geo: bool) -> Value {
-    let xy = |n: Node| {
-        let q = p.pos(n);
-        [q.x, q.y]
-    };
+    let xy = |n: Node| xy(p, n);
     let links: Vec<[f64; 4]> = drawn_links(p)
         .map(|(a, b)| {
             let (a, b) = (xy(a), xy(b));
@@ -52,6 +50,17 @@ pub fn network(p: &Problem, geo: bool) -> Value {
     })
 }
 
+/// The senders heard from so far, with their latest message.
+fn heard<T>(latest: &[Option<T>]) -> impl Iterator<Item = (usize, &T)> {
+    latest.iter().enumerate().filter_map(|(i, m)| m.as_ref().map(|m| (i, m)))
+}
+
+/// A node's position on the map: scenario metres, east and north.
+fn xy(p: &Problem, n: Node) -> [f64; 2] {
+    let q = p.pos(n);
+    [q.x, q.y]
+}
+
 /// The latest of everything, per UAV and per sink.
 #[derive(Debug)]
 pub struct Live {
@@ -59,6 +68,8 @@ pub struct Live {
     readiness: Vec<Option<Readiness>>,
     assignment: Vec<Option<Box<Assignment>>>,
     drain: bool,
+    /// The ledger, opened read-only once it exists.
+    ledger: Option<Connection>,
     delivered: Option<u64>,
     /// From `summary.json`, once the run has ended: whether readings were
     /// lost is known only from the whole accounting, not from messages
@@ -77,6 +88,7 @@ impl Live {
             readiness: vec![None; p.sinks.len()],
             assignment: vec![None; p.uavs.len()],
             drain: false,
+            ledger: None,
             delivered: None,
             lost: None,
             restarts: 0,
@@ -108,15 +120,19 @@ impl Live {
         }
     }
 
-    /// Read the ledger's rows and the children's restarts.
-    pub fn read_files(&mut self, dir: &RunDir) {
-        if let Ok(db) = ledger::open_read_only(&dir.ledger_db()) {
-            if let Ok(n) = ledger::row_count(&db) {
-                self.delivered = Some(n);
-            }
+    /// Read the ledger's rows, the children's restarts and, once the run
+    /// has `ended`, the summary's lost readings.
+    pub fn read_files(&mut self, dir: &RunDir, ended: bool) {
+        if self.ledger.is_none() {
+            self.ledger = ledger::open_read_only(&dir.ledger_db()).ok();
         }
-        if let Ok(summary) = read_json::<Value>(&dir.summary()) {
-            self.lost = summary["totals"]["lost"].as_u64();
+        if let Some(n) = self.ledger.as_ref().and_then(|db| ledger::row_count(db).ok()) {
+            self.delivered = Some(n);
+        }
+        if ended {
+            if let Ok(summary) = read_json::<Value>(&dir.summary()) {
+                self.lost = summary["totals"]["lost"].as_u64();
+            }
         }
         if let Some(c) = ChildrenFile::read(dir) {
             self.restarts = c.children.iter().map(|c| c.incarnation as u64).sum();
@@ -125,11 +141,7 @@ impl Live {
 
     /// The page's state at scenario time `now`.
     pub fn state(&self, p: &Problem, now: f64, live: bool) -> Value {
-        let uavs: Vec<Value> = self
-            .telemetry
-            .iter()
-            .enumerate()
-            .filter_map(|(u, t)| t.as_ref().map(|t| (u, t)))
+        let uavs: Vec<Value> = heard(&self.telemetry)
             .map(|(u, t)| {
                 let uav = &p.uavs[u];
                 json!({
@@ -141,11 +153,7 @@ impl Live {
                 })
             })
             .collect();
-        let sinks: Vec<Value> = self
-            .readiness
-            .iter()
-            .enumerate()
-            .filter_map(|(s, r)| r.as_ref().map(|r| (s, r)))
+        let sinks: Vec<Value> = heard(&self.readiness)
             .map(|(s, r)| {
                 let age = r.oldest_pending_at.is_finite().then(|| (now - r.oldest_pending_at).max(0.0));
                 json!({"sink": s, "pending": r.pending, "pending_bytes": r.pending_bytes, "age": age})
@@ -169,15 +177,7 @@ impl Live {
     fn remaining_route(&self, p: &Problem, u: usize, t: &Telemetry) -> Vec<[f64; 2]> {
         let Some(a) = self.assignment[u].as_ref().filter(|a| a.epoch == t.epoch) else { return Vec::new() };
         let Ok(from) = usize::try_from(t.path_index) else { return Vec::new() };
-        a.stops()
-            .iter()
-            .skip(from)
-            .filter_map(|s| node_from_wire(p, s.node))
-            .map(|n| {
-                let q = p.pos(n);
-                [q.x, q.y]
-            })
-            .collect()
+        a.stops().iter().skip(from).filter_map(|s| node_from_wire(p, s.node)).map(|n| xy(p, n)).collect()
     }
 }
 
@@ -196,14 +196,14 @@ impl Belief {
         let (role, incarnation) = match m {
             Message::Telemetry(t) => {
                 let u = t.uav as usize;
-                if u >= self.uavs || t.header.sender != t.uav || !t.pos.iter().all(|x| x.is_finite()) {
+                if u >= self.uavs || !t.from_its_uav() || !t.pos.iter().all(|x| x.is_finite()) {
                     return false;
                 }
                 (Role::Uav(u), Some(t.header.incarnation))
             }
             Message::Readiness(r) => {
                 let k = r.header.sender as usize;
-                if r.sink as usize >= self.sinks || r.sink as usize / self.per_proc != k {
+                if r.sink as usize >= self.sinks || !r.from_its_host(self.per_proc) {
                     return false;
                 }
                 (Role::Sink(k), Some(r.header.incarnation))
@@ -235,7 +235,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
     let mut live = Live::new(p);
     let mut belief = Belief {
         roster: Roster::new(dir, info.supervisor_pid),
-        per_proc: info.runtime.sinks_per_process.max(1),
+        per_proc: info.runtime.sinks_per_process,
         uavs: p.uavs.len(),
         sinks: p.sinks.len(),
     };
@@ -256,7 +256,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
         let running = is_live(dir, &info);
         if files_at.elapsed() >= FILES_EVERY || !running {
             files_at = Instant::now();
-            live.read_files(dir);
+            live.read_files(dir, !running);
         }
         if published.elapsed() >= PUBLISH_EVERY || !running {
             published = Instant::now();

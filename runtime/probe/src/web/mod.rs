@@ -35,8 +35,9 @@ struct Shared {
 }
 
 /// Serve the live map of the run at `dir` on `addr` until the process is
-/// stopped (SIGINT, SIGTERM); `ready` is told the bound address (port 0 picks a free one).
-/// After the run ends the page keeps its last state, marked ended.
+/// stopped (SIGINT, SIGTERM); `ready` is told the bound address (port 0
+/// picks a free one). After the run ends the page keeps its last state,
+/// marked ended.
 pub fn serve(dir: &RunDir, addr: SocketAddr, ready: impl FnOnce(SocketAddr)) -> Result<(), ProbeError> {
     let info = dir.read_info()?;
     if !is_live(dir, &info) {

@@ -26,3 +26,12 @@ pub struct Readiness {
     pub last_collected_by: i32,
     pub _reserved: u32,
 }
+
+impl Readiness {
+    /// Whether its sink is hosted by the sink process that says it sent
+    /// it, with `per_proc` sinks per process (sinks `k * per_proc ..` in
+    /// process `k`).
+    pub fn from_its_host(&self, per_proc: usize) -> bool {
+        self.sink as usize / per_proc.max(1) == self.header.sender as usize
+    }
+}

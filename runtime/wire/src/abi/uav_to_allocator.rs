@@ -76,6 +76,11 @@ pub struct Telemetry {
 }
 
 impl Telemetry {
+    /// Whether the UAV it is about is the one that says it sent it.
+    pub fn from_its_uav(&self) -> bool {
+        self.header.sender == self.uav
+    }
+
     /// A UAV standing at node `at` with nothing done yet (tests, benches,
     /// a picture's first view).
     pub fn standing(uav: u32, seq: u64, at: WireNode) -> Self {
