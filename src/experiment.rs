@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use datamule_report::{experiments, png};
 
-use crate::plan::load;
+use crate::scenario::load;
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {

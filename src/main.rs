@@ -12,6 +12,7 @@ mod model;
 mod plan;
 mod probe;
 mod run;
+mod scenario;
 
 use std::process::ExitCode;
 

@@ -13,7 +13,7 @@ use datamule_report::model::ModelJson;
 use datamule_report::table;
 use serde::Deserialize;
 
-use crate::plan::load;
+use crate::scenario::load;
 
 #[derive(Debug, clap::Args)]
 pub struct ModelArgs {

@@ -11,6 +11,8 @@ use datamule_planner::{PlanState, Scenario, Search, Solver, SolverKind};
 use datamule_report::export::{self, geojson, qgc};
 use datamule_report::{map, table};
 
+use crate::scenario::load;
+
 #[derive(Debug, clap::Args)]
 pub struct PlanArgs {
     /// Scenario file (.toml or .json); omitted: the built-in paper-random network.
@@ -54,14 +56,6 @@ pub struct PlanArgs {
 
 fn parse_origin(s: &str) -> Result<(f64, f64), String> {
     export::parse_origin(s).map_err(|e| e.to_string())
-}
-
-/// The scenario at `path`, or the built-in one.
-pub fn load(path: &Option<PathBuf>) -> Result<Scenario> {
-    Ok(match path {
-        Some(p) => Scenario::load(p)?,
-        None => Scenario::default_scenario(),
-    })
 }
 
 /// The search the arguments ask for.

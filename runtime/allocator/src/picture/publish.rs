@@ -1,0 +1,167 @@
+//! Publishing a plan: its routes as assignments (cut to fit, landing),
+//! sent only where they change what a UAV flies, and sent again to a UAV
+//! whose telemetry shows it has not heard.
+
+use datamule_planner::model::Node;
+use datamule_planner::plan::Route;
+use datamule_planner::{plan_of, PlanState, RoundPlan};
+use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_wire::abi::MAX_PATH;
+use datamule_wire::nodes::node_from_wire;
+
+use super::{done_under, Picture, Planned};
+use crate::commit::Commit;
+use crate::path::route_path;
+
+/// Re-send an unacknowledged assignment after this long (wall).
+const RESEND_NS: u64 = 200_000_000;
+
+impl Picture<'_> {
+    /// Turn a plan into assignments (routes whose path does not fit an
+    /// assignment are cut where it does, and land), keep them as current,
+    /// and return those that changed.
+    pub(super) fn publish(
+        &mut self,
+        state: &PlanState,
+        commits: &[Option<Commit>],
+        mut plan: RoundPlan,
+        published: u64,
+        wall: u64,
+        background: bool,
+    ) -> Planned {
+        let p = self.problem;
+        // The prefix, then the route from where it ends.
+        let full = |r: &Route| {
+            let tail = route_path(p, state, r)?;
+            let Some(c) = &commits[r.uav] else { return Some(tail) };
+            let mut path = c.stops.clone();
+            // A prefix that lands, with more to fly: a pass over the base,
+            // where the UAV delivers what it carries and goes on.
+            if let (Some(last), false) = (path.last_mut(), tail.is_empty()) {
+                if last.action == StopAction::Land as u32 {
+                    last.action = StopAction::Pass as u32;
+                }
+            }
+            path.extend(tail);
+            Some(path)
+        };
+        let prefix_collects = |u: usize| commits[u].as_ref().map_or(0, |c| c.sinks.len());
+        let mut paths: Vec<Option<Vec<_>>> = plan.routes.iter().map(full).collect();
+        for _ in 0..8 {
+            let long: Vec<usize> =
+                (0..paths.len()).filter(|&u| paths[u].as_ref().is_some_and(|x| x.len() > MAX_PATH)).collect();
+            if long.is_empty() {
+                break;
+            }
+            let mut collect: Vec<Vec<usize>> = plan.routes.iter().map(|r| r.collect.clone()).collect();
+            for &u in &long {
+                // Keep the collections whose path fits, with room to land.
+                let stops = paths[u].as_ref().expect("long paths exist");
+                let fits =
+                    stops[..MAX_PATH - MAX_PATH / 8].iter().filter(|s| s.action == StopAction::Collect as u32).count();
+                let keep = fits.saturating_sub(prefix_collects(u)).min(collect[u].len().saturating_sub(1));
+                collect[u].truncate(keep);
+            }
+            let Ok(cut) = plan_of(p, state, collect) else { break };
+            plan = cut;
+            paths = plan.routes.iter().map(full).collect();
+        }
+        let round = self.st.round.unwrap_or(0);
+        self.st.epoch = datamule_wire::clock::epoch_at(wall).max(self.st.epoch + 1);
+        // Z of what the fleet will fly: the plan and the committed prefixes.
+        let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
+        let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };
+        for (r, path) in plan.routes.iter().zip(paths) {
+            let Some(path) = path.filter(|x| x.len() <= MAX_PATH) else {
+                tracing::warn!("UAV {}: no path over P fits an assignment; not sent", r.uav);
+                continue;
+            };
+            if !self.st.uavs[r.uav].alive {
+                continue;
+            }
+            let mut a = Assignment {
+                epoch: self.st.epoch,
+                uav: r.uav as u32,
+                round,
+                n_stops: path.len() as u32,
+                n_collect: (r.collect.len() + prefix_collects(r.uav)) as u32,
+                planned_cost: r.eval.terms.total,
+                planned_energy: r.eval.terms.travel + r.eval.terms.delivery,
+                trigger_published_ns: published,
+                ..Assignment::default()
+            };
+            if let Some(c) = &commits[r.uav] {
+                a.commit_from = c.epoch;
+                a.prefix_from = c.from;
+                a.n_prefix = c.stops.len() as u32;
+            }
+            a.path[..path.len()].copy_from_slice(&path);
+            if self.flying_it_already(state, r.uav, &a) {
+                continue;
+            }
+            tracing::debug!(
+                uav = r.uav,
+                epoch = a.epoch,
+                background,
+                "route changed: from {:?}, {:?} landing {:?}, was {:?} landing {:?}",
+                state.uavs[r.uav].at,
+                a.collections().collect::<Vec<_>>(),
+                a.land(),
+                self.st.current[r.uav].map(|c| c.collections().collect::<Vec<_>>()),
+                self.st.current[r.uav].and_then(|c| c.land())
+            );
+            self.st.current[r.uav] = Some(a);
+            self.st.sent_wall[r.uav] = wall;
+            out.sent.push(a);
+        }
+        out.changed = out.sent.len();
+        out
+    }
+
+    /// Whether the UAV already flies `a`'s route: it has acknowledged its
+    /// current assignment, and what is left of that (past the collections it
+    /// has done) is `a`'s collections and landing, in order. Then it keeps
+    /// its epoch and is not woken; a re-plan sends only the routes that
+    /// changed.
+    fn flying_it_already(&self, state: &PlanState, u: usize, a: &Assignment) -> bool {
+        let Some(cur) = &self.st.current[u] else { return false };
+        // A UAV that says it flies nothing (restarted) has lost it.
+        let holds_nothing = self.st.uavs[u].last.is_some_and(|t| t.epoch == 0);
+        if cur.round != a.round || holds_nothing {
+            return false;
+        }
+        // Not acknowledged yet: done is what its prefix has passed (re-sends
+        // take care of a lost one, with its own epoch). A sink whose
+        // collection is known (from the sink, before the UAV says so) is
+        // done as well.
+        let last = self.st.uavs[u].last;
+        let done = last.map_or(0, |t| done_under(cur, &t));
+        let t = last.filter(|t| t.epoch == cur.epoch);
+        let open = |n: &i32| match node_from_wire(self.problem, *n) {
+            Some(Node::Sink(s)) => !state.sinks[s].taken,
+            _ => false,
+        };
+        // (A committed prefix's collections are taken: only the rest counts.)
+        let rest_same = cur.collections().skip(done).filter(open).eq(a.collections().filter(open));
+        // Landed where it was sent, with nothing more to do: staying is
+        // the same route.
+        let landed = a.land().is_none() && t.is_some_and(|t| cur.land() == Some(t.at));
+        rest_same && (cur.land() == a.land() || landed)
+    }
+
+    /// Assignments to send again: the UAV's telemetry shows an older epoch.
+    pub fn resends(&mut self, wall: u64) -> Vec<Assignment> {
+        let mut out = Vec::new();
+        for (u, a) in self.st.current.iter().enumerate() {
+            let (Some(a), v) = (a, &self.st.uavs[u]) else { continue };
+            let behind = v.last.is_none_or(|t| t.epoch < a.epoch);
+            if v.alive && behind && wall.saturating_sub(self.st.sent_wall[u]) > RESEND_NS {
+                out.push(*a);
+            }
+        }
+        for a in &out {
+            self.st.sent_wall[a.uav as usize] = wall;
+        }
+        out
+    }
+}

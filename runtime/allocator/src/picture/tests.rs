@@ -1,0 +1,236 @@
+use super::*;
+use datamule_planner::Scenario;
+use datamule_wire::abi::{Header, WireNode, MAX_PATH};
+
+fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {
+    Telemetry::standing(u, seq, at)
+}
+
+fn picture<'a>(p: &'a Problem, cfg: RuntimeConfig) -> Picture<'a> {
+    let mut pic = Picture::new(p, 10.0, &cfg);
+    for u in 0..p.uavs.len() {
+        pic.on_telemetry(&telemetry(u as u32, 1, p.uavs[u].base as i32), 0);
+    }
+    pic
+}
+
+fn collections(a: &Assignment) -> Vec<i32> {
+    a.collections().collect()
+}
+
+/// Every UAV acknowledges the epoch it was sent, nothing done yet.
+fn acknowledge(pic: &mut Picture<'_>, p: &Problem, sent: &[Assignment], seq: u64) {
+    for a in sent {
+        let mut t = telemetry(a.uav, seq, p.uavs[a.uav as usize].base as i32);
+        t.epoch = a.epoch;
+        pic.on_telemetry(&t, 1_000);
+    }
+}
+
+#[test]
+fn out_of_range_numbers_never_reach_the_planner() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let mut pic = picture(p, RuntimeConfig::default());
+    let good = telemetry(0, 1, 0);
+    let bad: [fn(&mut Telemetry); 6] = [
+        |t| t.leg_remaining_m = f64::INFINITY,
+        |t| t.leg_remaining_m = 1e12,
+        |t| t.energy_used = -5.0,
+        |t| t.at = 10_000,
+        |t| t.path_index = -7,
+        |t| t.last_collected = 10_000,
+    ];
+    for (k, spoil) in bad.iter().enumerate() {
+        let mut t = Telemetry { header: Header { seq: 10 + k as u64, ..good.header }, ..good };
+        spoil(&mut t);
+        pic.on_telemetry(&t, 0);
+    }
+    assert_eq!(pic.dropped(), 6);
+    // None of them was taken: a genuine message with a lower sequence
+    // number than theirs is still new.
+    pic.on_telemetry(&Telemetry { header: Header { seq: 2, ..good.header }, ..good }, 0);
+    assert_eq!(pic.dropped(), 6);
+    let fine = Readiness { sink: 0, pending: 1, pending_bytes: 256, buffered: 1, produced: 1, ..Readiness::default() };
+    let spoilt: [fn(&mut Readiness); 4] =
+        [|r| r.pending = 5, |r| r.buffered = 9, |r| r.last_collected_by = 99, |r| r.last_collected_at = f64::NAN];
+    for (k, spoil) in spoilt.iter().enumerate() {
+        let mut r =
+            Readiness { header: Header { seq: 1 + k as u64, ..Header::default() }, last_collected_by: -1, ..fine };
+        spoil(&mut r);
+        pic.on_readiness(&r, 0);
+    }
+    assert_eq!(pic.dropped(), 10);
+    pic.on_readiness(
+        &Readiness {
+            header: Header { seq: 9, ..Header::default() },
+            last_collected_by: -1,
+            last_collected_at: -1.0,
+            ..fine
+        },
+        0,
+    );
+    assert_eq!(pic.dropped(), 10, "a consistent readiness is taken");
+}
+
+#[test]
+fn plans_each_sink_once_and_drops_replays_and_nan() {
+    for solver in [RuntimeSolver::Search, RuntimeSolver::Cooperative] {
+        let s = Scenario::default_scenario();
+        let p = &s.problem;
+        let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 1_000, solver, ..RuntimeConfig::default() });
+        pic.on_telemetry(&telemetry(0, 1, 0), 0);
+        let mut nan = telemetry(1, 5, 1);
+        nan.pos[0] = f64::NAN;
+        pic.on_telemetry(&nan, 0);
+        pic.on_telemetry(&telemetry(99, 9, 0), 0);
+        assert_eq!(pic.dropped(), 3);
+        pic.on_tick(0.0, 0);
+        let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+        assert_eq!(planned.sent.len(), p.uavs.len());
+        let mut seen = std::collections::HashSet::new();
+        for a in &planned.sent {
+            for s in a.collections() {
+                assert!(seen.insert(s), "sink {s} assigned twice in one epoch");
+            }
+        }
+        assert_eq!(seen.len(), p.sinks.len());
+        assert!(pic.plan(0.0, 2_000_000).is_none(), "nothing changed: no re-plan");
+        // A UAV silent past its deadline is planned as unable to fly.
+        pic.on_tick(0.1, 2_000_000_000);
+        let again = pic.plan(0.1, 2_000_000_000).expect("silence re-plans");
+        assert!(again.sent.is_empty(), "no UAV alive, nothing to send");
+    }
+}
+
+#[test]
+fn a_replan_sends_only_routes_that_changed() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    assert_eq!(first.len(), p.uavs.len());
+    acknowledge(&mut pic, p, &first, 2);
+    // UAV 0 restarts: it has no assignment any more.
+    let mut t = telemetry(0, 1, p.uavs[0].base as i32);
+    t.header.incarnation = 1;
+    pic.on_telemetry(&t, 2_000);
+    let again = pic.plan(0.0, 3_000_000).expect("a restart re-plans").sent;
+    let to: Vec<u32> = again.iter().map(|a| a.uav).collect();
+    assert_eq!(to, vec![0], "only the restarted UAV needs its route again");
+    let before = first.iter().find(|a| a.uav == 0).unwrap();
+    assert_eq!(collections(&again[0]), collections(before));
+    assert!(again[0].epoch > before.epoch);
+}
+
+#[test]
+fn a_warm_replan_after_a_uav_is_lost_keeps_the_other_routes() {
+    // Fresh data weighted heavily: every UAV flies.
+    let s = Scenario::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-random-fresh.toml"
+    )))
+    .expect("the shipped scenario loads");
+    let p = &s.problem;
+    // No improvement is worth a change here: what is sent is the repair.
+    let cfg = RuntimeConfig { uav_silence_ms: 1_000, resend_margin: 1.0, ..RuntimeConfig::default() };
+    let mut pic = picture(p, cfg);
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let flying = first.iter().filter(|a| a.n_collect > 0).count();
+    assert!(flying >= 3, "the network needs several UAVs flying, {flying} do");
+    acknowledge(&mut pic, p, &first, 2);
+    // UAV 0 falls silent; the others keep talking.
+    for a in first.iter().filter(|a| a.uav != 0) {
+        let mut t = telemetry(a.uav, 3, p.uavs[a.uav as usize].base as i32);
+        t.epoch = a.epoch;
+        pic.on_telemetry(&t, 1_500_000_000);
+    }
+    pic.on_tick(0.0, 1_600_000_000);
+    let lost = collections(first.iter().find(|a| a.uav == 0).unwrap());
+    let again = pic.plan(0.0, 1_600_000_000).expect("a lost UAV re-plans").sent;
+    assert!(again.iter().all(|a| a.uav != 0), "nothing is sent to a UAV presumed dead");
+    let mut now_assigned: Vec<i32> = Vec::new();
+    for a in &first {
+        if a.uav == 0 {
+            continue;
+        }
+        let new = again.iter().find(|b| b.uav == a.uav).map_or_else(|| collections(a), collections);
+        // What it flew before is still its route, in order; the lost
+        // UAV's sinks may have been added.
+        let old = collections(a);
+        let mut it = new.iter();
+        assert!(old.iter().all(|s| it.any(|x| x == s)), "UAV {}: {old:?} not kept in {new:?}", a.uav);
+        now_assigned.extend(new);
+    }
+    assert!(lost.iter().all(|s| now_assigned.contains(s)), "every sink of the lost UAV is taken over");
+}
+
+#[test]
+fn assignments_carry_the_path_over_p_and_the_plan_times() {
+    // A sparse P: the tiny network's sinks linked in a chain, each base
+    // to its 2 nearest, so legs pass over other sinks.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/tiny.toml"))
+        .expect("tiny scenario");
+    let chain: Vec<String> = (1..8).map(|i| format!("[\"{i}\", \"{}\"]", i + 1)).collect();
+    let sparse =
+        text.replace("sink_sink = \"complete\"", &format!("sink_sink = \"none\"\nextra = [{}]", chain.join(", ")));
+    let s = Scenario::parse(&sparse, "tiny-sparse", datamule_planner::scenario::Format::Toml)
+        .expect("a sparse variant loads");
+    let p = &s.problem;
+    assert!(!p.metric.is_complete());
+    let mut pic = picture(p, RuntimeConfig::default());
+    pic.on_tick(0.0, 0);
+    let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+    let state = pic.state(0.0);
+    let mut passes = 0;
+    for a in &planned.sent {
+        let stops = a.stops();
+        let u = a.uav as usize;
+        let mut from = Node::Base(p.uavs[u].base);
+        let mut energy = 0.0;
+        for st in stops {
+            let node = node_from_wire(p, st.node).expect("a known node");
+            let d = (p.pos(node) - p.pos(from)).norm();
+            assert!((d - st.leg_m).abs() < 1e-9, "hop {from:?} -> {node:?}: leg {} m, distance {d}", st.leg_m);
+            assert!((p.metric.dist(from, node) - d).abs() < 1e-6, "hop {from:?} -> {node:?} is not a link of P");
+            energy += p.uavs[u].energy_per_m * d;
+            passes += usize::from(st.action == StopAction::Pass as u32);
+            from = node;
+        }
+        assert!((energy - a.planned_energy).abs() < 1e-6 * (1.0 + energy), "UAV {u}: path energy against the plan's");
+        // The collections' planned arrivals are the cost model's.
+        let collect: Vec<usize> = a.collections().map(|n| n as usize - p.bases.len()).collect();
+        let route = datamule_planner::cost::evaluate_route(p, &state, u, &collect, None);
+        let arrivals: Vec<f64> =
+            stops.iter().filter(|s| s.action == StopAction::Collect as u32).map(|s| s.arrive).collect();
+        assert_eq!(arrivals, route.arrivals, "UAV {u}");
+        if !collect.is_empty() {
+            assert_eq!(stops.last().map(|s| s.action), Some(StopAction::Land as u32), "UAV {u} lands");
+        }
+    }
+    assert!(passes > 0, "a sparse P makes the UAVs pass over sinks");
+}
+
+#[test]
+fn a_route_too_long_for_an_assignment_is_cut_and_lands() {
+    // One UAV and 400 sinks: its route's path does not fit MAX_PATH.
+    let text = "name = \"long\"\n[cost]\nalpha = 0.5\nbeta = 0.5\ngamma = 1.0\n\
+                [links]\nsink_sink = \"complete\"\nbase_sink = { nearest = 3 }\n\
+                [generate]\nseed = 3\nsinks = 400\nbases = 2\narea = [3000.0, 3000.0]\n\
+                energy = [1.0, 5.0]\nrevisit = [0.0, 1.0]\n\
+                [[uav]]\nid = \"U\"\nbase = \"B1\"\nspeed = 500.0\n";
+    let s = Scenario::parse(text, "long", datamule_planner::scenario::Format::Toml).expect("loads");
+    let p = &s.problem;
+    for solver in [RuntimeSolver::Cooperative, RuntimeSolver::Search] {
+        let mut pic = picture(p, RuntimeConfig { solver, ..RuntimeConfig::default() });
+        pic.on_tick(0.0, 0);
+        let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+        let a = &planned.sent[0];
+        let stops = a.stops();
+        assert!(stops.len() <= MAX_PATH && a.n_collect > 100, "{} stops, {} collections", stops.len(), a.n_collect);
+        assert_eq!(stops.last().map(|s| s.action), Some(StopAction::Land as u32), "a cut route lands");
+        assert!(planned.unvisited > 0, "the cut sinks wait for the next plan");
+    }
+}

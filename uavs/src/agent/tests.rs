@@ -1,0 +1,282 @@
+use super::*;
+use datamule_allocator::Picture;
+use datamule_planner::scenario::Format;
+use datamule_planner::Scenario;
+use datamule_wire::clock::mono_ns;
+use datamule_wire::config::RuntimeConfig;
+use datamule_wire::nodes::node_from_wire;
+
+/// The tiny network with a sparse P: sinks in a chain, each base linked
+/// to its 2 nearest, so legs pass over other sinks; `extra` goes into
+/// the scenario text (bounds, say).
+fn sparse_tiny(extra: &str) -> Scenario {
+    let text = include_str!("../../../scenarios/tiny.toml");
+    let chain: Vec<String> = (1..8).map(|i| format!("[\"{i}\", \"{}\"]", i + 1)).collect();
+    let text =
+        text.replace("sink_sink = \"complete\"", &format!("sink_sink = \"none\"\nextra = [{}]", chain.join(", ")));
+    let text = text.replace("[links]", &format!("{extra}\n[links]"));
+    Scenario::parse(&text, "tiny-sparse", Format::Toml).expect("the sparse variant loads")
+}
+
+/// The round-start assignments the allocator's picture makes.
+fn assignments(p: &Problem) -> Vec<Assignment> {
+    let mut pic = Picture::new(p, 60.0, &RuntimeConfig::default());
+    for u in 0..p.uavs.len() {
+        pic.on_telemetry(&Telemetry::standing(u as u32, 1, p.uavs[u].base as i32), 0);
+    }
+    pic.on_tick(0.0, 0);
+    pic.plan(0.0, 1_000_000).expect("a round start plans").sent
+}
+
+fn agent<'a>(p: &'a Problem, u: usize, dir: &std::path::Path) -> Agent<'a> {
+    let clock = SimClock { epoch_ns: mono_ns(), scale: 10.0 };
+    let at = Node::Base(p.uavs[u].base);
+    let mut a = Agent::new(u, p, clock, 1, RunDir::new(dir), at, Stamper::new(u as u32, 0, clock), UavSaved::default());
+    a.t = 0.0;
+    a
+}
+
+/// Fly `a` in ticks of `tick` scenario minutes, every hand-over answered
+/// at once; the nodes reached, in order.
+fn fly(agent: &mut Agent<'_>, a: &Assignment, tick: f64) -> Vec<Node> {
+    agent.assign(a, 0.0);
+    agent.trace = Some(Vec::new());
+    let mut now = 0.0;
+    while !agent.waypoints.is_empty() && now < 10_000.0 {
+        now += tick;
+        run_to(agent, now);
+    }
+    agent.trace.take().unwrap_or_default()
+}
+
+/// On time to the end, the energy and every arrival the planned ones.
+fn assert_flew_as_planned(ag: &Agent<'_>) {
+    let c = &ag.saved.conformance;
+    assert!(ag.on_time, "UAV {} kept to the plans it was sent", ag.u);
+    assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
+    assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-6), "UAV {}: {:?}", ag.u, c.arrival_deviation);
+}
+
+/// Run the flight model up to `now`, every hand-over answered at once.
+fn run_to(agent: &mut Agent<'_>, now: f64) {
+    loop {
+        match agent.advance(now) {
+            None => break,
+            Some(Need::Collect(_)) => agent.collected(true, now),
+            Some(Need::Deliver(_)) => agent.delivered(true, now),
+        }
+    }
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("datamule-agent-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("a temporary directory");
+    d
+}
+
+#[test]
+fn readings_on_board_at_a_base_without_a_plan_are_delivered_there() {
+    let s = sparse_tiny("");
+    let p = &s.problem;
+    let dir = temp_dir("idle");
+    let mut ag = agent(p, 0, &dir);
+    assert_eq!(ag.advance(0.5), None, "nothing on board: it stands idle");
+    assert_eq!(ag.phase, UavPhase::Idle);
+    ag.carried.push(Carried { reading: Reading { sink: 0, seq: 1, ..Reading::default() }, payload: vec![7; 8].into() });
+    let base = p.uavs[0].base;
+    assert_eq!(ag.advance(1.0), Some(Need::Deliver(base)));
+    assert_eq!(ag.phase, UavPhase::Delivering, "not idle while it carries readings");
+    // A failed delivery is tried again; a done one leaves it idle.
+    ag.delivered(false, 1.0);
+    assert_eq!(ag.advance(1.5), Some(Need::Deliver(base)));
+    ag.carried.clear();
+    ag.delivered(true, 1.5);
+    assert_eq!(ag.advance(2.0), None);
+    assert_eq!(ag.phase, UavPhase::Idle);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn flies_the_assignment_path_exactly_over_a_sparse_p() {
+    let s = sparse_tiny("");
+    let p = &s.problem;
+    let dir = temp_dir("path");
+    let mut passes = 0;
+    for a in assignments(p) {
+        let stops: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
+        passes += a.stops().iter().filter(|s| s.action == StopAction::Pass as u32).count();
+        // Coarse ticks: reaching a node mid-tick carries the rest on.
+        let mut ag = agent(p, a.uav as usize, &dir);
+        let flown = fly(&mut ag, &a, 0.37);
+        assert_eq!(flown, stops, "UAV {}: flown path against the assignment's", a.uav);
+        let c = &ag.saved.conformance;
+        assert!((c.energy_flown - a.planned_energy).abs() <= 1e-9 * (1.0 + a.planned_energy), "UAV {}", a.uav);
+        assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown));
+        assert!(c.arrival_deviation.iter().all(|d| d.abs() < 1e-9), "UAV {}: {:?}", a.uav, c.arrival_deviation);
+        assert_eq!(c.violations, [0; 4]);
+    }
+    assert!(passes > 0, "a sparse P makes some UAV pass over sinks");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn keeps_w_zero_and_says_so_when_it_cannot() {
+    let s = sparse_tiny("[bounds]\nmax_wait = 0.0\n");
+    let p = &s.problem;
+    let dir = temp_dir("wait");
+    for a in assignments(p) {
+        let mut ag = agent(p, a.uav as usize, &dir);
+        fly(&mut ag, &a, 0.05);
+        assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 0, "UAV {}", a.uav);
+    }
+    // An assignment that arrives a minute before the data is mature,
+    // with W = 0: the UAV collects on arrival, no waiting, and counts
+    // the broken bound.
+    let mut a = assignments(p).into_iter().find(|a| a.n_collect > 0).expect("someone collects");
+    let k = a.stops().iter().position(|s| s.action == StopAction::Collect as u32).unwrap();
+    a.path[k].ready_at = a.path[k].arrive + 1.0;
+    let mut ag = agent(p, a.uav as usize, &dir);
+    fly(&mut ag, &a, 0.05);
+    assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 1);
+    assert!(ag.saved.conformance.arrival_deviation.iter().all(|d| d.abs() < 1e-9));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn refuses_a_path_that_leaves_p() {
+    let s = sparse_tiny("");
+    let p = &s.problem;
+    let dir = temp_dir("refuse");
+    let mut a = assignments(p).into_iter().find(|a| a.n_stops > 2).expect("a route of some length");
+    // Skip a node: the hop is no longer a link of P.
+    let n = a.n_stops as usize;
+    a.path.copy_within(2..n, 1);
+    a.n_stops -= 1;
+    let mut ag = agent(p, a.uav as usize, &dir);
+    ag.assign(&a, 0.0);
+    assert!(ag.waypoints.is_empty() && ag.saved.dropped_messages == 1 && ag.epoch == 0);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_battery_short_of_the_next_collection_flies_home_and_says_so() {
+    let s = sparse_tiny("");
+    let mut p = s.problem.clone();
+    let a = assignments(&p).into_iter().find(|a| a.n_collect > 0).expect("someone collects");
+    let u = a.uav as usize;
+    // Enough to fly home from the base, not to go collecting.
+    p.uavs[u].battery = Some(1.0);
+    let dir = temp_dir("battery");
+    let mut ag = agent(&p, u, &dir);
+    let flown = fly(&mut ag, &a, 0.1);
+    assert_eq!(ag.saved.conformance.violations[VIOLATION_BATTERY], 1);
+    assert!(ag.waypoints.is_empty(), "it ends its way home");
+    assert!(matches!(ag.at, Some(Node::Base(_))), "at a base: {flown:?}");
+    assert_eq!(ag.done, 0, "nothing collected");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() {
+    // Fresh data weighted heavily: every UAV flies.
+    let s = Scenario::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-random-fresh.toml"
+    )))
+    .expect("the shipped scenario loads");
+    let p = &s.problem;
+    let dir = temp_dir("join");
+    // A long dispatch lead (20 scenario minutes): the prefix runs through
+    // several collections and the landing, and the new route leaves the
+    // base when the plan says.
+    let cfg = RuntimeConfig {
+        uav_silence_ms: 1_000,
+        resend_margin: 1.0,
+        dispatch_lead_ms: 2_000.0,
+        ..RuntimeConfig::default()
+    };
+    let mut pic = Picture::new(p, 60.0, &cfg);
+    let mut agents: Vec<Agent<'_>> = (0..p.uavs.len()).map(|u| agent(p, u, &dir)).collect();
+    for ag in &mut agents {
+        pic.on_telemetry(&ag.telemetry(), 0);
+    }
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    for a in &first {
+        agents[a.uav as usize].assign(a, 0.0);
+    }
+    // Fly until every route is under way, reporting as a UAV does.
+    let tick = 0.37;
+    let mid = first.iter().filter_map(|a| a.stops().first().map(|s| s.arrive)).fold(0.0, f64::max) + 0.5;
+    let mut now = 0.0;
+    while now < mid {
+        now += tick;
+        for ag in &mut agents {
+            run_to(ag, now);
+        }
+    }
+    let wall = 2_000_000_000;
+    for ag in agents.iter_mut().skip(1) {
+        let t = ag.telemetry();
+        assert!(t.path_index >= 0 || ag.waypoints.is_empty(), "UAV {} flies its plan on time", ag.u);
+        pic.on_telemetry(&t, wall);
+    }
+    // UAV 0 falls silent: its sinks go to the others, whose routes are
+    // repaired from where their plans have them.
+    pic.on_tick(now, wall);
+    let again = pic.plan(now, wall).expect("a lost UAV re-plans").sent;
+    assert!(again.iter().any(|a| a.n_prefix > 0), "a re-plan in flight keeps a committed prefix");
+    for a in &again {
+        agents[a.uav as usize].assign(a, now);
+        assert_eq!(agents[a.uav as usize].epoch, a.epoch, "UAV {} takes it", a.uav);
+    }
+    while agents.iter().skip(1).any(|ag| !ag.waypoints.is_empty()) && now < 10_000.0 {
+        now += tick;
+        for ag in agents.iter_mut().skip(1) {
+            run_to(ag, now);
+        }
+    }
+    for ag in agents.iter().skip(1) {
+        assert_flew_as_planned(ag);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
+    let s = sparse_tiny("");
+    let p = &s.problem;
+    let dir = temp_dir("missed");
+    let a = assignments(p).into_iter().max_by_key(|a| a.n_stops).expect("some route");
+    let mut ag = agent(p, a.uav as usize, &dir);
+    ag.assign(&a, 0.0);
+    ag.trace = Some(Vec::new());
+    // Fly until two stops are behind it.
+    let mut now = 0.0;
+    while ag.waypoints.front().and_then(|w| w.index).is_some_and(|i| i < 2) {
+        now += 0.05;
+        run_to(&mut ag, now);
+    }
+    let j = ag.waypoints.front().and_then(|w| w.index).expect("on its path") as usize;
+    assert!(ag.on_time && j + 1 < a.n_stops as usize, "under way on time, stop {j}");
+    // The allocator made epoch +1 (never heard) and then +2, whose
+    // prefix is copied from +1: the stops from one it has passed on.
+    let mut c = Assignment { epoch: a.epoch + 2, commit_from: a.epoch + 1, ..a };
+    let rest = &a.stops()[j - 1..];
+    c.path[..rest.len()].copy_from_slice(rest);
+    c.n_stops = rest.len() as u32;
+    c.n_prefix = rest.len() as u32;
+    c.prefix_from = 7;
+    ag.assign(&c, now);
+    assert_eq!(ag.epoch, c.epoch, "it takes the plan");
+    assert_eq!(ag.waypoints.front().and_then(|w| w.index), Some(1), "joined at the stop it flies to");
+    while !ag.waypoints.is_empty() && now < 10_000.0 {
+        now += 0.05;
+        run_to(&mut ag, now);
+    }
+    let flown = ag.trace.take().unwrap_or_default();
+    let planned: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
+    assert_eq!(flown, planned, "the path as first planned, nothing flown twice");
+    assert_flew_as_planned(&ag);
+    let _ = std::fs::remove_dir_all(dir);
+}
