@@ -8,13 +8,17 @@ pub struct BenchArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Run only these parts, comma-separated: hop, bulk, floor, answer, replan, idle (default: all).
+    /// Run only these parts, comma-separated: hop, bulk, floor, answer, handover, payload, replan,
+    /// idle (default: all).
     #[arg(long, value_delimiter = ',', value_parser = parse_part)]
     pub only: Vec<Part>,
 }
 
 fn parse_part(s: &str) -> Result<Part, String> {
-    Part::parse(s).ok_or_else(|| format!("`{s}`: expected one of hop, bulk, floor, answer, replan, idle"))
+    Part::parse(s).ok_or_else(|| {
+        let names: Vec<&str> = Part::ALL.iter().map(|p| p.name()).collect();
+        format!("`{s}`: expected one of {}", names.join(", "))
+    })
 }
 
 pub fn bench(args: BenchArgs) -> Result<()> {

@@ -35,9 +35,9 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Run the process set under seeded SIGKILLs and freezes, checking invariants.
     Soak(run::SoakArgs),
-    /// Attach read-only to a running run: list, echo, hz, latency, status, record, replay.
+    /// Attach read-only to a running run: list, echo, hz, latency, status, web, record, export, replay.
     Probe(probe::ProbeArgs),
-    /// Measure the transports side by side: message hops and bulk hand-over.
+    /// Measure side by side: message hops, bulk and run hand-overs, the live re-plan, idle CPU.
     Bench(bench::BenchArgs),
     /// Print the resolved problem as JSON, for solvers outside datamule.
     Model(model::ModelArgs),
