@@ -19,11 +19,13 @@
 //!
 //! - [`agent`]: the state machine, without IPC;
 //! - [`link`]: its requests (collect, deliver) and telemetry;
-//! - [`process`]: the loop.
+//! - [`process`]: the loop;
+//! - [`saver`]: its saved state, written off the loop.
 
 pub mod agent;
 pub mod link;
 pub mod process;
+pub mod saver;
 
 pub use agent::{Carried, UavSaved};
 pub use link::take_batch;

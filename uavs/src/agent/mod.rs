@@ -18,11 +18,13 @@ use datamule_wire::abi::uav_to_allocator::{
 use datamule_wire::abi::{Header, Reading, NO_NODE};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::nodes::node_to_wire;
-use datamule_wire::rundir::{write_json, RunDir};
+use datamule_wire::rundir::RunDir;
 use serde::{Deserialize, Serialize};
 
 /// Slack on bound checks, scenario minutes (the planner's own tolerance).
 mod assign;
+
+use crate::saver::Saver;
 
 const EPS: f64 = 1e-6;
 
@@ -174,6 +176,8 @@ pub struct Agent<'a> {
     pub trace: Option<Vec<Node>>,
     /// Where arrival deviations are appended.
     arrivals: Option<std::fs::File>,
+    /// Writes `saved` off the loop ([`crate::saver`]).
+    saver: Saver,
     /// Assignments read while a hand-over was being answered, with the
     /// scenario and wall time they were read: taken in order once it ends
     /// ([`Agent::take_heard`]).
@@ -199,7 +203,6 @@ impl<'a> Agent<'a> {
             p,
             clock,
             per_proc,
-            dir,
             pos: p.pos(at),
             at: Some(at),
             leg: None,
@@ -223,8 +226,10 @@ impl<'a> Agent<'a> {
             violations: [0; 4],
             trace: None,
             arrivals: None,
+            saver: Saver::spawn(dir.uav_state(u)),
             heard: VecDeque::new(),
             last_telemetry: Instant::now(),
+            dir,
         }
     }
 
@@ -314,9 +319,7 @@ impl<'a> Agent<'a> {
         self.saved.energy_used = self.energy_used;
         self.saved.carried =
             self.carried.iter().map(|c| (c.reading.sink, c.reading.seq, c.payload.len() as u64)).collect();
-        if let Err(e) = write_json(&self.dir.uav_state(self.u), &self.saved) {
-            tracing::warn!("cannot save state: {e}");
-        }
+        self.saver.post(self.saved.clone());
     }
 
     /// Energy for the path up to the next collection and from it to the
