@@ -58,9 +58,9 @@ impl Proc {
         self.stamp.stamp()
     }
 
-    fn publish(&mut self, sink: u32) -> Result<(), rusqlite::Error> {
+    fn publish(&mut self, sink: u32) {
         let now = self.clock.now();
-        let (pending, pending_bytes, buffered, oldest) = self.store.pending(sink, now, self.lease)?;
+        let (pending, pending_bytes, buffered, oldest) = self.store.pending(sink, now, self.lease);
         let c = self.store.counters.get(&sink).copied().unwrap_or_default();
         let r = Readiness {
             header: self.header(),
@@ -76,7 +76,6 @@ impl Proc {
             _reserved: 0,
         };
         let _ = self.readiness.send_copy(r);
-        Ok(())
     }
 
     fn tick(&mut self, marks: &[(u32, u64)], republish: bool) -> Result<(), rusqlite::Error> {
@@ -94,7 +93,7 @@ impl Proc {
         // latency (`datamule bench --only replan`).
         if republish {
             for k in 0..self.sinks.len() {
-                self.publish(self.sinks[k])?;
+                self.publish(self.sinks[k]);
             }
             let _ = self.wake_allocator.notify();
         }
@@ -148,7 +147,7 @@ impl Proc {
             if let Err(e) = self.uav_wakes.notify(child.node(), r.uav as usize) {
                 tracing::warn!("{e}");
             }
-            self.publish(r.sink)?;
+            self.publish(r.sink);
             // A hand-over re-plans: wake the allocator at once.
             let _ = self.wake_allocator.notify();
         }

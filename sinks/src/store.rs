@@ -8,7 +8,7 @@
 //! Readers for the summary and the soak are here too, so the schema is
 //! written down once.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::mem::MaybeUninit;
 use std::path::Path;
 
@@ -60,7 +60,22 @@ pub struct Counters {
     pub dropped_bytes: u64,
 }
 
+/// A buffered reading as the store keeps it in memory beside its row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Entry {
+    produced_at: f64,
+    bytes: u64,
+    handed_at: Option<f64>,
+}
+
 /// The durable buffer of one sink process.
+///
+/// Beside the database it keeps each hosted sink's buffered readings in
+/// memory (seq, time, size, when handed), loaded when it opens and changed
+/// only after the transaction that changes the rows commits: counting a
+/// sink's readings and what is pending (every tick and every readiness)
+/// used to be SQL aggregates over the sink's rows, and at 1,000 sinks a
+/// UAV's hand-over request waited behind them.
 #[derive(Debug)]
 pub struct SinkStore {
     db: Connection,
@@ -68,6 +83,7 @@ pub struct SinkStore {
     hosted: HashMap<u32, Hosted>,
     pub capacity: usize,
     pub counters: HashMap<u32, Counters>,
+    buffered: HashMap<u32, BTreeMap<u64, Entry>>,
 }
 
 impl SinkStore {
@@ -120,8 +136,23 @@ impl SinkStore {
             )?;
             counters.insert(s, c);
         }
+        let mut buffered: HashMap<u32, BTreeMap<u64, Entry>> =
+            hosted.iter().map(|h| (h.index, BTreeMap::new())).collect();
+        {
+            let mut q = db.prepare("SELECT sink, seq, produced_at, bytes, handed_at FROM buffer")?;
+            let rows = q.query_map([], |r| {
+                let entry = Entry { produced_at: r.get(2)?, bytes: r.get::<_, i64>(3)? as u64, handed_at: r.get(4)? };
+                Ok((r.get::<_, u32>(0)?, r.get::<_, i64>(1)? as u64, entry))
+            })?;
+            for row in rows {
+                let (sink, seq, entry) = row?;
+                if let Some(b) = buffered.get_mut(&sink) {
+                    b.insert(seq, entry);
+                }
+            }
+        }
         let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
-        Ok(SinkStore { db, key, hosted, capacity, counters })
+        Ok(SinkStore { db, key, hosted, capacity, counters, buffered })
     }
 
     /// Produce every reading of `sink` due by `now` (reading n at n / rate).
@@ -146,6 +177,10 @@ impl SinkStore {
         }
         let tx = self.db.unchecked_transaction()?;
         let mut done = Vec::with_capacity(todo.len());
+        // Rows inserted, and how many of the oldest each sink dropped:
+        // applied to the memory once committed.
+        let mut inserted = Vec::new();
+        let mut dropped = Vec::new();
         let mut payload = Vec::new();
         {
             let mut ins = tx.prepare_cached("INSERT OR IGNORE INTO buffer VALUES (?1, ?2, ?3, ?4, NULL, ?5)")?;
@@ -157,19 +192,22 @@ impl SinkStore {
                     payload.resize(h.reading_bytes as usize, 0);
                     seal::generate_payload(&h.id, seq, &mut payload);
                     let mac = self.key.mac(&h.id, seq, at, &payload);
-                    ins.execute(params![sink, seq as i64, at, payload.len() as i64, &mac[..]])?;
+                    if ins.execute(params![sink, seq as i64, at, payload.len() as i64, &mac[..]])? == 1 {
+                        let entry = Entry { produced_at: at, bytes: payload.len() as u64, handed_at: None };
+                        inserted.push((sink, seq, entry));
+                    }
                     put.execute(params![sink, seq as i64, &payload[..]])?;
                     c.produced_bytes += payload.len() as u64;
                 }
-                let held: i64 =
-                    tx.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
-                let over = held - self.capacity as i64;
+                let mine = self.buffered.get(&sink);
+                let new = inserted.iter().rev().take_while(|(s, _, _)| *s == sink).count();
+                let held = mine.map_or(0, BTreeMap::len) + new;
+                let over = held as i64 - self.capacity as i64;
                 if over > 0 {
-                    let bytes: i64 = tx.query_row(
-                        "SELECT COALESCE(SUM(bytes), 0) FROM (SELECT bytes FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2)",
-                        params![sink, over],
-                        |r| r.get(0),
-                    )?;
+                    // The oldest `over`: those buffered first, then the new.
+                    let older = mine.into_iter().flat_map(|b| b.values().map(|e| e.bytes));
+                    let newer = inserted[inserted.len() - new..].iter().map(|(_, _, e)| e.bytes);
+                    let bytes: u64 = older.chain(newer).take(over as usize).sum();
                     tx.execute(
                         "INSERT OR IGNORE INTO dropped SELECT sink, seq, bytes FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",
                         params![sink, over],
@@ -179,7 +217,8 @@ impl SinkStore {
                         params![sink, over],
                     )?;
                     c.dropped += over as u64;
-                    c.dropped_bytes += bytes as u64;
+                    c.dropped_bytes += bytes;
+                    dropped.push((sink, over as usize));
                 }
                 let made = due - c.produced;
                 c.produced = due;
@@ -191,6 +230,15 @@ impl SinkStore {
             }
         }
         tx.commit()?;
+        for (sink, seq, entry) in inserted {
+            self.buffered.entry(sink).or_default().insert(seq, entry);
+        }
+        for (sink, over) in dropped {
+            let b = self.buffered.entry(sink).or_default();
+            for _ in 0..over {
+                b.pop_first();
+            }
+        }
         let mut made = 0;
         for (sink, n, c) in done {
             self.counters.insert(sink, c);
@@ -217,6 +265,15 @@ impl SinkStore {
             }
         }
         tx.commit()?;
+        for &(sink, upto) in marks {
+            if let Some(b) = self.buffered.get_mut(&sink) {
+                let gone: Vec<u64> =
+                    b.range(..=upto).filter(|(_, e)| e.handed_at.is_some()).map(|(&seq, _)| seq).collect();
+                for seq in gone {
+                    b.remove(&seq);
+                }
+            }
+        }
         Ok(freed)
     }
 
@@ -285,6 +342,13 @@ impl SinkStore {
             )?;
         }
         tx.commit()?;
+        if let Some(b) = self.buffered.get_mut(&sink) {
+            for h in out.iter().flatten() {
+                if let Some(e) = b.get_mut(&h.reading.seq) {
+                    e.handed_at = Some(now);
+                }
+            }
+        }
         let c = self.counters.entry(sink).or_default();
         c.last_collected_at = now;
         c.last_collected_by = uav as i32;
@@ -307,17 +371,18 @@ impl SinkStore {
     }
 
     /// (pending not yet handed out, their bytes, held in all, oldest pending time).
-    pub fn pending(&self, sink: u32, now: f64, lease: f64) -> Result<(u32, u64, u64, f64), rusqlite::Error> {
-        // (`bytes` is each payload's length, kept beside it.)
-        let (n, bytes, oldest): (i64, i64, Option<f64>) = self.db.query_row(
-            "SELECT COUNT(*), COALESCE(SUM(bytes), 0), MIN(produced_at) FROM buffer
-             WHERE sink = ?1 AND (handed_at IS NULL OR handed_at < ?2)",
-            params![sink, now - lease],
-            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
-        )?;
-        let held: i64 =
-            self.db.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0))?;
-        Ok((n as u32, bytes as u64, held as u64, oldest.unwrap_or(f64::NAN)))
+    pub fn pending(&self, sink: u32, now: f64, lease: f64) -> (u32, u64, u64, f64) {
+        let Some(b) = self.buffered.get(&sink) else { return (0, 0, 0, f64::NAN) };
+        let (mut n, mut bytes, mut oldest) = (0u32, 0u64, f64::NAN);
+        for e in b.values().filter(|e| e.handed_at.is_none_or(|h| h < now - lease)) {
+            n += 1;
+            bytes += e.bytes;
+            // In seq order, so the first is the oldest.
+            if oldest.is_nan() {
+                oldest = e.produced_at;
+            }
+        }
+        (n, bytes, b.len() as u64, oldest)
     }
 }
 
@@ -411,11 +476,77 @@ mod tests {
         // 4, 5 handed: the watermarks free 4, 5 of sink 1 and 4 of sink 3.
         assert_eq!(st.release_all(&[(1, 5), (3, 4)]).unwrap(), 3);
         for (s, held) in [(1, 3), (2, 5), (3, 4)] {
-            assert_eq!(st.pending(s, 4.0, 1.0).unwrap().2, held, "sink {s}");
+            assert_eq!(st.pending(s, 4.0, 1.0).2, held, "sink {s}");
         }
         drop(st);
         let st = SinkStore::open(&path, &hosted(&[1, 2, 3], 10), 5, key()).unwrap();
         assert!([1, 2, 3].iter().all(|s| st.counters[s].produced == 8), "durable");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// What the buffer holds for `sink`, asked of the database: pending
+    /// (count, bytes, oldest), and held.
+    fn pending_in_sql(st: &SinkStore, sink: u32, now: f64, lease: f64) -> (u32, u64, u64, f64) {
+        let (n, bytes, oldest): (i64, i64, Option<f64>) = st
+            .db
+            .query_row(
+                "SELECT COUNT(*), COALESCE(SUM(bytes), 0), MIN(produced_at) FROM buffer
+                 WHERE sink = ?1 AND (handed_at IS NULL OR handed_at < ?2)",
+                params![sink, now - lease],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .unwrap();
+        let held: i64 =
+            st.db.query_row("SELECT COUNT(*) FROM buffer WHERE sink = ?1", params![sink], |r| r.get(0)).unwrap();
+        (n as u32, bytes as u64, held as u64, oldest.unwrap_or(f64::NAN))
+    }
+
+    fn same(a: (u32, u64, u64, f64), b: (u32, u64, u64, f64)) -> bool {
+        (a.0, a.1, a.2) == (b.0, b.1, b.2) && (a.3 == b.3 || (a.3.is_nan() && b.3.is_nan()))
+    }
+
+    #[test]
+    fn what_it_keeps_in_memory_is_what_the_database_holds() {
+        let (dir, path) = fresh_db("mirror");
+        let sinks = [1u32, 2, 3];
+        // Sink 2's readings are larger: bytes must add up per reading.
+        let mut hosted = hosted(&sinks, 10);
+        hosted[1].reading_bytes = 33;
+        let mut st = SinkStore::open(&path, &hosted, 6, key()).unwrap();
+        let (rate, lease) = (3.0, 0.5);
+        let mut seed = 7u64;
+        let mut next = move |n: u64| {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 33) % n
+        };
+        let mut now = 0.0;
+        for step in 0..400 {
+            now += 0.05 * (1 + next(4)) as f64;
+            let sink = sinks[next(3) as usize];
+            match next(5) {
+                0 | 1 => {
+                    st.produce_all(&sinks, now, rate).unwrap();
+                }
+                2 => {
+                    let room = 10 * (1 + next(6));
+                    st.hand_over(sink, 0, now, lease, room, LIMITS).unwrap();
+                }
+                3 => {
+                    let upto = st.counters[&sink].produced.saturating_sub(next(4));
+                    st.release_all(&[(sink, upto)]).unwrap();
+                }
+                _ => {
+                    drop(st);
+                    st = SinkStore::open(&path, &hosted, 6, key()).unwrap();
+                }
+            }
+            for s in sinks {
+                let (mem, sql) = (st.pending(s, now, lease), pending_in_sql(&st, s, now, lease));
+                assert!(same(mem, sql), "step {step}, sink {s}: memory {mem:?}, database {sql:?}");
+            }
+        }
+        // The run went through overflow, hand-overs and releases.
+        assert!(sinks.iter().all(|s| st.counters[s].dropped > 0), "every sink overflowed");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -432,11 +563,11 @@ mod tests {
         assert_eq!(st.hand_over(3, 2, 3.5, 1.0, u64::MAX, ALL).unwrap().concat().len(), 4);
         st.release_all(&[(3, 2)]).unwrap();
         // 1 and 2 handed and passed: freed.
-        assert_eq!(st.pending(3, 3.5, 1.0).unwrap().2, 2);
+        assert_eq!(st.pending(3, 3.5, 1.0).2, 2);
         // 4 more due: 6 held > 5, the oldest (3) is dropped and counted.
         assert_eq!(st.produce(3, 4.0, 2.0).unwrap(), 4);
         assert_eq!(st.counters[&3].dropped, 1);
-        let (_, _, held, _) = st.pending(3, 4.0, 1.0).unwrap();
+        let (_, _, held, _) = st.pending(3, 4.0, 1.0);
         assert_eq!(held, 5);
         // Durable: a reopened store has the same counters.
         drop(st);
@@ -463,7 +594,7 @@ mod tests {
         st.produce(4, 3.0, 2.0).unwrap();
         let one = st.hand_over(4, 0, 9.0, 1.0, u64::MAX, BatchLimits { batches: 1, ..LIMITS }).unwrap();
         assert_eq!(one.concat().iter().map(|h| h.reading.seq).collect::<Vec<_>>(), vec![4, 5]);
-        assert_eq!(st.pending(4, 9.0, 1.0).unwrap().0, 1, "reading 6 is still pending");
+        assert_eq!(st.pending(4, 9.0, 1.0).0, 1, "reading 6 is still pending");
         for h in &got {
             let r = h.reading;
             let mut out = vec![MaybeUninit::uninit(); r.bytes as usize];
