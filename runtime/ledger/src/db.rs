@@ -55,59 +55,40 @@ impl Mark {
     }
 }
 
-/// Commit one delivery (its header `d` and payload slice `slice`, both
-/// copied out of shared memory); returns the ack and the (sink, seq)
-/// newly stored. A reading is stored only if its MAC verifies under `key`.
-pub fn commit(
+/// A delivery copied out of shared memory: its header and payload slice.
+pub type Copied = (Delivery, Vec<u8>);
+
+/// What one delivery came to: its ack and the (sink, seq) newly stored.
+pub type Answer = (DeliveryAck, Vec<(usize, u64)>);
+
+/// Commit deliveries (each copied out of shared memory) in one
+/// transaction; returns each one's ack and the (sink, seq) it newly
+/// stored. A reading is stored only if its MAC verifies under `key`; one
+/// delivered twice (in two deliveries, even of one transaction) is a
+/// duplicate the second time.
+pub fn commit_all(
     db: &Connection,
     p: &Problem,
     key: &Key,
-    d: &Delivery,
-    slice: &[u8],
+    deliveries: &[Copied],
     now: f64,
-) -> Result<(DeliveryAck, Vec<(usize, u64)>), rusqlite::Error> {
-    let uav = p.uavs.get(d.uav as usize).map_or("?", |u| u.id.as_str());
-    let base = p.bases.get(d.base as usize).map_or("?", |b| b.id.as_str());
-    let mut ack = DeliveryAck::default();
-    let mut stored = Vec::new();
+) -> Result<Vec<Answer>, rusqlite::Error> {
     let tx = db.unchecked_transaction()?;
+    let mut out = Vec::with_capacity(deliveries.len());
     {
         let mut ins = tx.prepare_cached(
             "INSERT OR IGNORE INTO readings (sink, seq, produced_at, delivered_at, uav, base, payload, mac)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
         )?;
-        let n = (d.count as usize).min(d.readings.len());
-        for r in &d.readings[..n] {
-            let Some(sink) = p.sinks.get(r.sink as usize) else {
-                ack.rejected += 1;
-                continue;
-            };
-            // Nothing is produced in the future: sinks and ledger share the
-            // run's clock.
-            let from_the_future = r.produced_at > now + 1e-6;
-            let payload = r.payload_in(slice);
-            if r.seq == 0 || !r.produced_at.is_finite() || from_the_future || d.uav as usize >= p.uavs.len() {
-                ack.rejected += 1;
-                continue;
-            }
-            // A payload outside the message (truncated) is malformed.
-            let Some(payload) = payload else {
-                ack.rejected += 1;
-                continue;
-            };
-            if !key.verify(&sink.id, r.seq, r.produced_at, payload, &r.mac) {
-                ack.forged += 1;
-                continue;
-            }
-            let row = params![sink.id, r.seq as i64, r.produced_at, now, uav, base, payload, &r.mac[..]];
-            if ins.execute(row)? == 1 {
-                ack.accepted += 1;
-                stored.push((r.sink as usize, r.seq));
-            } else {
-                ack.duplicates += 1;
-            }
+        let mut total = DeliveryAck::default();
+        for (d, slice) in deliveries {
+            let stored = store(&mut ins, p, key, d, slice, now)?;
+            total.duplicates += stored.0.duplicates;
+            total.rejected += stored.0.rejected;
+            total.forged += stored.0.forged;
+            out.push(stored);
         }
-        for (name, v) in [("duplicates", ack.duplicates), ("rejected", ack.rejected), ("forged", ack.forged)] {
+        for (name, v) in [("duplicates", total.duplicates), ("rejected", total.rejected), ("forged", total.forged)] {
             if v > 0 {
                 tx.execute(
                     "INSERT INTO counters (name, value) VALUES (?1, ?2) ON CONFLICT(name) DO UPDATE SET value = value + ?2",
@@ -117,6 +98,54 @@ pub fn commit(
         }
     }
     tx.commit()?;
+    Ok(out)
+}
+
+/// Store one delivery's readings with `ins` (inside the caller's
+/// transaction).
+fn store(
+    ins: &mut rusqlite::CachedStatement<'_>,
+    p: &Problem,
+    key: &Key,
+    d: &Delivery,
+    slice: &[u8],
+    now: f64,
+) -> Result<Answer, rusqlite::Error> {
+    let uav = p.uavs.get(d.uav as usize).map_or("?", |u| u.id.as_str());
+    let base = p.bases.get(d.base as usize).map_or("?", |b| b.id.as_str());
+    let mut ack = DeliveryAck::default();
+    let mut stored = Vec::new();
+    let n = (d.count as usize).min(d.readings.len());
+    for r in &d.readings[..n] {
+        let Some(sink) = p.sinks.get(r.sink as usize) else {
+            ack.rejected += 1;
+            continue;
+        };
+        // Nothing is produced in the future: sinks and ledger share the
+        // run's clock.
+        let from_the_future = r.produced_at > now + 1e-6;
+        let payload = r.payload_in(slice);
+        if r.seq == 0 || !r.produced_at.is_finite() || from_the_future || d.uav as usize >= p.uavs.len() {
+            ack.rejected += 1;
+            continue;
+        }
+        // A payload outside the message (truncated) is malformed.
+        let Some(payload) = payload else {
+            ack.rejected += 1;
+            continue;
+        };
+        if !key.verify(&sink.id, r.seq, r.produced_at, payload, &r.mac) {
+            ack.forged += 1;
+            continue;
+        }
+        let row = params![sink.id, r.seq as i64, r.produced_at, now, uav, base, payload, &r.mac[..]];
+        if ins.execute(row)? == 1 {
+            ack.accepted += 1;
+            stored.push((r.sink as usize, r.seq));
+        } else {
+            ack.duplicates += 1;
+        }
+    }
     Ok((ack, stored))
 }
 
@@ -268,7 +297,7 @@ mod tests {
         let one = |r: Reading, slice: &[u8]| {
             let mut d = Delivery { count: 1, ..Delivery::default() };
             d.readings[0] = r;
-            commit(&db, p, &key, &d, slice, 2.0).unwrap().0
+            commit_all(&db, p, &key, &[(d, slice.to_vec())], 2.0).unwrap()[0].0
         };
         let mut flipped = payload.clone();
         flipped[0] ^= 1;
@@ -282,8 +311,21 @@ mod tests {
         assert_eq!(counter(&db, "forged"), 3);
         assert_eq!(counter(&db, "duplicates"), 1);
         assert_eq!(counter(&db, "rejected"), 1);
+        // Three deliveries in one transaction: each gets its own ack, and
+        // the reading in the second and third is stored once.
+        let second = Reading { seq: 2, mac: key.mac(sink, 2, 1.0, &payload), ..good };
+        let delivery = |r: Reading| {
+            let mut d = Delivery { count: 1, ..Delivery::default() };
+            d.readings[0] = r;
+            (d, payload.clone())
+        };
+        let acks = commit_all(&db, p, &key, &[delivery(good), delivery(second), delivery(second)], 2.0).unwrap();
+        let verdicts: Vec<(u32, u32)> = acks.iter().map(|(a, _)| (a.accepted, a.duplicates)).collect();
+        assert_eq!(verdicts, vec![(0, 1), (1, 0), (0, 1)]);
+        assert_eq!(acks[1].1, vec![(0, 2)], "what the second stored");
+        assert_eq!(counter(&db, "duplicates"), 3);
         let rows: i64 = db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get(0)).unwrap();
-        assert_eq!(rows, 1);
+        assert_eq!(rows, 2);
         drop(db);
         let _ = std::fs::remove_file(&path);
     }

@@ -21,6 +21,8 @@ use crate::db::{self, Mark};
 
 /// Watermarks are republished this often even without deliveries.
 const WATERMARK_PERIOD: Duration = Duration::from_millis(500);
+/// Deliveries committed in one transaction, at most.
+const GROUP: usize = 16;
 
 /// Why the ledger stopped.
 #[derive(Debug, Error)]
@@ -95,40 +97,55 @@ impl Ledger<'_> {
         }
     }
 
+    /// Answer the deliveries waiting, [`GROUP`] at a time: each group is
+    /// one transaction (one commit for up to 16 deliveries, not one each:
+    /// at 1,000 sinks and 50 UAVs the ledger's commits were what UAVs
+    /// waited for at their bases), acked once it commits. It beats between
+    /// groups: a ledger answering a long queue is busy, not hung.
     fn serve(&mut self, child: &Child, server: &DeliverServer) {
         let mut committed_any = false;
-        while let Ok(Some(req)) = server.receive() {
-            // Copied out of shared memory before anything is checked: the
-            // MAC verified is over the bytes that are stored.
-            let d: Delivery = *req.user_header();
-            // Only the UAV it names may deliver (its own copies, sealed by
-            // the sinks); anyone else is refused before the database.
-            let uav = d.uav as usize;
-            if !child.believe(&req.header().node_id(), Role::Uav(uav), Some(d.header.incarnation)) {
-                let _ = req.send_copy(DeliveryAck { header: self.header(), status: 2, ..DeliveryAck::default() });
-                continue;
+        loop {
+            let mut requests = Vec::new();
+            let mut copied = Vec::new();
+            while requests.len() < GROUP {
+                let Ok(Some(req)) = server.receive() else { break };
+                // Copied out of shared memory before anything is checked:
+                // the MAC verified is over the bytes that are stored.
+                let d: Delivery = *req.user_header();
+                // Only the UAV it names may deliver (its own copies, sealed
+                // by the sinks); anyone else is refused before the database.
+                if !child.believe(&req.header().node_id(), Role::Uav(d.uav as usize), Some(d.header.incarnation)) {
+                    let _ = req.send_copy(DeliveryAck { header: self.header(), status: 2, ..DeliveryAck::default() });
+                    continue;
+                }
+                copied.push((d, req.payload().to_vec()));
+                requests.push(req);
             }
-            let slice = req.payload().to_vec();
-            let ack = match db::commit(&self.db, self.problem, &self.key, &d, &slice, self.clock.now()) {
-                Ok((ack, stored)) => {
-                    for (sink, s) in stored {
-                        self.marks[sink].add(s);
-                    }
+            if requests.is_empty() {
+                break;
+            }
+            let results = match db::commit_all(&self.db, self.problem, &self.key, &copied, self.clock.now()) {
+                Ok(results) => {
                     committed_any = true;
-                    ack
+                    results
                 }
                 Err(e) => {
-                    tracing::error!("commit failed, delivery not acked: {e}");
-                    DeliveryAck { status: 1, ..DeliveryAck::default() }
+                    tracing::error!("commit failed, {} deliveries not acked: {e}", copied.len());
+                    vec![(DeliveryAck { status: 1, ..DeliveryAck::default() }, Vec::new()); copied.len()]
                 }
             };
-            let ack = DeliveryAck { header: self.header(), ..ack };
-            let _ = req.send_copy(ack);
-            if uav < self.problem.uavs.len() {
-                if let Err(e) = self.uav_wakes.notify(child.node(), uav) {
-                    tracing::warn!("{e}");
+            for ((req, (d, _)), (ack, stored)) in requests.iter().zip(&copied).zip(results) {
+                for (sink, seq) in stored {
+                    self.marks[sink].add(seq);
+                }
+                let _ = req.send_copy(DeliveryAck { header: self.header(), ..ack });
+                if (d.uav as usize) < self.problem.uavs.len() {
+                    if let Err(e) = self.uav_wakes.notify(child.node(), d.uav as usize) {
+                        tracing::warn!("{e}");
+                    }
                 }
             }
+            child.beat();
         }
         if committed_any {
             self.publish_marks();
