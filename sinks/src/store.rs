@@ -435,6 +435,8 @@ pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     fn hosted(sinks: &[u32], bytes: u32) -> Vec<Hosted> {
         sinks.iter().map(|&index| Hosted { index, id: format!("S{index}"), reading_bytes: bytes }).collect()
@@ -514,12 +516,9 @@ mod tests {
         hosted[1].reading_bytes = 33;
         let mut st = SinkStore::open(&path, &hosted, 6, key()).unwrap();
         let (rate, lease) = (3.0, 0.5);
-        let mut seed = 7u64;
-        let mut next = move |n: u64| {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 33) % n
-        };
-        let mut now = 0.0;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut next = move |n: u64| rng.random_range(0..n);
+        let (mut now, mut handed, mut freed) = (0.0, 0, 0);
         for step in 0..400 {
             now += 0.05 * (1 + next(4)) as f64;
             let sink = sinks[next(3) as usize];
@@ -529,11 +528,11 @@ mod tests {
                 }
                 2 => {
                     let room = 10 * (1 + next(6));
-                    st.hand_over(sink, 0, now, lease, room, LIMITS).unwrap();
+                    handed += st.hand_over(sink, 0, now, lease, room, LIMITS).unwrap().concat().len();
                 }
                 3 => {
                     let upto = st.counters[&sink].produced.saturating_sub(next(4));
-                    st.release_all(&[(sink, upto)]).unwrap();
+                    freed += st.release_all(&[(sink, upto)]).unwrap();
                 }
                 _ => {
                     drop(st);
@@ -547,6 +546,7 @@ mod tests {
         }
         // The run went through overflow, hand-overs and releases.
         assert!(sinks.iter().all(|s| st.counters[s].dropped > 0), "every sink overflowed");
+        assert!(handed > 0 && freed > 0, "handed {handed}, freed {freed}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
