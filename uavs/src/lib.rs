@@ -12,7 +12,8 @@
 //!
 //! A newer assignment replaces the current one; the UAV first finishes the
 //! leg it is on (the planner plans from the leg's end) and the transfer
-//! time it is in. Its position is saved in the run directory at every stop,
+//! time it is in. Its position is saved in the run directory at every stop
+//! (by a writer thread, so the loop never waits on the disk),
 //! so a restarted agent resumes where its predecessor last stood; what that
 //! one carried is lost with it and handed out again by the sinks after
 //! their lease.
