@@ -187,6 +187,7 @@ impl SinkStore {
             let mut put = tx.prepare_cached("INSERT OR IGNORE INTO payloads VALUES (?1, ?2, ?3)")?;
             for &(sink, mut c) in &todo {
                 let Some(h) = self.hosted.get(&sink) else { continue };
+                let first_new = inserted.len();
                 for seq in c.produced + 1..=due {
                     let at = seq as f64 / rate;
                     payload.resize(h.reading_bytes as usize, 0);
@@ -200,13 +201,13 @@ impl SinkStore {
                     c.produced_bytes += payload.len() as u64;
                 }
                 let mine = self.buffered.get(&sink);
-                let new = inserted.iter().rev().take_while(|(s, _, _)| *s == sink).count();
-                let held = mine.map_or(0, BTreeMap::len) + new;
+                let new = &inserted[first_new..];
+                let held = mine.map_or(0, BTreeMap::len) + new.len();
                 let over = held as i64 - self.capacity as i64;
                 if over > 0 {
                     // The oldest `over`: those buffered first, then the new.
                     let older = mine.into_iter().flat_map(|b| b.values().map(|e| e.bytes));
-                    let newer = inserted[inserted.len() - new..].iter().map(|(_, _, e)| e.bytes);
+                    let newer = new.iter().map(|(_, _, e)| e.bytes);
                     let bytes: u64 = older.chain(newer).take(over as usize).sum();
                     tx.execute(
                         "INSERT OR IGNORE INTO dropped SELECT sink, seq, bytes FROM buffer WHERE sink = ?1 ORDER BY seq LIMIT ?2",

@@ -48,6 +48,14 @@ pub struct Conformance {
     pub realised: BTreeMap<u32, f64>,
 }
 
+impl Conformance {
+    /// What the state file keeps: all but the deviations, which have a
+    /// file of their own.
+    fn on_disk(&self) -> Conformance {
+        Conformance { arrival_deviation: Vec::new(), realised: self.realised.clone(), ..*self }
+    }
+}
+
 /// A reading on board: its metadata (as the sink sealed it) and its
 /// payload, copied out of the sink's message into the UAV's own memory.
 #[derive(Debug, Clone, PartialEq)]
@@ -314,12 +322,18 @@ impl<'a> Agent<'a> {
         }
     }
 
+    /// Hand the state to the writer ([`crate::saver`]): what is on board
+    /// and the books, built once for the file (not kept in `saved`, nor
+    /// the in-memory deviations copied).
     pub fn save(&mut self) {
         self.saved.at = self.at.map_or(self.saved.at, |n| node_to_wire(self.p, n));
         self.saved.energy_used = self.energy_used;
-        self.saved.carried =
-            self.carried.iter().map(|c| (c.reading.sink, c.reading.seq, c.payload.len() as u64)).collect();
-        self.saver.post(self.saved.clone());
+        let s = &self.saved;
+        self.saver.post(UavSaved {
+            carried: self.carried.iter().map(|c| (c.reading.sink, c.reading.seq, c.payload.len() as u64)).collect(),
+            conformance: s.conformance.on_disk(),
+            ..*s
+        });
     }
 
     /// Energy for the path up to the next collection and from it to the
