@@ -127,7 +127,14 @@ impl LogClock {
 /// A schema: its name and JSON Schema.
 struct SchemaDef {
     name: &'static str,
-    schema: fn() -> Value,
+    /// Its fields, every one required (see [`object`]).
+    fields: fn() -> Vec<(&'static str, Value)>,
+}
+
+impl SchemaDef {
+    fn schema(&self) -> Value {
+        object(self.name, &(self.fields)())
+    }
 }
 
 /// The topic, schema and JSON of a record.
@@ -184,7 +191,7 @@ impl Channels {
         let schema_id = match self.schemas.get(schema.name) {
             Some(&id) => id,
             None => {
-                let text = serde_json::to_vec(&(schema.schema)()).expect("schemas serialise");
+                let text = serde_json::to_vec(&schema.schema()).expect("schemas serialise");
                 let id = w.add_schema(schema.name, "jsonschema", &text)?;
                 self.schemas.insert(schema.name, id);
                 id
@@ -243,71 +250,62 @@ fn header() -> Value {
 
 static TELEMETRY: SchemaDef = SchemaDef {
     name: "datamule.Telemetry",
-    schema: || {
-        object(
-            "datamule.Telemetry",
-            &[
-                ("header", header()),
-                ("uav", int()),
-                ("phase", json!({ "enum": ["idle", "flying", "waiting", "delivering", "?"] })),
-                ("pos", array(num(), Some(3))),
-                ("at", int()),
-                ("leg", json!({ "type": "array", "prefixItems": [int(), int(), num()], "minItems": 3, "maxItems": 3 })),
-                ("energy_used", num()),
-                ("carried_readings", int()),
-                ("carried_bytes", int()),
-                ("epoch", int()),
-                ("done", int()),
-                ("last_collected", int()),
-                ("epoch_recv_ns", int()),
-                ("path_index", int()),
-                ("at_time", num()),
-                ("busy_until", num()),
-                ("violations", array(int(), Some(4))),
-            ],
-        )
+    fields: || {
+        vec![
+            ("header", header()),
+            ("uav", int()),
+            ("phase", json!({ "enum": ["idle", "flying", "waiting", "delivering", "?"] })),
+            ("pos", array(num(), Some(3))),
+            ("at", int()),
+            ("leg", json!({ "type": "array", "prefixItems": [int(), int(), num()], "minItems": 3, "maxItems": 3 })),
+            ("energy_used", num()),
+            ("carried_readings", int()),
+            ("carried_bytes", int()),
+            ("epoch", int()),
+            ("done", int()),
+            ("last_collected", int()),
+            ("epoch_recv_ns", int()),
+            ("path_index", int()),
+            ("at_time", num()),
+            ("busy_until", num()),
+            ("violations", array(int(), Some(4))),
+        ]
     },
 };
 
 static READINESS: SchemaDef = SchemaDef {
     name: "datamule.Readiness",
-    schema: || {
-        object(
-            "datamule.Readiness",
-            &[
-                ("header", header()),
-                ("sink", int()),
-                ("pending", int()),
-                ("pending_bytes", int()),
-                ("buffered", int()),
-                ("produced", int()),
-                ("dropped", int()),
-                ("oldest_pending_at", num()),
-                ("last_collected_at", num()),
-                ("last_collected_by", int()),
-            ],
-        )
+    fields: || {
+        vec![
+            ("header", header()),
+            ("sink", int()),
+            ("pending", int()),
+            ("pending_bytes", int()),
+            ("buffered", int()),
+            ("produced", int()),
+            ("dropped", int()),
+            ("oldest_pending_at", num()),
+            ("last_collected_at", num()),
+            ("last_collected_by", int()),
+        ]
     },
 };
 
 static CONTROL: SchemaDef = SchemaDef {
     name: "datamule.Control",
-    schema: || {
-        object(
-            "datamule.Control",
-            &[
-                ("header", header()),
-                ("phase", json!({ "enum": ["run", "drain"] })),
-                ("epoch_ns", int()),
-                ("scale", num()),
-            ],
-        )
+    fields: || {
+        vec![
+            ("header", header()),
+            ("phase", json!({ "enum": ["run", "drain"] })),
+            ("epoch_ns", int()),
+            ("scale", num()),
+        ]
     },
 };
 
 static ASSIGNMENT: SchemaDef = SchemaDef {
     name: "datamule.Assignment",
-    schema: || {
+    fields: || {
         let stop = object(
             "stop",
             &[
@@ -321,78 +319,65 @@ static ASSIGNMENT: SchemaDef = SchemaDef {
                 ("latest", num()),
             ],
         );
-        object(
-            "datamule.Assignment",
-            &[
-                ("header", header()),
-                ("epoch", int()),
-                ("uav", int()),
-                ("round", int()),
-                ("collect", array(int(), None)),
-                ("land", json!({ "type": ["integer", "null"] })),
-                ("path", array(stop, None)),
-                ("planned_cost", num()),
-                ("planned_energy", num()),
-                ("trigger_published_ns", int()),
-                ("commit_from", int()),
-                ("prefix_from", int()),
-                ("n_prefix", int()),
-            ],
-        )
+        vec![
+            ("header", header()),
+            ("epoch", int()),
+            ("uav", int()),
+            ("round", int()),
+            ("collect", array(int(), None)),
+            ("land", json!({ "type": ["integer", "null"] })),
+            ("path", array(stop, None)),
+            ("planned_cost", num()),
+            ("planned_energy", num()),
+            ("trigger_published_ns", int()),
+            ("commit_from", int()),
+            ("prefix_from", int()),
+            ("n_prefix", int()),
+        ]
     },
 };
 
-static STEP: SchemaDef = SchemaDef {
-    name: "datamule.AllocatorStep",
-    schema: || object("datamule.AllocatorStep", &[("now", num()), ("mono_ns", int())]),
-};
+static STEP: SchemaDef =
+    SchemaDef { name: "datamule.AllocatorStep", fields: || vec![("now", num()), ("mono_ns", int())] };
 
 static SNAPSHOT: SchemaDef = SchemaDef {
     name: "datamule.AllocatorSnapshot",
-    schema: || {
+    fields: || {
         let opt_int = json!({ "type": ["integer", "null"] });
-        object(
-            "datamule.AllocatorSnapshot",
-            &[
-                ("round", opt_int.clone()),
-                ("phase", json!({ "enum": ["run", "drain"] })),
-                ("epoch", int()),
-                ("uavs", int()),
-                ("sinks", int()),
-                ("collected_round", array(opt_int.clone(), None)),
-                ("dropped", int()),
-                ("current_epochs", array(opt_int, None)),
-            ],
-        )
+        vec![
+            ("round", opt_int.clone()),
+            ("phase", json!({ "enum": ["run", "drain"] })),
+            ("epoch", int()),
+            ("uavs", int()),
+            ("sinks", int()),
+            ("collected_round", array(opt_int.clone(), None)),
+            ("dropped", int()),
+            ("current_epochs", array(opt_int, None)),
+        ]
     },
 };
 
-static GAP: SchemaDef =
-    SchemaDef { name: "datamule.JournalGap", schema: || object("datamule.JournalGap", &[("lost_chunks", int())]) };
+static GAP: SchemaDef = SchemaDef { name: "datamule.JournalGap", fields: || vec![("lost_chunks", int())] };
 
-static END: SchemaDef = SchemaDef { name: "datamule.JournalEnd", schema: || object("datamule.JournalEnd", &[]) };
+static END: SchemaDef = SchemaDef { name: "datamule.JournalEnd", fields: || vec![] };
 
 /// Foxglove's well-known schemas, as Foxglove publishes them for JSON.
 static FOXGLOVE_LOCATION_FIX: SchemaDef = SchemaDef {
     name: "foxglove.LocationFix",
-    schema: || {
-        object(
-            "foxglove.LocationFix",
-            &[
-                ("timestamp", object("time", &[("sec", int()), ("nsec", int())])),
-                ("frame_id", string()),
-                ("latitude", num()),
-                ("longitude", num()),
-                ("altitude", num()),
-                ("position_covariance", array(num(), Some(9))),
-                ("position_covariance_type", json!({ "type": "integer", "enum": [0, 1, 2, 3] })),
-            ],
-        )
+    fields: || {
+        vec![
+            ("timestamp", object("time", &[("sec", int()), ("nsec", int())])),
+            ("frame_id", string()),
+            ("latitude", num()),
+            ("longitude", num()),
+            ("altitude", num()),
+            ("position_covariance", array(num(), Some(9))),
+            ("position_covariance_type", json!({ "type": "integer", "enum": [0, 1, 2, 3] })),
+        ]
     },
 };
 
-static FOXGLOVE_GEOJSON: SchemaDef =
-    SchemaDef { name: "foxglove.GeoJSON", schema: || object("foxglove.GeoJSON", &[("geojson", string())]) };
+static FOXGLOVE_GEOJSON: SchemaDef = SchemaDef { name: "foxglove.GeoJSON", fields: || vec![("geojson", string())] };
 
 /// Every schema this exporter writes, by name (for tests and docs).
 pub fn schemas() -> Vec<(&'static str, Value)> {
@@ -409,6 +394,6 @@ pub fn schemas() -> Vec<(&'static str, Value)> {
         &FOXGLOVE_GEOJSON,
     ]
     .iter()
-    .map(|s| (s.name, (s.schema)()))
+    .map(|s| (s.name, s.schema()))
     .collect()
 }
