@@ -60,6 +60,11 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
     assert_eq!(n(b, "lost"), 0, "{s}");
     assert_eq!(n(b, "produced"), n(b, "delivered") + n(b, "buffered") + n(b, "carried") + n(b, "dropped"), "{s}");
     assert_eq!(verify_ledger(dir), n(t, "delivered"), "every row's MAC verifies");
+    // Each arrival has its deviation and the flight model's lag behind the
+    // clock, which is never negative.
+    let c = &s["conformance"];
+    assert_eq!(c["model_lag_min"]["count"], c["arrival_deviation_min"]["count"], "{s}");
+    assert!(n(&c["model_lag_min"], "count") > 0 && c["model_lag_min"]["p50"].as_f64().unwrap() >= 0.0, "{s}");
     for (id, c) in s["sinks"].as_object().unwrap() {
         assert_eq!(
             n(c, "produced"),

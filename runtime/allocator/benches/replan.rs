@@ -81,6 +81,7 @@ fn fed<'a>(p: &'a datamule_planner::Problem, cfg: &RuntimeConfig) -> Picture<'a>
         let t = Telemetry {
             epoch: a.epoch,
             path_index: 0,
+            stop_index: 0,
             ..Telemetry::standing(a.uav, seq, p.uavs[a.uav as usize].base as i32)
         };
         pic.on_telemetry(&t, 0);

@@ -29,12 +29,12 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::Header;
 
 use crate::record::{Record, RecordingHeader};
-use crate::state::{PictureState, UavView};
+use crate::state::{Link, PictureState, UavView};
 
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -193,7 +193,7 @@ fields!(Telemetry {
     leg_remaining_m,
     energy_used,
     carried_readings,
-    _pad2,
+    stop_index,
     carried_bytes,
     epoch,
     done,
@@ -233,7 +233,8 @@ impl<const N: usize> Field for [Stop; N] {
         Ok(out)
     }
 }
-fields!(UavView { last, seen_wall, alive, base });
+fields!(UavView { last, seen_wall, alive, base, chain });
+fields!(Link { epoch, commit_from, prefix_from, n_prefix });
 fields!(PictureState {
     round,
     phase,
@@ -461,7 +462,16 @@ mod tests {
             round: Some(3),
             phase: Phase::Drain,
             epoch: 12,
-            uavs: vec![UavView { last: Some(t), seen_wall: 5, alive: true, base: 1 }, UavView::default()],
+            uavs: vec![
+                UavView {
+                    last: Some(t),
+                    seen_wall: 5,
+                    alive: true,
+                    base: 1,
+                    chain: vec![Link { epoch: 4, commit_from: 3, prefix_from: 2, n_prefix: 1 }],
+                },
+                UavView::default(),
+            ],
             collected_round: vec![None, Some(2)],
             readiness: vec![Some(Readiness { sink: 0, oldest_pending_at: f64::NAN, ..Readiness::default() }), None],
             current: vec![Some(a), None],

@@ -16,6 +16,56 @@ pub struct UavView {
     pub alive: bool,
     /// Last base it was known to stand at (where a dead UAV is planned).
     pub base: usize,
+    /// The last assignments sent to it (at most [`CHAIN`], oldest first),
+    /// each as where its prefix comes from: so a UAV several epochs behind
+    /// is found on the newest ([`UavView::position`]).
+    pub chain: Vec<Link>,
+}
+
+/// Assignments a UAV may be behind by and still be found on the newest.
+pub const CHAIN: usize = 32;
+
+/// An assignment sent, by its epoch and its prefix: the stops
+/// `prefix_from..prefix_from + n_prefix` of epoch `commit_from` are its
+/// first `n_prefix` stops.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Link {
+    pub epoch: u64,
+    pub commit_from: u64,
+    pub prefix_from: u32,
+    pub n_prefix: u32,
+}
+
+impl Link {
+    pub fn of(a: &Assignment) -> Self {
+        Link { epoch: a.epoch, commit_from: a.commit_from, prefix_from: a.prefix_from, n_prefix: a.n_prefix }
+    }
+}
+
+impl UavView {
+    /// An assignment was sent.
+    pub fn sent(&mut self, a: &Assignment) {
+        if self.chain.len() == CHAIN {
+            self.chain.remove(0);
+        }
+        self.chain.push(Link::of(a));
+    }
+
+    /// Where a UAV at stop `index` of the path of `epoch` is on `cur` (the
+    /// newest assignment sent to it): the same stop, if each assignment
+    /// since carried it over in its prefix; None otherwise.
+    pub fn position(&self, cur: &Assignment, epoch: u64, index: usize) -> Option<usize> {
+        if epoch == cur.epoch {
+            return Some(index);
+        }
+        let from = self.chain.iter().rposition(|l| l.epoch == epoch)?;
+        let mut at = (epoch, index);
+        for l in &self.chain[from + 1..] {
+            let i = at.1.checked_sub(l.prefix_from as usize).filter(|&i| i < l.n_prefix as usize);
+            at = (l.epoch, i.filter(|_| l.commit_from == at.0)?);
+        }
+        (at.0 == cur.epoch).then_some(at.1)
+    }
 }
 
 /// Everything the allocator knows besides the problem: what a journal
@@ -45,4 +95,44 @@ pub struct PictureState {
     /// Recent time for an assignment to reach its UAV (decaying maximum,
     /// wall ns): a standing UAV is planned to leave no sooner.
     pub dispatch_ns: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sent(epoch: u64, commit_from: u64, prefix_from: u32, n_prefix: u32) -> Assignment {
+        Assignment { epoch, commit_from, prefix_from, n_prefix, ..Assignment::default() }
+    }
+
+    #[test]
+    fn a_uav_epochs_behind_is_found_on_the_newest_through_each_prefix() {
+        let mut v = UavView::default();
+        // Epoch 1 fresh; 2 carries 1's stops 3..8; 3 carries 2's stops 1..5.
+        let (a1, a2, a3) = (sent(1, 0, 0, 0), sent(2, 1, 3, 5), sent(3, 2, 1, 4));
+        for a in [&a1, &a2, &a3] {
+            v.sent(a);
+        }
+        assert_eq!(v.position(&a3, 3, 7), Some(7), "flying the newest");
+        assert_eq!(v.position(&a3, 2, 2), Some(1), "one behind");
+        assert_eq!(v.position(&a3, 1, 5), Some(1), "two behind: 1's stop 5 is 2's stop 2 is 3's stop 1");
+        assert_eq!(v.position(&a3, 1, 3), None, "a stop 3 no longer carries");
+        assert_eq!(v.position(&a3, 1, 9), None, "past 2's prefix");
+        assert_eq!(v.position(&a3, 7, 0), None, "an epoch never sent");
+        // A fresh plan (no prefix) in between breaks the chain.
+        let a4 = sent(4, 0, 0, 0);
+        let a5 = sent(5, 4, 0, 3);
+        v.sent(&a4);
+        v.sent(&a5);
+        assert_eq!(v.position(&a5, 4, 1), Some(1));
+        assert_eq!(v.position(&a5, 3, 1), None);
+        // Only the last CHAIN assignments are kept.
+        for e in 6..6 + CHAIN as u64 {
+            v.sent(&sent(e, e - 1, 0, 10));
+        }
+        let last = sent(5 + CHAIN as u64, 4 + CHAIN as u64, 0, 10);
+        assert_eq!(v.chain.len(), CHAIN);
+        assert_eq!(v.position(&last, 6, 2), Some(2), "{} behind, within the chain", CHAIN - 1);
+        assert_eq!(v.position(&last, 5, 2), None, "older than the chain");
+    }
 }

@@ -266,6 +266,7 @@ static TELEMETRY: SchemaDef = SchemaDef {
             ("last_collected", int()),
             ("epoch_recv_ns", int()),
             ("path_index", int()),
+            ("stop_index", int()),
             ("at_time", num()),
             ("busy_until", num()),
             ("violations", array(int(), Some(4))),

@@ -84,7 +84,7 @@ fn decode_telemetry(t: &Telemetry) -> Value {
            "leg": [t.leg_from, t.leg_to, t.leg_remaining_m], "energy_used": t.energy_used,
            "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "epoch": t.epoch,
            "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns,
-           "path_index": t.path_index, "at_time": t.at_time, "busy_until": t.busy_until,
+           "path_index": t.path_index, "stop_index": t.stop_index, "at_time": t.at_time, "busy_until": t.busy_until,
            "violations": t.violations})
 }
 

@@ -103,6 +103,13 @@ pub struct Conformance {
     /// Flown minus planned arrival per collection and landing, scenario
     /// minutes.
     pub arrival_deviation_min: Spread,
+    /// How far each UAV's flight model was behind the scenario clock at
+    /// each collection and landing, scenario minutes: the wall time of
+    /// hand-overs, which the plan does not count (the model catches up in
+    /// scenario time, so arrivals keep to the plan, but late against the
+    /// clock). Up to a tick is the loop's own granularity.
+    #[serde(default)]
+    pub model_lag_min: Spread,
     /// Hard bounds not kept, by kind.
     pub violations: Violations,
     /// Per round: Z of the round's first plan, and the realised cost of what
@@ -320,11 +327,19 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
     summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    let mut lags = Vec::new();
     for u in 0..p.uavs.len() {
         let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
-        deviations.extend(text.lines().filter_map(|l| l.trim().parse::<f64>().ok()));
+        for line in text.lines() {
+            let mut it = line.split_whitespace().map(str::parse::<f64>);
+            if let Some(Ok(d)) = it.next() {
+                deviations.push(d);
+                lags.extend(it.next().and_then(Result::ok));
+            }
+        }
     }
     conf.arrival_deviation_min = Spread::of(deviations);
+    conf.model_lag_min = Spread::of(lags);
     // The first event plan of each round is what the round was planned to
     // cost (later lines are re-plans and background improvements).
     let plans = std::fs::read_to_string(dir.allocator_plans()).unwrap_or_default();
@@ -391,6 +406,7 @@ pub fn render(s: &Summary) -> String {
          messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
          arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
+         flight model behind the clock at arrivals (min): p50 {g50:.2}, p99 {g99:.2}, max {gmax:.2}\n\
          bound violations: waiting {vw}, lateness {vl}, battery {vb}, memory {vm}\n\
          rounds (planned Z -> realised): {rounds_z}{drained}",
         scenario = s.scenario,
@@ -424,6 +440,9 @@ pub fn render(s: &Summary) -> String {
         d50 = s.conformance.arrival_deviation_min.p50,
         d99 = s.conformance.arrival_deviation_min.p99,
         dmax = s.conformance.arrival_deviation_min.max,
+        g50 = s.conformance.model_lag_min.p50,
+        g99 = s.conformance.model_lag_min.p99,
+        gmax = s.conformance.model_lag_min.max,
         vw = s.conformance.violations.waiting,
         vl = s.conformance.violations.lateness,
         vb = s.conformance.violations.battery,

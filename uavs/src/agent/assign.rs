@@ -48,7 +48,8 @@ impl Agent<'_> {
 
     /// Check an assignment's path: known nodes, finite times, each hop a
     /// link of P (or the rest of the leg being flown), collections at
-    /// sinks, a landing only at the end and at a base.
+    /// sinks, landings at bases (one before the end is a committed landing:
+    /// the UAV delivers there and goes on).
     fn checked_path(&self, a: &Assignment) -> Option<VecDeque<Waypoint>> {
         let mut out = VecDeque::with_capacity(a.stops().len());
         let stops = a.stops();
@@ -65,7 +66,7 @@ impl Agent<'_> {
             }
             match (action, node) {
                 (StopAction::Collect, Node::Sink(_)) | (StopAction::Pass, _) => {}
-                (StopAction::Land, Node::Base(_)) if k + 1 == stops.len() => {}
+                (StopAction::Land, Node::Base(_)) => {}
                 _ => return None,
             }
             // A hop flies straight: its planned length is the distance,

@@ -297,7 +297,7 @@ impl<'a> Agent<'a> {
             leg_remaining_m: remaining,
             energy_used: self.energy_used,
             carried_readings: self.carried.len() as u32,
-            _pad2: 0,
+            stop_index: self.stop_index().map_or(-1, |i| i as i32),
             carried_bytes: self.carried_bytes(),
             epoch: self.epoch,
             done: self.done,
@@ -309,15 +309,22 @@ impl<'a> Agent<'a> {
         }
     }
 
-    /// Where it is on its path, if on time: the index of the stop it is at
-    /// or flies to (the path's length once all are done); -1 otherwise.
-    pub fn path_index(&self) -> i32 {
+    /// Where it is on its path: the index of the stop it is at or flies to
+    /// (the path's length once all are done); None with no plan, or on a
+    /// hop of its own.
+    pub fn stop_index(&self) -> Option<u32> {
         let index = match self.waypoints.front() {
             Some(w) => w.index,
             None => Some(self.path_len),
         };
-        match index {
-            Some(i) if self.on_time && self.epoch > 0 => i as i32,
+        index.filter(|_| self.epoch > 0)
+    }
+
+    /// Where it is on its path, if on time ([`Agent::stop_index`]); -1
+    /// otherwise.
+    pub fn path_index(&self) -> i32 {
+        match self.stop_index() {
+            Some(i) if self.on_time => i as i32,
             _ => -1,
         }
     }
@@ -356,10 +363,10 @@ impl<'a> Agent<'a> {
     }
 
     /// Battery short: drop the collections left and fly to the route's
-    /// landing base, or the nearest, over P.
+    /// next landing base, or the nearest, over P.
     fn divert_home(&mut self) {
         let here = self.at.unwrap_or(Node::Base(self.p.uavs[self.u].base));
-        let land = self.waypoints.iter().rev().find(|w| w.action == StopAction::Land).map(|w| w.node);
+        let land = self.waypoints.iter().find(|w| w.action == StopAction::Land).map(|w| w.node);
         let base = match land {
             Some(Node::Base(b)) => b,
             _ => (0..self.p.bases.len())
@@ -405,20 +412,27 @@ impl<'a> Agent<'a> {
         if w.action != StopAction::Pass {
             let d = t - w.arrive;
             self.saved.conformance.arrival_deviation.push(d);
-            self.log_arrival(d);
+            // How far the flight model is behind the scenario clock as it
+            // takes this arrival: hand-overs take wall time the plan does
+            // not count, and the model catches up after them in scenario
+            // time, so a UAV can fly its plan exactly and still late.
+            let lag = (self.clock.now() - t).max(0.0);
+            self.log_arrival(d, lag);
         }
     }
 
-    /// Append a deviation to the run directory's record (opened at first
-    /// use; a directory without `state/`, as in unit tests, records none).
-    fn log_arrival(&mut self, d: f64) {
+    /// Append an arrival's deviation and lag to the run directory's record
+    /// (`RUN_DIR/state/uav-U-arrivals.txt`, one `deviation lag` line each;
+    /// opened at first use; a directory without `state/`, as in unit tests,
+    /// records none).
+    fn log_arrival(&mut self, d: f64, lag: f64) {
         use std::io::Write;
         if self.arrivals.is_none() {
             let path = self.dir.uav_arrivals(self.u);
             self.arrivals = std::fs::OpenOptions::new().create(true).append(true).open(path).ok();
         }
         if let Some(f) = &mut self.arrivals {
-            if let Err(e) = writeln!(f, "{d}") {
+            if let Err(e) = writeln!(f, "{d} {lag}") {
                 tracing::warn!("cannot record an arrival: {e}");
             }
         }

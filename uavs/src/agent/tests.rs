@@ -280,3 +280,115 @@ fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
     assert_flew_as_planned(&ag);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
+    // One UAV for the network: a new round's sinks would be cheapest
+    // collected on the way, before it lands.
+    let text = include_str!("../../../scenarios/paper-random-fresh.toml");
+    let one = &text[..text.match_indices("[[uav]]").nth(1).map_or(text.len(), |(i, _)| i)];
+    let s = Scenario::parse(one, "fresh-one-uav", Format::Toml).expect("the one-UAV variant loads");
+    assert_eq!(s.problem.uavs.len(), 1);
+    let p = &s.problem;
+    let dir = temp_dir("round");
+    let cfg = RuntimeConfig { uav_silence_ms: 1_000_000, resend_margin: 1.0, ..RuntimeConfig::default() };
+    // The round ends in the middle of the longest route: between its
+    // second collection and its landing (a round's first plan is the same
+    // whatever its length).
+    let longest = assignments(p).into_iter().max_by_key(|a| a.n_collect).expect("some route");
+    assert!(longest.n_collect >= 3, "a route of several collections");
+    let second = longest.stops().iter().filter(|s| s.action == StopAction::Collect as u32).nth(1).unwrap();
+    let land = longest.stops().last().unwrap().arrive;
+    let round = 0.5 * (second.departure() + land);
+    let mut pic = Picture::new(p, round, &cfg);
+    let mut agents: Vec<Agent<'_>> = (0..p.uavs.len()).map(|u| agent(p, u, &dir)).collect();
+    for ag in &mut agents {
+        pic.on_telemetry(&ag.telemetry(), 0);
+    }
+    pic.on_tick(0.0, 0);
+    // (Each assignment is read at the wall time it was sent, on the test's
+    // clock: the dispatch lead stays the configured one.)
+    for a in pic.plan(0.0, 1_000_000).expect("a round start plans").sent {
+        agents[a.uav as usize].assign(&a, 0.0);
+        agents[a.uav as usize].epoch_recv_ns = 1_000_000;
+    }
+    // Fly, reporting as a UAV does, answering every hand-over at once and
+    // taking each new plan; what each UAV does, in order.
+    let tick = 0.37;
+    let mut now = 0.0;
+    let mut wall = 1_000_000;
+    let mut done: Vec<Vec<Need>> = vec![Vec::new(); agents.len()];
+    let mut at_boundary: Vec<Vec<usize>> = Vec::new();
+    while now < 2.5 * round + 200.0 {
+        now += tick;
+        wall += 37_000_000;
+        for (u, ag) in agents.iter_mut().enumerate() {
+            while let Some(need) = ag.advance(now) {
+                match need {
+                    Need::Collect(_) => ag.collected(true, now),
+                    Need::Deliver(_) => ag.delivered(true, now),
+                }
+                done[u].push(need);
+            }
+            pic.on_telemetry(&ag.telemetry(), wall);
+        }
+        if at_boundary.is_empty() && now >= round {
+            // Under way in round 0: the collections still to do before it lands.
+            at_boundary = agents
+                .iter()
+                .map(|ag| {
+                    let to_land = ag.waypoints.iter().take_while(|w| w.action != StopAction::Land);
+                    let left: Vec<usize> = to_land
+                        .filter_map(|w| match (w.action, w.node) {
+                            (StopAction::Collect, Node::Sink(s)) => Some(s),
+                            _ => None,
+                        })
+                        .collect();
+                    if ag.at.is_some_and(|n| matches!(n, Node::Base(_))) {
+                        Vec::new()
+                    } else {
+                        left
+                    }
+                })
+                .collect();
+            done.iter_mut().for_each(Vec::clear);
+        }
+        pic.on_tick(now, wall);
+        if let Some(planned) = pic.plan(now, wall) {
+            for a in &planned.sent {
+                agents[a.uav as usize].assign(a, now);
+                agents[a.uav as usize].epoch_recv_ns = wall;
+            }
+        }
+    }
+    // No more plans: each finishes the path it has.
+    while agents.iter().any(|ag| !ag.waypoints.is_empty()) && now < 100_000.0 {
+        now += tick;
+        for ag in &mut agents {
+            run_to(ag, now);
+        }
+    }
+    let caught: Vec<usize> = (0..agents.len()).filter(|&u| !at_boundary[u].is_empty()).collect();
+    assert!(caught.contains(&(longest.uav as usize)), "the longest route is under way at the round's end");
+    for &u in &caught {
+        // Its next hand-overs: the rest of its round-0 route, then it lands.
+        let first_delivery = done[u].iter().position(|n| matches!(n, Need::Deliver(_)));
+        let before: Vec<usize> = done[u][..first_delivery.unwrap_or(done[u].len())]
+            .iter()
+            .filter_map(|n| match n {
+                Need::Collect(s) => Some(*s),
+                Need::Deliver(_) => None,
+            })
+            .collect();
+        assert!(first_delivery.is_some(), "UAV {u} lands");
+        assert_eq!(before, at_boundary[u], "UAV {u} finishes its round-0 route, and only it, before it lands");
+    }
+    assert!(
+        caught.iter().any(|&u| done[u].iter().skip_while(|n| matches!(n, Need::Collect(_))).count() > 1),
+        "a UAV caught by the round goes on to collect after landing"
+    );
+    for ag in &agents {
+        assert_flew_as_planned(ag);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -229,7 +229,7 @@ impl<'a> Picture<'a> {
         let in_range = (0.0..=self.longest_leg_m).contains(&t.leg_remaining_m)
             && t.energy_used >= 0.0
             && [t.at, t.leg_from, t.leg_to].into_iter().all(node_ok)
-            && (-1..=datamule_wire::abi::MAX_PATH as i32).contains(&t.path_index)
+            && [t.path_index, t.stop_index].iter().all(|i| (-1..=datamule_wire::abi::MAX_PATH as i32).contains(i))
             && t.last_collected >= -1
             && t.last_collected < self.problem.sinks.len() as i32;
         if u >= self.st.uavs.len() || !finite || !in_range {
@@ -341,7 +341,7 @@ impl<'a> Picture<'a> {
                 else {
                     return None;
                 };
-                commit(p, u, cur, t, now + lead_min, bytes)
+                commit(p, u, cur, &self.st.uavs[u], t, now + lead_min, round, bytes)
             })
             .collect();
         let uavs = p
@@ -495,7 +495,7 @@ impl<'a> Picture<'a> {
                 else {
                     return Vec::new();
                 };
-                let done = done_under(a, t);
+                let done = done_under(a, &self.st.uavs[u], t);
                 a.collections()
                     .skip(done)
                     .filter_map(|n| match node_from_wire(p, n) {
@@ -509,17 +509,15 @@ impl<'a> Picture<'a> {
     }
 }
 
-/// Collections of `a` the UAV has done, from its telemetry `t`: those it
-/// says if it flies `a`; if it flies the epoch `a`'s prefix comes from,
-/// those of the prefix it has passed; otherwise none.
-fn done_under(a: &Assignment, t: &Telemetry) -> usize {
+/// Collections of `a` (the newest assignment sent to the UAV of `v`) it
+/// has done, from its telemetry `t`: those it says if it flies `a`; if it
+/// flies an earlier epoch whose stops `a`'s prefix carries, those of the
+/// prefix it has passed (on plan or off); otherwise none.
+fn done_under(a: &Assignment, v: &UavView, t: &Telemetry) -> usize {
     if t.epoch == a.epoch {
         return t.done as usize;
     }
-    if t.epoch != a.commit_from || a.commit_from == 0 || t.path_index < 0 {
-        return 0;
-    }
-    let passed = (t.path_index as usize).saturating_sub(a.prefix_from as usize).min(a.n_prefix as usize);
+    let passed = usize::try_from(t.stop_index).ok().and_then(|i| v.position(a, t.epoch, i)).unwrap_or(0);
     a.stops()[..passed.min(a.stops().len())].iter().filter(|s| s.action == StopAction::Collect as u32).count()
 }
 

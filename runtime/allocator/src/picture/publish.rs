@@ -34,14 +34,9 @@ impl Picture<'_> {
         let full = |r: &Route| {
             let tail = route_path(p, state, r)?;
             let Some(c) = &commits[r.uav] else { return Some(tail) };
+            // A prefix that lands, with more to fly, keeps its landing: the
+            // UAV delivers what it carries there and goes on.
             let mut path = c.stops.clone();
-            // A prefix that lands, with more to fly: a pass over the base,
-            // where the UAV delivers what it carries and goes on.
-            if let (Some(last), false) = (path.last_mut(), tail.is_empty()) {
-                if last.action == StopAction::Land as u32 {
-                    last.action = StopAction::Pass as u32;
-                }
-            }
             path.extend(tail);
             Some(path)
         };
@@ -111,6 +106,7 @@ impl Picture<'_> {
                 self.st.current[r.uav].and_then(|c| c.land())
             );
             self.st.current[r.uav] = Some(a);
+            self.st.uavs[r.uav].sent(&a);
             self.st.sent_wall[r.uav] = wall;
             out.sent.push(a);
         }
@@ -135,7 +131,7 @@ impl Picture<'_> {
         // collection is known (from the sink, before the UAV says so) is
         // done as well.
         let last = self.st.uavs[u].last;
-        let done = last.map_or(0, |t| done_under(cur, &t));
+        let done = last.map_or(0, |t| done_under(cur, &self.st.uavs[u], &t));
         let t = last.filter(|t| t.epoch == cur.epoch);
         let open = |n: &i32| match node_from_wire(self.problem, *n) {
             Some(Node::Sink(s)) => !state.sinks[s].taken,

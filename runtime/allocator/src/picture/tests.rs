@@ -234,3 +234,67 @@ fn a_route_too_long_for_an_assignment_is_cut_and_lands() {
         assert!(planned.unvisited > 0, "the cut sinks wait for the next plan");
     }
 }
+
+#[test]
+fn a_late_uav_caught_by_the_next_round_finishes_its_route_and_lands_first() {
+    let s = Scenario::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-random-fresh.toml"
+    )))
+    .expect("the shipped scenario loads");
+    let p = &s.problem;
+    let cfg = RuntimeConfig { uav_silence_ms: 1_000_000, ..RuntimeConfig::default() };
+    // Round 0's plan, whatever the round's length; the round ends while
+    // the longest route is under way.
+    let mut dry = picture(p, cfg.clone());
+    dry.on_tick(0.0, 0);
+    let a = dry.plan(0.0, 1_000_000).expect("a round start plans").sent.into_iter().max_by_key(|a| a.n_collect);
+    let a = a.expect("some route");
+    let stops = a.stops();
+    let second = (0..stops.len()).filter(|&i| stops[i].action == StopAction::Collect as u32).nth(1);
+    let i = second.expect("a route of two collections or more");
+    let land = stops.len() - 1;
+    let round = stops[i].arrive;
+    let mut pic = Picture::new(p, round, &cfg);
+    for u in 0..p.uavs.len() {
+        pic.on_telemetry(&telemetry(u as u32, 1, p.uavs[u].base as i32), 0);
+    }
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    assert_eq!(first.iter().find(|b| b.uav == a.uav), Some(&a), "the same plan");
+    acknowledge(&mut pic, p, &first, 2);
+    // Off plan (late), it has just left its first collection for the
+    // second as round 1 starts, with data on board.
+    let now = round + 0.1;
+    let t = Telemetry {
+        header: Header { seq: 3, sim_time: now, ..Header::default() },
+        uav: a.uav,
+        at: datamule_wire::abi::NO_NODE,
+        leg_from: stops[i - 1].node,
+        leg_to: stops[i].node,
+        leg_remaining_m: stops[i].leg_m,
+        path_index: -1,
+        stop_index: i as i32,
+        epoch: a.epoch,
+        done: 1,
+        last_collected: -1,
+        carried_bytes: 4096,
+        at_time: now,
+        busy_until: -1.0,
+        ..Telemetry::default()
+    };
+    pic.on_telemetry(&t, 2_000);
+    pic.on_tick(now, 3_000_000);
+    let again = pic.plan(now, 3_000_000).expect("a round start re-plans").sent;
+    let b = again.iter().find(|b| b.uav == a.uav).expect("its round-1 route is sent");
+    // The rest of its round-0 route, through its landing, as planned:
+    // nothing of round 1 before it lands.
+    assert_eq!((b.commit_from, b.prefix_from, b.n_prefix), (a.epoch, i as u32, (land + 1 - i) as u32));
+    assert_eq!(&b.stops()[..land + 1 - i], &stops[i..]);
+    // The new route leaves the base after the UAV can have landed there.
+    let speed = p.uavs[a.uav as usize].speed;
+    let landing = now + stops[i..].iter().map(|s| s.leg_m).sum::<f64>() / speed;
+    if let Some(next) = b.stops().get(land + 1 - i) {
+        assert!(next.arrive - next.leg_m / speed >= landing - 1e-9, "it leaves before it lands");
+    }
+}

@@ -62,7 +62,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v6.Header")]
+#[type_name("datamule.v7.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -82,7 +82,7 @@ pub struct Header {
 /// message's byte slice.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v6.Reading")]
+#[type_name("datamule.v7.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

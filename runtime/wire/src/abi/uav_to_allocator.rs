@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v6.Telemetry")]
+#[type_name("datamule.v7.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,
@@ -53,7 +53,12 @@ pub struct Telemetry {
     /// Flight energy used this round.
     pub energy_used: f64,
     pub carried_readings: u32,
-    pub _pad2: u32,
+    /// The index, in the path of the assignment of `epoch`, of the stop it
+    /// stands at or flies to, on plan or off (the number of stops once all
+    /// are done); -1: none (no plan, or a leg or way home of its own). Off
+    /// plan, the allocator times the rest of a route it must finish from
+    /// here.
+    pub stop_index: i32,
     pub carried_bytes: u64,
     /// Assignment epoch being flown (0: none yet).
     pub epoch: u64,
@@ -91,6 +96,7 @@ impl Telemetry {
             leg_from: super::NO_NODE,
             leg_to: super::NO_NODE,
             path_index: -1,
+            stop_index: -1,
             last_collected: -1,
             ..Telemetry::default()
         }

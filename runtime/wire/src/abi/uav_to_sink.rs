@@ -13,7 +13,7 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v6.CollectRequest")]
+#[type_name("datamule.v7.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
@@ -25,7 +25,7 @@ pub struct CollectRequest {
 /// The user header of one hand-over batch.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v6.CollectBatch")]
+#[type_name("datamule.v7.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,
