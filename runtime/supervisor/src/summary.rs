@@ -58,6 +58,24 @@ impl Counts {
     }
 }
 
+/// A flight model lagging the clock by more than this at p99 (scenario
+/// minutes) is said in the summary.
+const LAG_WARN_MIN: f64 = 1.0;
+
+/// The summary's warning when the UAVs' flight models ran well behind the
+/// scenario clock (empty otherwise).
+fn lag_warning(lag: &Spread) -> String {
+    if lag.p99 <= LAG_WARN_MIN {
+        return String::new();
+    }
+    format!(
+        "\nwarning: the UAVs' flight models ran behind the scenario clock by up to {:.1} min (p99 {:.1}): \
+         hand-overs took more wall time than the plan gives them at this time scale, and the arrival \
+         figures above are in the models' own time; a lower --time-scale keeps them on the clock",
+        lag.max, lag.p99
+    )
+}
+
 /// Mean, p95 and max of a sample.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
@@ -408,7 +426,7 @@ pub fn render(s: &Summary) -> String {
          arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
          flight model behind the clock at arrivals (min): p50 {g50:.2}, p99 {g99:.2}, max {gmax:.2}\n\
          bound violations: waiting {vw}, lateness {vl}, battery {vb}, memory {vm}\n\
-         rounds (planned Z -> realised): {rounds_z}{drained}",
+         rounds (planned Z -> realised): {rounds_z}{drained}{lagged}",
         scenario = s.scenario,
         rounds = s.rounds,
         wall = s.wall_seconds,
@@ -455,5 +473,20 @@ pub fn render(s: &Summary) -> String {
             .collect::<Vec<_>>()
             .join(", "),
         drained = if s.drained { "" } else { "\nwarning: the drain timed out; some UAVs had not delivered" },
+        lagged = lag_warning(&s.conformance.model_lag_min),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_flight_model_well_behind_the_clock_is_said() {
+        let lag = |v: Vec<f64>| lag_warning(&Spread::of(v));
+        assert_eq!(lag(vec![0.1; 100]), "", "a tick's lag is the loop's own");
+        assert_eq!(lag(Vec::new()), "", "no arrivals");
+        let w = lag((0..100).map(|i| f64::from(i) / 10.0).collect());
+        assert!(w.contains("behind the scenario clock by up to 9.9 min (p99 9.8)"), "{w}");
+    }
 }

@@ -14,6 +14,12 @@ fn picture<'a>(p: &'a Problem, cfg: RuntimeConfig) -> Picture<'a> {
     pic
 }
 
+/// The shipped network with fresh data weighted heavily: every UAV flies.
+fn fresh() -> Scenario {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/paper-random-fresh.toml");
+    Scenario::load(std::path::Path::new(path)).expect("the shipped scenario loads")
+}
+
 fn collections(a: &Assignment) -> Vec<i32> {
     a.collections().collect()
 }
@@ -126,12 +132,7 @@ fn a_replan_sends_only_routes_that_changed() {
 
 #[test]
 fn a_warm_replan_after_a_uav_is_lost_keeps_the_other_routes() {
-    // Fresh data weighted heavily: every UAV flies.
-    let s = Scenario::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../scenarios/paper-random-fresh.toml"
-    )))
-    .expect("the shipped scenario loads");
+    let s = fresh();
     let p = &s.problem;
     // No improvement is worth a change here: what is sent is the repair.
     let cfg = RuntimeConfig { uav_silence_ms: 1_000, resend_margin: 1.0, ..RuntimeConfig::default() };
@@ -237,11 +238,7 @@ fn a_route_too_long_for_an_assignment_is_cut_and_lands() {
 
 #[test]
 fn a_late_uav_caught_by_the_next_round_finishes_its_route_and_lands_first() {
-    let s = Scenario::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../scenarios/paper-random-fresh.toml"
-    )))
-    .expect("the shipped scenario loads");
+    let s = fresh();
     let p = &s.problem;
     let cfg = RuntimeConfig { uav_silence_ms: 1_000_000, ..RuntimeConfig::default() };
     // Round 0's plan, whatever the round's length; the round ends while
