@@ -52,8 +52,9 @@ pub struct Commit {
 
 /// UAV `u`'s prefix of `cur` past `horizon` (scenario minutes), from its
 /// telemetry `t`, for a plan of round `round`; `bytes(s)`: what collecting
-/// sink `s` puts on board. None when it is not flying `cur` on time, or
-/// still stands where it is at `horizon` (then it is planned from its
+/// sink `s` puts on board. None when it is not flying `cur` on time (but
+/// see below), is not found on `cur` (`view`: the assignments sent to it),
+/// or still stands where it is at `horizon` (then it is planned from its
 /// telemetry).
 ///
 /// A route begun is finished through its landing first when it is of an
