@@ -10,6 +10,7 @@
 //! died); the ledger's key makes the repeat harmless. Overflow drops the
 //! oldest reading and counts it. [`process`] is the loop around the store.
 
+pub mod checkpoint;
 pub mod process;
 pub mod store;
 

@@ -14,6 +14,8 @@ use std::path::Path;
 
 use datamule_wire::abi::{starts_new_message, Reading, MAC_LEN};
 use datamule_wire::seal::{self, Key};
+
+use crate::checkpoint::{self, Checkpointer};
 use rusqlite::{params, Connection, OpenFlags, MAIN_DB};
 
 /// A hosted sink: its scenario id (sealed into each MAC) and the payload
@@ -78,6 +80,8 @@ struct Entry {
 /// UAV's hand-over request waited behind them.
 #[derive(Debug)]
 pub struct SinkStore {
+    /// Checkpoints `db`'s log; neither connection checkpoints on close.
+    _checkpointer: Option<Checkpointer>,
     db: Connection,
     key: Key,
     hosted: HashMap<u32, Hosted>,
@@ -96,10 +100,24 @@ impl SinkStore {
         db.pragma_update(None, "page_size", 65_536)?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "NORMAL")?;
-        // A short write-ahead log (4 MiB of pages): closing checkpoints it,
-        // and with payloads a default one (64 MiB at this page size) made
-        // a stopping sink overrun its stop timeout.
-        db.pragma_update(None, "wal_autocheckpoint", WAL_PAGES)?;
+        // The write-ahead log is checkpointed by a thread of its own
+        // ([`crate::checkpoint`]), so the loop never waits for a sync, and
+        // closing leaves the log for the next connection. If no thread can
+        // start, SQLite checkpoints at a short log (4 MiB of pages), which
+        // closing checkpoints too (with payloads a default one, 64 MiB at
+        // this page size, made a stopping sink overrun its stop timeout).
+        let checkpointer = match Checkpointer::spawn(path, checkpoint::EVERY) {
+            Ok(c) => {
+                db.pragma_update(None, "wal_autocheckpoint", 0)?;
+                checkpoint::no_checkpoint_on_close(&db)?;
+                Some(c)
+            }
+            Err(e) => {
+                tracing::warn!("no checkpointing thread ({e}); SQLite checkpoints on the loop");
+                db.pragma_update(None, "wal_autocheckpoint", WAL_PAGES)?;
+                None
+            }
+        };
         db.execute_batch(
             "CREATE TABLE IF NOT EXISTS buffer (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
                  produced_at REAL NOT NULL, bytes INTEGER NOT NULL, handed_at REAL,
@@ -152,7 +170,7 @@ impl SinkStore {
             }
         }
         let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
-        Ok(SinkStore { db, key, hosted, capacity, counters, buffered })
+        Ok(SinkStore { _checkpointer: checkpointer, db, key, hosted, capacity, counters, buffered })
     }
 
     /// Produce every reading of `sink` due by `now` (reading n at n / rate).
