@@ -51,10 +51,10 @@ pub struct Commit {
 }
 
 /// UAV `u`'s prefix of `cur` past `horizon` (scenario minutes), from its
-/// telemetry `t`, for a plan of round `round`; `bytes(s)`: what collecting
+/// view (its last telemetry, the assignments sent to it), for a plan of
+/// round `round`; `bytes(s)`: what collecting
 /// sink `s` puts on board. None when it is not flying `cur` on time (but
-/// see below), is not found on `cur` (`view`: the assignments sent to it),
-/// or still stands where it is at `horizon` (then it is planned from its
+/// see below), is not heard from or not found on `cur`, or still stands where it is at `horizon` (then it is planned from its
 /// telemetry).
 ///
 /// A route begun is finished through its landing first when it is of an
@@ -63,17 +63,16 @@ pub struct Commit {
 /// landing is committed already (in `cur`'s prefix). Then the prefix runs
 /// to the landing even off plan: timed from the telemetry as the UAV will
 /// fly it ([`late_times`]).
-#[allow(clippy::too_many_arguments)]
 pub fn commit(
     p: &Problem,
     u: usize,
     cur: &Assignment,
     view: &UavView,
-    t: &Telemetry,
     horizon: f64,
     round: u32,
     bytes: impl Fn(usize) -> u64,
 ) -> Option<Commit> {
+    let t = view.last.as_ref()?;
     let on_plan = t.path_index >= 0;
     let index = usize::try_from(if on_plan { t.path_index } else { t.stop_index }).ok()?;
     // Where it is on `cur`: it flies it, or an epoch whose stops from there

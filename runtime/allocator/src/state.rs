@@ -3,7 +3,7 @@
 //! data, shared by the picture (which updates it), the journal records
 //! (which carry it) and the codec (which encodes it).
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
+use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Phase;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -65,6 +65,19 @@ impl UavView {
             at = (l.epoch, i.filter(|_| l.commit_from == at.0)?);
         }
         (at.0 == cur.epoch).then_some(at.1)
+    }
+
+    /// Collections of `a` (the newest assignment sent to it) it has done,
+    /// from its last telemetry: those it says if it flies `a`; if it flies
+    /// an earlier epoch whose stops `a`'s prefix carries, those of the
+    /// prefix it has passed (on plan or off); otherwise none.
+    pub fn done_under(&self, a: &Assignment) -> usize {
+        let Some(t) = &self.last else { return 0 };
+        if t.epoch == a.epoch {
+            return t.done as usize;
+        }
+        let passed = usize::try_from(t.stop_index).ok().and_then(|i| self.position(a, t.epoch, i)).unwrap_or(0);
+        a.stops()[..passed.min(a.stops().len())].iter().filter(|s| s.action == StopAction::Collect as u32).count()
     }
 }
 

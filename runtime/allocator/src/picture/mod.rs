@@ -33,7 +33,7 @@ use datamule_planner::model::Node;
 use datamule_planner::{
     plan_of, Cooperative, Location, PlanState, Problem, RoundPlan, Search, SearchCache, SinkState, Solver, UavState,
 };
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::{Control, Phase};
 use datamule_wire::abi::uav_to_allocator::Telemetry;
@@ -337,11 +337,10 @@ impl<'a> Picture<'a> {
         let bytes = |i: usize| self.st.readiness[i].map_or(p.sinks[i].bytes, |r| r.pending_bytes);
         let commits: Vec<Option<Commit>> = (0..p.uavs.len())
             .map(|u| {
-                let (Some(cur), Some(t), true) = (&self.st.current[u], &self.st.uavs[u].last, self.st.uavs[u].alive)
-                else {
+                let (Some(cur), true) = (&self.st.current[u], self.st.uavs[u].alive) else {
                     return None;
                 };
-                commit(p, u, cur, &self.st.uavs[u], t, now + lead_min, round, bytes)
+                commit(p, u, cur, &self.st.uavs[u], now + lead_min, round, bytes)
             })
             .collect();
         let uavs = p
@@ -491,11 +490,10 @@ impl<'a> Picture<'a> {
         }
         let collect = (0..p.uavs.len())
             .map(|u| {
-                let (Some(a), Some(t), true) = (&self.st.current[u], &self.st.uavs[u].last, self.st.uavs[u].alive)
-                else {
+                let (Some(a), true) = (&self.st.current[u], self.st.uavs[u].alive) else {
                     return Vec::new();
                 };
-                let done = done_under(a, &self.st.uavs[u], t);
+                let done = self.st.uavs[u].done_under(a);
                 a.collections()
                     .skip(done)
                     .filter_map(|n| match node_from_wire(p, n) {
@@ -507,18 +505,6 @@ impl<'a> Picture<'a> {
             .collect();
         plan_of(p, state, collect).ok()
     }
-}
-
-/// Collections of `a` (the newest assignment sent to the UAV of `v`) it
-/// has done, from its telemetry `t`: those it says if it flies `a`; if it
-/// flies an earlier epoch whose stops `a`'s prefix carries, those of the
-/// prefix it has passed (on plan or off); otherwise none.
-fn done_under(a: &Assignment, v: &UavView, t: &Telemetry) -> usize {
-    if t.epoch == a.epoch {
-        return t.done as usize;
-    }
-    let passed = usize::try_from(t.stop_index).ok().and_then(|i| v.position(a, t.epoch, i)).unwrap_or(0);
-    a.stops()[..passed.min(a.stops().len())].iter().filter(|s| s.action == StopAction::Collect as u32).count()
 }
 
 /// What one journal record made the allocator do.

@@ -9,7 +9,7 @@ use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
 use datamule_wire::abi::MAX_PATH;
 use datamule_wire::nodes::node_from_wire;
 
-use super::{done_under, Picture, Planned};
+use super::{Picture, Planned};
 use crate::commit::Commit;
 use crate::path::route_path;
 
@@ -131,7 +131,7 @@ impl Picture<'_> {
         // collection is known (from the sink, before the UAV says so) is
         // done as well.
         let last = self.st.uavs[u].last;
-        let done = last.map_or(0, |t| done_under(cur, &self.st.uavs[u], &t));
+        let done = self.st.uavs[u].done_under(cur);
         let t = last.filter(|t| t.epoch == cur.epoch);
         let open = |n: &i32| match node_from_wire(self.problem, *n) {
             Some(Node::Sink(s)) => !state.sinks[s].taken,

@@ -1,5 +1,6 @@
 use super::*;
 use datamule_planner::Scenario;
+use datamule_wire::abi::allocator_to_uav::StopAction;
 use datamule_wire::abi::{Header, WireNode, MAX_PATH};
 
 fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {
