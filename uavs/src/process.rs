@@ -1,5 +1,6 @@
-//! The UAV process loop: assignments in, one kinematics tick per wake-up,
-//! the requests a reached waypoint calls for, telemetry at its rate.
+//! The UAV process loop: assignments in, the flight model run up to now at
+//! each wake-up (an event, its tick, or the model's next event), the
+//! requests a reached waypoint calls for, telemetry at its rate.
 
 use std::time::Duration;
 
@@ -43,7 +44,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     // file follows it.
     let mut malformed = Follow::new(MALFORMED, agent.saved.dropped_messages);
     link.send_telemetry(&mut agent);
-    child.serve(Duration::from_millis(cfg.tick_ms), |_| -> Result<(), UavRunError> {
+    child.serve_until(Duration::from_millis(cfg.tick_ms), |_| -> Result<Option<Duration>, UavRunError> {
         // Assignments first, before any hand-over that may block: the
         // flight model runs up to now under the plan it had (a hand-over
         // due on the way waits for the step below), then takes the new one:
@@ -60,7 +61,11 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
             link.send_telemetry(&mut agent);
         }
         malformed.sync(&mut child.refusals(), agent.saved.dropped_messages);
-        Ok(())
+        // Woken at the model's next event (reaching a stop, the end of a
+        // wait), not up to a tick after it; an event already due (a
+        // hand-over to try again) waits for the tick.
+        let now = agent.clock.now();
+        Ok(agent.next_event().filter(|&t| t > now).map(|t| agent.clock.wall(t - now)))
     })?;
     agent.save();
     Ok(())

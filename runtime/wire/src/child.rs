@@ -51,11 +51,13 @@ pub struct Start {
     pub phase: Phase,
 }
 
-/// Why the process was woken: its wake-up event, its interval, or both.
+/// Why the process was woken: its wake-up event, its interval, the time
+/// its last step asked for ([`Child::serve_until`]), or more than one.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Wake {
     pub woken: bool,
     pub ticked: bool,
+    pub due: bool,
 }
 
 /// A child of a run, set up and not yet started.
@@ -228,18 +230,36 @@ impl Child {
         tick: Duration,
         mut step: impl FnMut(Wake) -> Result<(), E>,
     ) -> Result<(), E> {
+        self.serve_until(tick, |wake| step(wake).map(|()| None))
+    }
+
+    /// [`Child::serve`], where `step` also says how soon it wants to run
+    /// again without an event (None: at its tick): the wait ends then, and
+    /// the next `step` has [`Wake::due`]. A UAV so reaches its next stop
+    /// on the clock rather than at its next tick. (The wait's resolution
+    /// is a millisecond, rounded up: it wakes at the time or just after.)
+    pub fn serve_until<E: From<IpcError>>(
+        &self,
+        tick: Duration,
+        mut step: impl FnMut(Wake) -> Result<Option<Duration>, E>,
+    ) -> Result<(), E> {
         let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| ipc::wait_error(&e))?;
         let woken_by = waitset.attach_notification(&self.wake).map_err(|e| ipc::wait_error(&e))?;
         let ticked_by = waitset.attach_interval(tick).map_err(|e| ipc::wait_error(&e))?;
         let _beat_by = waitset.attach_interval(self.beat_every).map_err(|e| ipc::wait_error(&e))?;
+        let mut due: Option<Instant> = None;
         loop {
             self.beat();
             let mut wake = Wake::default();
-            let result = waitset.wait_and_process_once(|id| {
-                wake.woken |= id.has_event_from(&woken_by);
-                wake.ticked |= id.has_event_from(&ticked_by);
-                CallbackProgression::Continue
-            });
+            let timeout = due.map_or(Duration::MAX, |d| d.saturating_duration_since(Instant::now()));
+            let result = waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    wake.woken |= id.has_event_from(&woken_by);
+                    wake.ticked |= id.has_event_from(&ticked_by);
+                    CallbackProgression::Continue
+                },
+                timeout,
+            );
             match result {
                 Ok(r) if ipc::should_stop(&self.node, &r) => {
                     tracing::info!("{} stopping: termination requested", self.name);
@@ -251,13 +271,14 @@ impl Child {
             if wake.woken {
                 let _ = self.wake.try_wait(|_| {});
             }
+            wake.due = due.is_some_and(|d| Instant::now() >= d);
             if wake == Wake::default() {
                 // Only the heartbeat's interval: beat at the loop's top.
                 continue;
             }
             let result = step(wake);
             self.refusals.borrow_mut().flush();
-            result?;
+            due = result?.map(|within| Instant::now() + within);
         }
     }
 }

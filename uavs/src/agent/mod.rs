@@ -567,6 +567,39 @@ impl<'a> Agent<'a> {
         }
     }
 
+    /// Scenario time of the flight model's next event after [`Agent::advance`]
+    /// returned None: the end of a hold or a transfer, a planned departure,
+    /// the reach of the next node, the start of a collection; None when it
+    /// stands idle with nothing to do. The process loop wakes then rather
+    /// than at its next tick, so a stop is reached on the clock, not up to
+    /// a tick behind it. It mirrors `advance`: never later than the event
+    /// (the test flies by these times alone and checks each).
+    pub fn next_event(&self) -> Option<f64> {
+        if self.t < self.hold_until {
+            return Some(self.hold_until);
+        }
+        let w = self.waypoints.front()?;
+        if self.at != Some(w.node) {
+            if let Some(leave) = self.planned_departure().filter(|&l| l > self.t + EPS) {
+                return Some(leave);
+            }
+            let left = (self.p.pos(w.node) - self.pos).norm();
+            return Some(self.t + left / self.p.uavs[self.u].speed);
+        }
+        let at = self.stop.unwrap_or(AtStop { arrived: self.t, served_at: None });
+        match (w.action, at.served_at) {
+            (StopAction::Collect, Some(start)) => Some(start + w.service),
+            (StopAction::Collect, None) => {
+                let mut start = at.arrived.max(w.ready_at);
+                if let Some(max) = w.max_wait {
+                    start = start.min(at.arrived + max);
+                }
+                Some(start.max(self.t))
+            }
+            _ => Some(self.t),
+        }
+    }
+
     /// The collection [`Need::Collect`] asked for: done (`ok`) at the
     /// model's time, or to be tried again from `now`.
     pub fn collected(&mut self, ok: bool, now: f64) {

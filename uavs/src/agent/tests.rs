@@ -120,6 +120,48 @@ fn flies_the_assignment_path_exactly_over_a_sparse_p() {
 }
 
 #[test]
+fn woken_only_at_its_next_events_it_flies_the_plan_exactly() {
+    // Transfer times, so holds and service ends are events too.
+    let mut s = sparse_tiny("");
+    for (k, sink) in s.problem.sinks.iter_mut().enumerate() {
+        sink.service = 0.25 * (k % 3) as f64;
+    }
+    let p = &s.problem;
+    let dir = temp_dir("events");
+    let mut waits = 0;
+    for a in assignments(p) {
+        let stops: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
+        let mut ag = agent(p, a.uav as usize, &dir);
+        ag.assign(&a, 0.0);
+        ag.trace = Some(Vec::new());
+        run_to(&mut ag, 0.0);
+        let mut wakes = 0;
+        while let Some(next) = ag.next_event() {
+            wakes += 1;
+            assert!(wakes <= 4 * stops.len() + 4, "UAV {}: woken {wakes} times for {} stops", a.uav, stops.len());
+            assert!(next >= ag.t - 1e-9, "UAV {}: an event in the model's past ({next} < {})", a.uav, ag.t);
+            if next > ag.t + 1e-3 {
+                // Not late: just short of it (beyond the model's own
+                // tolerance on times), nothing is reached or due,
+                // and the event is still where it was.
+                let reached = ag.trace.as_ref().map_or(0, Vec::len);
+                assert_eq!(ag.advance(next - 1e-4), None, "UAV {}: something due before {next}", a.uav);
+                assert_eq!(ag.trace.as_ref().map_or(0, Vec::len), reached, "UAV {}: a node before {next}", a.uav);
+                let again = ag.next_event().expect("still to come");
+                assert!((again - next).abs() < 1e-9, "UAV {}: {again} after {next}", a.uav);
+                waits += 1;
+            }
+            run_to(&mut ag, next);
+        }
+        assert!(ag.waypoints.is_empty(), "UAV {}: idle with stops left", a.uav);
+        assert_eq!(ag.trace.take().unwrap_or_default(), stops, "UAV {}: flown path against the assignment's", a.uav);
+        assert_flew_as_planned(&ag);
+    }
+    assert!(waits > 0, "some event was in the future");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
 fn keeps_w_zero_and_says_so_when_it_cannot() {
     let s = sparse_tiny("[bounds]\nmax_wait = 0.0\n");
     let p = &s.problem;
