@@ -123,6 +123,10 @@ fn a_run_flies_rounds_and_accounts_for_every_reading() {
     assert_eq!(s["drained"], true);
     assert!(s["age_of_information_min"]["max"].as_f64().unwrap() > 0.0);
     assert!(s["replan_latency_us"]["count"].as_u64().unwrap() > 0);
+    // The allocator says how it was scheduled: real-time where the host
+    // allows it, else normal and why.
+    let sched = s["allocator_scheduling"].as_str().unwrap_or_default();
+    assert!(sched.starts_with("SCHED_FIFO ") || sched.starts_with("normal"), "{sched:?}");
     // A second run into the same directory is refused.
     let again =
         finish(start(&["run", &fixture("small-run.toml"), "--rounds", "1", "--run-dir", dir.to_str().unwrap()]));

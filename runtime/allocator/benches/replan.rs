@@ -27,9 +27,15 @@ fn replan(c: &mut Criterion) {
         ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
     ] {
         let p = &scenario.problem;
-        for solver in [RuntimeSolver::Search, RuntimeSolver::Cooperative] {
-            let cfg = RuntimeConfig { solver, improve_iterations: 0, ..RuntimeConfig::default() };
-            if solver == RuntimeSolver::Search {
+        // The default event re-plan (repair and 8 iterations), the repair
+        // alone (`replan_iterations = 0`), and the greedy's re-solve.
+        let default = RuntimeConfig::default().replan_iterations;
+        for (solver, it) in
+            [(RuntimeSolver::Search, default), (RuntimeSolver::Search, 0), (RuntimeSolver::Cooperative, default)]
+        {
+            let cfg =
+                RuntimeConfig { solver, improve_iterations: 0, replan_iterations: it, ..RuntimeConfig::default() };
+            if solver == RuntimeSolver::Search && it == default {
                 // Idle: the background improvement (default iterations),
                 // what a readiness arriving meanwhile waits behind.
                 let mut pic = fed(p, &RuntimeConfig::default());
@@ -43,22 +49,33 @@ fn replan(c: &mut Criterion) {
             }
             let mut pic = fed(p, &cfg);
             // Each sample: a sink reports a new readiness (pending data
-            // changed), and the picture re-plans.
+            // changed; counts that can be true together, or the picture
+            // drops it), and the picture re-plans.
             let mut k = 0u64;
-            group.bench_function(BenchmarkId::new(solver.name(), label), |b| {
-                b.iter(|| {
-                    k += 1;
-                    let r = Readiness {
-                        header: Header { seq: k, ..Header::default() },
-                        sink: (k % p.sinks.len() as u64) as u32,
-                        pending: k as u32,
-                        last_collected_at: -1.0 - k as f64,
-                        ..Readiness::default()
-                    };
-                    pic.on_readiness(&r, 0);
-                    pic.plan(NOW, 2_000_000)
-                })
-            });
+            group.bench_function(
+                BenchmarkId::new(
+                    if it == 0 { "search-repair-only".to_owned() } else { solver.name().to_owned() },
+                    label,
+                ),
+                |b| {
+                    b.iter(|| {
+                        k += 1;
+                        let r = Readiness {
+                            header: Header { seq: k, ..Header::default() },
+                            sink: (k % p.sinks.len() as u64) as u32,
+                            pending: k as u32,
+                            buffered: k,
+                            produced: k,
+                            last_collected_at: -1.0 - k as f64,
+                            ..Readiness::default()
+                        };
+                        pic.on_readiness(&r, 0);
+                        let planned = pic.plan(NOW, 2_000_000);
+                        assert!(planned.is_some(), "the readiness is taken and re-planned");
+                        planned
+                    })
+                },
+            );
         }
     }
     group.finish();

@@ -91,6 +91,13 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         .append(true)
         .open(&plans_path)
         .map_err(|source| RunDirError::Io { path: plans_path.clone(), source })?;
+    // Real-time before the start, so every re-plan runs under it; the
+    // summary says which it got.
+    let scheduling = datamule_wire::sched::request_fifo(child.cfg.allocator_rt_priority);
+    tracing::info!("allocator scheduling: {scheduling}");
+    let sched_path = dir.allocator_scheduling();
+    std::fs::write(&sched_path, format!("{scheduling}\n"))
+        .map_err(|source| RunDirError::Io { path: sched_path.clone(), source })?;
     let Some(start) = child.start() else { return Ok(()) };
     let clock = start.clock;
     picture.on_phase(start.phase);

@@ -186,6 +186,11 @@ pub struct Summary {
     pub age_of_information_min: Spread,
     /// Readiness received to assignment published, microseconds.
     pub replan_latency_us: Spread,
+    /// How the allocator was scheduled while it re-planned (`SCHED_FIFO 10`,
+    /// or `normal`, with why a real-time request was refused); its last
+    /// incarnation's.
+    #[serde(default)]
+    pub allocator_scheduling: String,
     /// Rows in the ledger (equals `totals.delivered`).
     pub ledger_rows: u64,
     /// Repeated deliveries the ledger's key refused (harmless, counted).
@@ -345,6 +350,8 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
     summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    summary.allocator_scheduling =
+        std::fs::read_to_string(dir.allocator_scheduling()).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
     let mut lags = Vec::new();
     for u in 0..p.uavs.len() {
         let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
@@ -419,7 +426,7 @@ pub fn render(s: &Summary) -> String {
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
-         re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans\n\
+         re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (allocator scheduling: {sched})\n\
          restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
          messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
@@ -444,6 +451,7 @@ pub fn render(s: &Summary) -> String {
         l50 = s.replan_latency_us.p50,
         l99 = s.replan_latency_us.p99,
         ln = s.replan_latency_us.count,
+        sched = s.allocator_scheduling,
         rt = r("total"),
         wd = s.watchdog_restarts.get("total").copied().unwrap_or(0),
         refused = refused_line(s),

@@ -110,6 +110,11 @@ pub struct RuntimeConfig {
     /// the plan is made, and waits until then: the plan's times hold if it
     /// arrives within the lead.
     pub dispatch_lead_ms: f64,
+    /// The allocator asks for `SCHED_FIFO` at this priority (1 to 99; 0:
+    /// normal scheduling), so a re-plan does not wait for a core on a
+    /// loaded host; refused without the right, and then said so
+    /// ([`crate::sched`]).
+    pub allocator_rt_priority: u32,
 }
 
 impl Default for RuntimeConfig {
@@ -137,6 +142,7 @@ impl Default for RuntimeConfig {
             improve_iterations: 200,
             resend_margin: 0.005,
             dispatch_lead_ms: 10.0,
+            allocator_rt_priority: 10,
         }
     }
 }
@@ -196,6 +202,15 @@ impl RuntimeConfig {
                 format!(
                     "must be at least {MIN_WATCHDOG_MS} (a child beats only between its steps), got {}",
                     cfg.watchdog_ms
+                ),
+            ));
+        }
+        if cfg.allocator_rt_priority > 99 {
+            return Err(bad(
+                "allocator_rt_priority",
+                format!(
+                    "must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got {}",
+                    cfg.allocator_rt_priority
                 ),
             ));
         }

@@ -3,8 +3,9 @@
 //! of a run with their names and limits ([`ipc`]), scenario time and
 //! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
 //! run directory every child reads its setup from ([`rundir`]) and the
-//! `[runtime]` table ([`config`]), and the skeleton of a child process's
-//! loop ([`child`]).
+//! `[runtime]` table ([`config`]), the skeleton of a child process's
+//! loop ([`child`]), and real-time scheduling for the re-plan path
+//! ([`sched`]).
 //!
 //! Nothing here is one process's behaviour: the allocator, ledger, sinks
 //! and UAVs live in their own crates and depend on this one; this crate
@@ -19,6 +20,7 @@ pub mod ipc;
 pub mod nodes;
 pub mod refusals;
 pub mod rundir;
+pub mod sched;
 pub mod seal;
 
 /// The line a child prints on stdout once it is ready; the supervisor

@@ -153,6 +153,12 @@ impl RunDir {
         self.state().join("allocator-latency.txt")
     }
 
+    /// How the allocator is scheduled ([`crate::sched::Scheduling`], as
+    /// text), written by each of its incarnations.
+    pub fn allocator_scheduling(&self) -> PathBuf {
+        self.state().join("allocator-scheduling.txt")
+    }
+
     /// One JSON line per plan the allocator made: round, Z, unvisited
     /// sinks, whether it was a background improvement.
     pub fn allocator_plans(&self) -> PathBuf {

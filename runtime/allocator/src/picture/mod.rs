@@ -421,6 +421,10 @@ impl<'a> Picture<'a> {
         let started = *self.st.started_wall.get_or_insert(wall);
         let unheard = self.st.uavs.iter().any(|v| v.last.is_none());
         if unheard && wall.saturating_sub(started) <= self.silence_ns {
+            // A readiness heard meanwhile waits for the fleet, not for a
+            // re-plan: it is not timed as one.
+            self.st.trigger_wall = None;
+            self.st.trigger_published = None;
             return None;
         }
         if !self.st.dirty {

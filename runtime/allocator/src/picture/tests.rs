@@ -296,3 +296,33 @@ fn a_late_uav_caught_by_the_next_round_finishes_its_route_and_lands_first() {
         assert!(next.arrive - next.leg_m / speed >= landing - 1e-9, "it leaves before it lands");
     }
 }
+
+#[test]
+fn a_readiness_that_waited_for_the_fleet_is_not_timed_as_a_replan() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let mut pic = Picture::new(p, 60.0, &RuntimeConfig::default());
+    let readiness = |seq: u64, at: f64| Readiness {
+        header: Header { seq, ..Header::default() },
+        sink: 0,
+        pending: 1,
+        buffered: 1,
+        produced: 1,
+        last_collected_at: at,
+        ..Readiness::default()
+    };
+    // One UAV heard, a sink's news: the start waits for the others.
+    pic.on_telemetry(&telemetry(0, 1, p.uavs[0].base as i32), 0);
+    pic.on_readiness(&readiness(1, -1.0), 5);
+    pic.on_tick(0.0, 10);
+    assert!(pic.plan(0.0, 10).is_none(), "the start waits for every UAV");
+    for u in 1..p.uavs.len() {
+        pic.on_telemetry(&telemetry(u as u32, 1, p.uavs[u].base as i32), 20);
+    }
+    let first = pic.plan(0.0, 30).expect("the whole fleet heard: the first plan");
+    assert_eq!(first.trigger, None, "the readiness waited for the fleet, not for a re-plan");
+    // News after the start is timed from its receipt.
+    pic.on_readiness(&readiness(2, 0.5), 40);
+    let next = pic.plan(0.6, 50).expect("a sink's news re-plans");
+    assert_eq!(next.trigger, Some(40));
+}
