@@ -166,7 +166,13 @@ impl Search {
         insert::recreate(&ctx, &mut repaired, &unvisited, Stray::NONE, &mut ChaCha8Rng::seed_from_u64(self.seed));
         let plan = RoundPlan::evaluate(problem, state, repaired.parts());
         let start = if plan.is_feasible() { plan } else { Cooperative.solve(problem, state)? };
-        let improved = self.run_in(ctx, start.clone(), false);
+        // No iterations and no local search: the repair is the plan, with
+        // no session to set up (what a repair-only re-plan costs).
+        let improved = if self.iterations == Some(0) && !self.local_search {
+            start.clone()
+        } else {
+            self.run_in(ctx, start.clone(), false)
+        };
         Ok((start, improved))
     }
 
