@@ -159,7 +159,37 @@ impl Search {
             return self.repair_and_improve(problem, previous, state);
         }
         let ctx = Ctx::with_cache(problem, state, cache);
-        let mut repaired = warm::repair(&ctx, previous);
+        let repaired = warm::repair(&ctx, previous);
+        self.finish_repair(ctx, repaired)
+    }
+
+    /// [`Search::repair_and_improve_cached`] from the previous plan's
+    /// collections alone: `previous[u]` is UAV `u`'s, in order. Nothing of
+    /// the previous plan is evaluated, so an event's re-plan does not
+    /// price the whole fleet once more before it repairs it.
+    pub fn repair_routes_and_improve_cached(
+        &self,
+        cache: &SearchCache,
+        problem: &Problem,
+        previous: &[Vec<usize>],
+        state: &PlanState,
+    ) -> Result<(RoundPlan, RoundPlan), SolveError> {
+        check_state(problem, state)?;
+        let own;
+        let cache = if cache.fits(problem) {
+            cache
+        } else {
+            own = SearchCache::new(problem);
+            &own
+        };
+        let ctx = Ctx::with_cache(problem, state, cache);
+        let repaired = warm::repair_routes(&ctx, previous.iter().enumerate().map(|(u, c)| (u, &c[..])));
+        self.finish_repair(ctx, repaired)
+    }
+
+    /// Insert what the repair left open, price it, and improve it.
+    fn finish_repair(&self, ctx: Ctx<'_>, mut repaired: Solution) -> Result<(RoundPlan, RoundPlan), SolveError> {
+        let (problem, state) = (ctx.problem, ctx.state);
         // Sinks set free (a lost UAV's, a newly open one) go where they
         // cost least; the routes that kept theirs are otherwise unchanged.
         let unvisited = repaired.unvisited.clone();

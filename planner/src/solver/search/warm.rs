@@ -10,19 +10,24 @@ use crate::plan::RoundPlan;
 
 /// The previous plan's routes, kept where they still hold.
 pub(super) fn repair(ctx: &Ctx<'_>, previous: &RoundPlan) -> Solution {
+    repair_routes(ctx, previous.routes.iter().map(|r| (r.uav, &r.collect[..])))
+}
+
+/// [`repair`] from each UAV's collections alone, in order (what a caller
+/// that has not evaluated the previous plan holds).
+pub(super) fn repair_routes<'r>(ctx: &Ctx<'_>, previous: impl IntoIterator<Item = (usize, &'r [usize])>) -> Solution {
     let mut sol = Solution::idle(ctx);
     let mut seen = vec![false; ctx.is_open.len()];
-    for r in &previous.routes {
-        if r.uav >= ctx.uavs.len() {
+    for (uav, collect) in previous {
+        if uav >= ctx.uavs.len() {
             continue;
         }
-        let keep: Vec<usize> = r
-            .collect
+        let keep: Vec<usize> = collect
             .iter()
             .copied()
             .filter(|&s| s < ctx.is_open.len() && ctx.is_open[s] && !std::mem::replace(&mut seen[s], true))
             .collect();
-        let _ = sol.set_fitting(ctx, r.uav, keep);
+        let _ = sol.set_fitting(ctx, uav, keep);
     }
     sol
 }

@@ -437,13 +437,15 @@ impl<'a> Picture<'a> {
         let (state, commits) = self.view(now);
         let plan = match self.planner.solver {
             RuntimeSolver::Cooperative => Cooperative.solve(p, &state).ok()?,
-            RuntimeSolver::Search => match self.flown_plan(&state) {
+            RuntimeSolver::Search => match self.flown_routes(&state) {
                 // The repair changes what the event touched; the search's
-                // plan replaces it only if worth the churn.
+                // plan replaces it only if worth the churn. (The routes
+                // flown are repaired as lists: pricing them first would
+                // cost a pass over the fleet for nothing.)
                 Some(prev) => {
                     let cache = self.cache.get_or_insert_with(|| SearchCache::new(p));
                     let (repaired, improved) =
-                        self.planner.replan.repair_and_improve_cached(cache, p, &prev, &state).ok()?;
+                        self.planner.replan.repair_routes_and_improve_cached(cache, p, &prev, &state).ok()?;
                     if self.worth_it(&repaired, &improved) {
                         improved
                     } else {
@@ -488,6 +490,11 @@ impl<'a> Picture<'a> {
     /// The plan being flown, for `state`: each live UAV's current route past
     /// the collections it has done (None before the first plan).
     fn flown_plan(&self, state: &PlanState) -> Option<RoundPlan> {
+        plan_of(self.problem, state, self.flown_routes(state)?).ok()
+    }
+
+    /// [`Picture::flown_plan`]'s collections, UAV by UAV, unpriced.
+    fn flown_routes(&self, state: &PlanState) -> Option<Vec<Vec<usize>>> {
         let p = self.problem;
         if self.st.current.iter().all(Option::is_none) {
             return None;
@@ -507,7 +514,7 @@ impl<'a> Picture<'a> {
                     .collect()
             })
             .collect();
-        plan_of(p, state, collect).ok()
+        Some(collect)
     }
 }
 
