@@ -6,8 +6,9 @@ use datamule_planner::model::Node;
 use datamule_planner::plan::Route;
 use datamule_planner::{plan_of, PlanState, RoundPlan};
 use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_wire::abi::WireNode;
 use datamule_wire::abi::MAX_PATH;
-use datamule_wire::nodes::node_from_wire;
+use datamule_wire::nodes::{node_from_wire, node_to_wire};
 
 use super::{Picture, Planned};
 use crate::commit::Commit;
@@ -41,7 +42,14 @@ impl Picture<'_> {
             Some(path)
         };
         let prefix_collects = |u: usize| commits[u].as_ref().map_or(0, |c| c.sinks.len());
-        let mut paths: Vec<Option<Vec<_>>> = plan.routes.iter().map(full).collect();
+        // A route the UAV already flies is not sent, so its path is not
+        // worked out (on an event at 1,000 x 50, the paths of 50 routes were
+        // half the re-plan's time, and most routes are unchanged).
+        let kept = |this: &Self, r: &Route| this.keeps(state, r);
+        let paths_of = |this: &Self, plan: &RoundPlan| -> Vec<Option<Vec<_>>> {
+            plan.routes.iter().map(|r| if kept(this, r) { Some(Vec::new()) } else { full(r) }).collect()
+        };
+        let mut paths = paths_of(self, &plan);
         for _ in 0..8 {
             let long: Vec<usize> =
                 (0..paths.len()).filter(|&u| paths[u].as_ref().is_some_and(|x| x.len() > MAX_PATH)).collect();
@@ -59,7 +67,7 @@ impl Picture<'_> {
             }
             let Ok(cut) = plan_of(p, state, collect) else { break };
             plan = cut;
-            paths = plan.routes.iter().map(full).collect();
+            paths = paths_of(self, &plan);
         }
         let round = self.st.round.unwrap_or(0);
         self.st.epoch = datamule_wire::clock::epoch_at(wall).max(self.st.epoch + 1);
@@ -67,6 +75,16 @@ impl Picture<'_> {
         let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
         let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };
         for (r, path) in plan.routes.iter().zip(paths) {
+            if self.keeps(state, r) {
+                // (Checked against the assignment it would have made, in
+                // debug builds: the two tests must agree.)
+                debug_assert!(full(r).is_none_or(|path| path.len() > MAX_PATH || {
+                    let mut a = Assignment { round, n_stops: path.len() as u32, ..Assignment::default() };
+                    a.path[..path.len()].copy_from_slice(&path);
+                    self.flying_it_already(state, r.uav, &a)
+                }));
+                continue;
+            }
             let Some(path) = path.filter(|x| x.len() <= MAX_PATH) else {
                 tracing::warn!("UAV {}: no path over P fits an assignment; not sent", r.uav);
                 continue;
@@ -120,10 +138,35 @@ impl Picture<'_> {
     /// its epoch and is not woken; a re-plan sends only the routes that
     /// changed.
     fn flying_it_already(&self, state: &PlanState, u: usize, a: &Assignment) -> bool {
+        self.flies(state, u, a.round, a.collections(), a.land())
+    }
+
+    /// [`Picture::flying_it_already`] of the assignment `r` would make,
+    /// read from the route without working out its path: a route with
+    /// collections ends in a landing at its end base, and its path's
+    /// collections past the committed prefix (whose sinks are taken) are
+    /// its own. A route without collections is left to the full test.
+    fn keeps(&self, state: &PlanState, r: &Route) -> bool {
+        let p = self.problem;
+        let (false, Some(end)) = (r.collect.is_empty(), r.end_base()) else { return false };
+        let collections = r.collect.iter().map(|&s| node_to_wire(p, Node::Sink(s)));
+        self.flies(state, r.uav, self.st.round.unwrap_or(0), collections, Some(node_to_wire(p, Node::Base(end))))
+    }
+
+    /// Whether UAV `u` already flies a route of `round` with these
+    /// collections and landing.
+    fn flies(
+        &self,
+        state: &PlanState,
+        u: usize,
+        round: u32,
+        collections: impl Iterator<Item = WireNode>,
+        land: Option<WireNode>,
+    ) -> bool {
         let Some(cur) = &self.st.current[u] else { return false };
         // A UAV that says it flies nothing (restarted) has lost it.
         let holds_nothing = self.st.uavs[u].last.is_some_and(|t| t.epoch == 0);
-        if cur.round != a.round || holds_nothing {
+        if cur.round != round || holds_nothing {
             return false;
         }
         // Not acknowledged yet: done is what its prefix has passed (re-sends
@@ -138,11 +181,11 @@ impl Picture<'_> {
             _ => false,
         };
         // (A committed prefix's collections are taken: only the rest counts.)
-        let rest_same = cur.collections().skip(done).filter(open).eq(a.collections().filter(open));
+        let rest_same = cur.collections().skip(done).filter(open).eq(collections.filter(open));
         // Landed where it was sent, with nothing more to do: staying is
         // the same route.
-        let landed = a.land().is_none() && t.is_some_and(|t| cur.land() == Some(t.at));
-        rest_same && (cur.land() == a.land() || landed)
+        let landed = land.is_none() && t.is_some_and(|t| cur.land() == Some(t.at));
+        rest_same && (cur.land() == land || landed)
     }
 
     /// Assignments to send again: the UAV's telemetry shows an older epoch.
