@@ -80,6 +80,9 @@ impl Proc {
 
     fn tick(&mut self, marks: &[(u32, u64)], republish: bool) -> Result<(), rusqlite::Error> {
         let now = self.clock.now();
+        // A long write-ahead log is finished here, between transactions,
+        // so that it starts over ([`crate::checkpoint`]).
+        self.store.finish_checkpoint();
         self.store.release_all(marks)?;
         if self.phase == Phase::Run {
             self.store.produce_all(&self.sinks, now, self.rate)?;

@@ -81,7 +81,7 @@ struct Entry {
 #[derive(Debug)]
 pub struct SinkStore {
     /// Checkpoints `db`'s log; neither connection checkpoints on close.
-    _checkpointer: Option<Checkpointer>,
+    checkpointer: Option<Checkpointer>,
     db: Connection,
     key: Key,
     hosted: HashMap<u32, Hosted>,
@@ -109,6 +109,8 @@ impl SinkStore {
         let checkpointer = match Checkpointer::spawn(path, checkpoint::EVERY) {
             Ok(c) => {
                 db.pragma_update(None, "wal_autocheckpoint", 0)?;
+                // A log that starts over is cut back to this.
+                db.pragma_update(None, "journal_size_limit", checkpoint::LOG_LIMIT_BYTES)?;
                 checkpoint::no_checkpoint_on_close(&db)?;
                 Some(c)
             }
@@ -170,7 +172,13 @@ impl SinkStore {
             }
         }
         let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
-        Ok(SinkStore { _checkpointer: checkpointer, db, key, hosted, capacity, counters, buffered })
+        Ok(SinkStore { checkpointer, db, key, hosted, capacity, counters, buffered })
+    }
+
+    /// At the loop's tick: finish the log's checkpoint if the thread found
+    /// it long, so it starts over ([`Checkpointer::finish_if_asked`]).
+    pub fn finish_checkpoint(&self) -> bool {
+        self.checkpointer.as_ref().is_some_and(|c| c.finish_if_asked(&self.db))
     }
 
     /// Produce every reading of `sink` due by `now` (reading n at n / rate).

@@ -228,8 +228,10 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     };
     let mut replan = Vec::new();
     if has(Part::Replan) {
-        progress("live re-plan, built-in network (15 s)");
-        replan.push(replan_live("paper", None, 15).map_err(io)?);
+        // Long enough for a few end-to-end samples: only a re-plan that
+        // changes a route sends one, and most collections go as planned.
+        progress("live re-plan, built-in network (45 s)");
+        replan.push(replan_live("paper", None, 45).map_err(io)?);
         progress("live re-plan, 1000 sinks / 50 UAVs (30 s)");
         replan.push(replan_live("big", Some(&big_network()), 30).map_err(io)?);
     }
