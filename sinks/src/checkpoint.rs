@@ -132,15 +132,23 @@ pub fn no_checkpoint_on_close(db: &Connection) -> rusqlite::Result<bool> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_log_is_copied_into_the_database_by_the_thread_not_the_writer() {
-        let dir = std::env::temp_dir().join(format!("datamule-checkpoint-{}", std::process::id()));
+    /// A fresh database `t.sqlite` with one table, in WAL mode, whose
+    /// connection never checkpoints: (its directory, its path, the writer).
+    fn writer(name: &str) -> (std::path::PathBuf, std::path::PathBuf, Connection) {
+        let dir = std::env::temp_dir().join(format!("datamule-checkpoint-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.sqlite");
         let db = Connection::open(&path).unwrap();
         db.pragma_update(None, "journal_mode", "WAL").unwrap();
         db.pragma_update(None, "wal_autocheckpoint", 0).unwrap();
         db.execute_batch("CREATE TABLE t (x BLOB)").unwrap();
+        (dir, path, db)
+    }
+
+    #[test]
+    fn the_log_is_copied_into_the_database_by_the_thread_not_the_writer() {
+        let (dir, path, db) = writer("copy");
         for _ in 0..100 {
             db.execute("INSERT INTO t VALUES (zeroblob(4096))", []).unwrap();
         }
@@ -162,14 +170,8 @@ mod tests {
 
     #[test]
     fn a_long_log_is_finished_by_the_writer_and_starts_over() {
-        let dir = std::env::temp_dir().join(format!("datamule-checkpoint-long-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("t.sqlite");
-        let db = Connection::open(&path).unwrap();
-        db.pragma_update(None, "journal_mode", "WAL").unwrap();
-        db.pragma_update(None, "wal_autocheckpoint", 0).unwrap();
+        let (dir, path, db) = writer("long");
         db.pragma_update(None, "journal_size_limit", 64 * 4096).unwrap();
-        db.execute_batch("CREATE TABLE t (x BLOB)").unwrap();
         let wal = || std::fs::metadata(dir.join("t.sqlite-wal")).map_or(0, |m| m.len());
         let c = Checkpointer::spawn_with(&path, Duration::from_millis(2), 50).unwrap();
         // The writer writes on, and at each of its "ticks" finishes the log
