@@ -43,23 +43,25 @@ impl Picture<'_> {
         };
         let prefix_collects = |u: usize| commits[u].as_ref().map_or(0, |c| c.sinks.len());
         // A route the UAV already flies is not sent, so its path is not
-        // worked out (on an event at 1,000 x 50, the paths of 50 routes were
-        // half the re-plan's time, and most routes are unchanged).
-        let kept = |this: &Self, r: &Route| this.keeps(state, r);
-        let paths_of = |this: &Self, plan: &RoundPlan| -> Vec<Option<Vec<_>>> {
-            plan.routes.iter().map(|r| if kept(this, r) { Some(Vec::new()) } else { full(r) }).collect()
+        // worked out: None. (Publishing was half of a repair-only re-plan
+        // at 1,000 x 50 in a profile, most of it these paths, and most
+        // routes are unchanged; skipping them took the re-plan from 202 to
+        // 165 us in the bench.)
+        let paths_of = |this: &Self, plan: &RoundPlan| -> Vec<Option<Option<Vec<_>>>> {
+            plan.routes.iter().map(|r| (!this.keeps(state, r)).then(|| full(r))).collect()
         };
         let mut paths = paths_of(self, &plan);
         for _ in 0..8 {
-            let long: Vec<usize> =
-                (0..paths.len()).filter(|&u| paths[u].as_ref().is_some_and(|x| x.len() > MAX_PATH)).collect();
+            let long: Vec<usize> = (0..paths.len())
+                .filter(|&u| paths[u].as_ref().and_then(Option::as_ref).is_some_and(|x| x.len() > MAX_PATH))
+                .collect();
             if long.is_empty() {
                 break;
             }
             let mut collect: Vec<Vec<usize>> = plan.routes.iter().map(|r| r.collect.clone()).collect();
             for &u in &long {
                 // Keep the collections whose path fits, with room to land.
-                let stops = paths[u].as_ref().expect("long paths exist");
+                let stops = paths[u].as_ref().and_then(Option::as_ref).expect("long paths exist");
                 let fits =
                     stops[..MAX_PATH - MAX_PATH / 8].iter().filter(|s| s.action == StopAction::Collect as u32).count();
                 let keep = fits.saturating_sub(prefix_collects(u)).min(collect[u].len().saturating_sub(1));
@@ -75,16 +77,16 @@ impl Picture<'_> {
         let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
         let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };
         for (r, path) in plan.routes.iter().zip(paths) {
-            if self.keeps(state, r) {
-                // (Checked against the assignment it would have made, in
-                // debug builds: the two tests must agree.)
+            let Some(path) = path else {
+                // Kept. (Checked against the assignment it would have made,
+                // in debug builds: the two tests must agree.)
                 debug_assert!(full(r).is_none_or(|path| path.len() > MAX_PATH || {
                     let mut a = Assignment { round, n_stops: path.len() as u32, ..Assignment::default() };
                     a.path[..path.len()].copy_from_slice(&path);
                     self.flying_it_already(state, r.uav, &a)
                 }));
                 continue;
-            }
+            };
             let Some(path) = path.filter(|x| x.len() <= MAX_PATH) else {
                 tracing::warn!("UAV {}: no path over P fits an assignment; not sent", r.uav);
                 continue;
