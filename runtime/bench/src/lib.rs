@@ -228,8 +228,9 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     };
     let mut replan = Vec::new();
     if has(Part::Replan) {
-        // Long enough for a few end-to-end samples: only a re-plan that
-        // changes a route sends one, and most collections go as planned.
+        // Longer, for more chances of an end-to-end sample: only a re-plan
+        // that changes a route has one, and most collections go as planned
+        // (1 sample in 45 s in the last run; 0 to 7 in 15 s before).
         progress("live re-plan, built-in network (45 s)");
         replan.push(replan_live("paper", None, 45).map_err(io)?);
         progress("live re-plan, 1000 sinks / 50 UAVs (30 s)");

@@ -32,14 +32,15 @@ pub fn request_fifo(priority: u32) -> Scheduling {
     if priority == 0 {
         return Scheduling::Normal(None);
     }
-    let param = nix::libc::sched_param { sched_priority: priority.min(99) as i32 };
+    let priority = priority.min(99);
+    let param = nix::libc::sched_param { sched_priority: priority as i32 };
     // SAFETY: sched_setscheduler(2) reads the parameter struct, which lives
     // on this stack frame for the call; pid 0 is this process.
     #[allow(unsafe_code)]
     let rc =
         unsafe { nix::libc::sched_setscheduler(0, nix::libc::SCHED_FIFO | nix::libc::SCHED_RESET_ON_FORK, &param) };
     if rc == 0 {
-        Scheduling::Fifo(priority.min(99))
+        Scheduling::Fifo(priority)
     } else {
         Scheduling::Normal(Some(nix::errno::Errno::last().desc().to_owned()))
     }

@@ -154,13 +154,7 @@ impl Search {
         previous: &RoundPlan,
         state: &PlanState,
     ) -> Result<(RoundPlan, RoundPlan), SolveError> {
-        check_state(problem, state)?;
-        if !cache.fits(problem) {
-            return self.repair_and_improve(problem, previous, state);
-        }
-        let ctx = Ctx::with_cache(problem, state, cache);
-        let repaired = warm::repair(&ctx, previous);
-        self.finish_repair(ctx, repaired)
+        self.repair_with(cache, problem, state, |ctx| warm::repair(ctx, previous))
     }
 
     /// [`Search::repair_and_improve_cached`] from the previous plan's
@@ -174,6 +168,20 @@ impl Search {
         previous: &[Vec<usize>],
         state: &PlanState,
     ) -> Result<(RoundPlan, RoundPlan), SolveError> {
+        self.repair_with(cache, problem, state, |ctx| {
+            warm::repair_routes(ctx, previous.iter().enumerate().map(|(u, c)| (u, &c[..])))
+        })
+    }
+
+    /// Check the state, take `cache` if it was made for this problem (else
+    /// build one), repair with `repair`, then [`Search::finish_repair`].
+    fn repair_with(
+        &self,
+        cache: &SearchCache,
+        problem: &Problem,
+        state: &PlanState,
+        repair: impl FnOnce(&Ctx<'_>) -> Solution,
+    ) -> Result<(RoundPlan, RoundPlan), SolveError> {
         check_state(problem, state)?;
         let own;
         let cache = if cache.fits(problem) {
@@ -183,7 +191,7 @@ impl Search {
             &own
         };
         let ctx = Ctx::with_cache(problem, state, cache);
-        let repaired = warm::repair_routes(&ctx, previous.iter().enumerate().map(|(u, c)| (u, &c[..])));
+        let repaired = repair(&ctx);
         self.finish_repair(ctx, repaired)
     }
 
