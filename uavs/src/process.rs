@@ -32,6 +32,10 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let link = Link::open(&child, u)?;
+    // Real-time before the start, if asked ([runtime] uav_rt_priority).
+    if cfg.uav_rt_priority > 0 {
+        tracing::info!("UAV {u} scheduling: {}", datamule_wire::sched::request_fifo(cfg.uav_rt_priority));
+    }
     let Some(start) = child.start() else { return Ok(()) };
     let saved: UavSaved =
         read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });

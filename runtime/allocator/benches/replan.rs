@@ -4,6 +4,8 @@
 //! paths). On the built-in network (30 sinks, 4 UAVs) and the shipped
 //! 1,000-sink, 50-UAV one, with each runtime solver.
 //!
+//! And a round's start, where every UAV gets a new route.
+//!
 //! `cargo bench -p datamule-allocator --bench replan`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -17,6 +19,8 @@ use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
 /// When the re-plans happen, scenario minutes: the round-start plan is
 /// under way, so every UAV is planned from its committed prefix.
 const NOW: f64 = 2.0;
+/// The rounds' length, scenario minutes.
+const ROUND: f64 = 60.0;
 
 fn replan(c: &mut Criterion) {
     let mut group = c.benchmark_group("allocator-replan");
@@ -81,10 +85,41 @@ fn replan(c: &mut Criterion) {
     group.finish();
 }
 
+/// A round's start: every sink open again and every UAV given a new route,
+/// with the shipped scenario's own `[runtime]` (the 1,000-sink one re-plans
+/// by repair alone). Each sample starts from a fresh picture flying round
+/// 0 (not timed) and times the tick that sees round 1 and its plan.
+fn round_start(c: &mut Criterion) {
+    let mut group = c.benchmark_group("allocator-round-start");
+    group.sample_size(20);
+    let big = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/big-1000x50.toml");
+    for (label, scenario) in [
+        ("30x4", Scenario::default_scenario()),
+        ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
+    ] {
+        let p = &scenario.problem;
+        let cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source).expect("valid");
+        let cfg = RuntimeConfig { improve_iterations: 0, ..cfg };
+        group.bench_function(BenchmarkId::new("search", label), |b| {
+            b.iter_batched(
+                || fed(p, &cfg),
+                |mut pic| {
+                    pic.on_tick(ROUND + NOW, 3_000_000);
+                    let planned = pic.plan(ROUND + NOW, 3_000_000);
+                    assert!(planned.as_ref().is_some_and(|x| x.round == 1 && x.trigger.is_some()), "round 1 planned");
+                    (planned, pic)
+                },
+                criterion::BatchSize::PerIteration,
+            )
+        });
+    }
+    group.finish();
+}
+
 /// A picture that has heard from every UAV, made its round-start plan and
 /// had every assignment acknowledged.
 fn fed<'a>(p: &'a datamule_planner::Problem, cfg: &RuntimeConfig) -> Picture<'a> {
-    let mut pic = Picture::new(p, 60.0, cfg);
+    let mut pic = Picture::new(p, ROUND, cfg);
     let mut seq = 1;
     for u in 0..p.uavs.len() {
         pic.on_telemetry(&Telemetry::standing(u as u32, seq, p.uavs[u].base as i32), 0);
@@ -106,5 +141,5 @@ fn fed<'a>(p: &'a datamule_planner::Problem, cfg: &RuntimeConfig) -> Picture<'a>
     pic
 }
 
-criterion_group!(benches, replan);
+criterion_group!(benches, replan, round_start);
 criterion_main!(benches);

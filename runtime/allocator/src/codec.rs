@@ -29,12 +29,12 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::Header;
 
 use crate::record::{Record, RecordingHeader};
-use crate::state::{Link, PictureState, UavView};
+use crate::state::{Link, PictureState, Trigger, TriggerKind, UavView};
 
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -245,13 +245,13 @@ fields!(PictureState {
     current,
     sent_wall,
     dirty,
-    trigger_wall,
-    trigger_published,
+    trigger,
     dropped,
     started_wall,
     improved_wall,
     dispatch_ns,
 });
+fields!(Trigger { kind, received, published });
 fields!(RecordingHeader { format, abi, info_json, scenario_text, source, started_wall_ns });
 
 impl Field for Phase {
@@ -266,6 +266,22 @@ impl Field for Phase {
         }
     }
 }
+impl Field for TriggerKind {
+    fn put<E: Encoder>(&self, e: &mut E) -> Result<(), EncodeError> {
+        (*self as u32).put(e)
+    }
+    fn take<D: Decoder>(d: &mut D) -> Result<Self, DecodeError> {
+        let found = u32::take(d)?;
+        TriggerKind::ALL.get(found as usize).copied().ok_or(DecodeError::UnexpectedVariant {
+            type_name: "TriggerKind",
+            allowed: &ALLOWED_TRIGGER,
+            found,
+        })
+    }
+}
+const ALLOWED_TRIGGER: bincode::error::AllowedEnumVariants =
+    bincode::error::AllowedEnumVariants::Range { min: 0, max: 3 };
+
 const ALLOWED_PHASE: bincode::error::AllowedEnumVariants =
     bincode::error::AllowedEnumVariants::Range { min: 0, max: 1 };
 
@@ -477,8 +493,7 @@ mod tests {
             current: vec![Some(a), None],
             sent_wall: vec![1, 2],
             dirty: true,
-            trigger_wall: Some(44),
-            trigger_published: Some(40),
+            trigger: Some(Trigger { kind: TriggerKind::Clock, received: 44, published: 40 }),
             dropped: 3,
             started_wall: Some(5),
             improved_wall: 6,

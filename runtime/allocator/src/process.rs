@@ -103,7 +103,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
     picture.on_phase(start.phase);
     let per_proc = child.cfg.sinks_per_process;
     let mut malformed = Follow::new(MALFORMED, 0);
-    child.serve(TICK, |_| -> Result<(), AllocatorRunError> {
+    child.serve_until(TICK, |_| -> Result<Option<Duration>, AllocatorRunError> {
         // Journal only while someone records; a new recorder first gets
         // the whole state.
         let (recorders, fresh) = journal.poll();
@@ -149,8 +149,8 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             }
             feed(Record::Telemetry { msg, recv_wall: mono_ns() });
         }
-        let now = clock.now();
-        let out = feed(Record::Step { now, wall: mono_ns() });
+        let (now, wall) = (clock.now(), mono_ns());
+        let out = feed(Record::Step { now, wall });
         for a in &out.sent {
             outbox.send(a, clock.now());
             if recorders > 0 {
@@ -158,8 +158,8 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             }
         }
         if let Some(t) = out.trigger {
-            let us = mono_ns().saturating_sub(t) / 1_000;
-            let _ = writeln!(latencies, "{us}");
+            let us = mono_ns().saturating_sub(t.received) / 1_000;
+            let _ = writeln!(latencies, "{} {us}", t.kind.name());
         }
         if let Some(planned) = &out.planned {
             let _ = writeln!(
@@ -169,7 +169,9 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
             );
         }
         malformed.sync(&mut child.refusals(), picture.dropped());
-        Ok(())
+        // Wake for the clock's next event (a round's start, a silence
+        // deadline) on time, not at the next tick.
+        Ok(picture.next_due(now, wall).map(|due| Duration::from_nanos(due.saturating_sub(mono_ns()))))
     })?;
     Ok(())
 }

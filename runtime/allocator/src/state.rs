@@ -81,6 +81,48 @@ impl UavView {
     }
 }
 
+/// What an event re-plan answers, for timing it: the first event that made
+/// the picture dirty since the last plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Trigger {
+    pub kind: TriggerKind,
+    /// When the allocator took it in (wall, [`datamule_wire::clock::mono_ns`]).
+    pub received: u64,
+    /// When it happened: a message's publish time (its header's wall
+    /// clock); for the clock's events, the wall time they were due.
+    pub published: u64,
+}
+
+/// What kind of event a re-plan answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u32)]
+pub enum TriggerKind {
+    /// A sink's readiness: a collection done.
+    Readiness = 0,
+    /// A UAV's telemetry: a stop reached, a phase or bound changed, a
+    /// restart.
+    Telemetry = 1,
+    /// The clock: a round's start, a UAV silent past its deadline.
+    Clock = 2,
+    /// The supervisor's control: the drain.
+    Control = 3,
+}
+
+impl TriggerKind {
+    pub const ALL: [TriggerKind; 4] =
+        [TriggerKind::Readiness, TriggerKind::Telemetry, TriggerKind::Clock, TriggerKind::Control];
+
+    /// Its name in the allocator's stats file and the summary.
+    pub fn name(self) -> &'static str {
+        match self {
+            TriggerKind::Readiness => "readiness",
+            TriggerKind::Telemetry => "telemetry",
+            TriggerKind::Clock => "clock",
+            TriggerKind::Control => "control",
+        }
+    }
+}
+
 /// Everything the allocator knows besides the problem: what a journal
 /// snapshot carries, so a replay can start in the middle of a run.
 #[derive(Debug, Clone, PartialEq)]
@@ -95,10 +137,8 @@ pub struct PictureState {
     pub current: Vec<Option<Assignment>>,
     pub sent_wall: Vec<u64>,
     pub dirty: bool,
-    /// Receipt time of the readiness that made the picture dirty.
-    pub trigger_wall: Option<u64>,
-    /// And its publish time (its header's wall clock).
-    pub trigger_published: Option<u64>,
+    /// The first event that made the picture dirty since the last plan.
+    pub trigger: Option<Trigger>,
     /// Malformed or stale messages dropped.
     pub dropped: u64,
     /// Wall time of the first planning attempt (the start waits to hear

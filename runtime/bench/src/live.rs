@@ -1,6 +1,7 @@
 //! Whole runs measured: the live re-plan latency with `probe latency`
 //! attached, and each process kind's CPU when there is nothing to do.
 
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use datamule_supervisor::{ChildrenFile, Spread, Summary};
@@ -15,12 +16,19 @@ pub struct ReplanCase {
     pub uavs: usize,
     pub processes: usize,
     pub seconds: f64,
-    /// In the allocator: readiness received -> assignments sent (the run's
-    /// summary), microseconds.
+    /// In the allocator: an event taken in -> assignments sent, every event
+    /// re-plan (the run's summary), microseconds.
     pub allocator_us: Spread,
+    /// The same by event (`readiness`, `telemetry`, `clock`, `control`).
+    pub allocator_by_trigger_us: BTreeMap<String, Spread>,
     /// End to end: readiness published -> assignment received by the UAV
     /// (`probe latency`), microseconds.
     pub end_to_end_us: Spread,
+    /// End to end from any event a re-plan answered (its publish, or when
+    /// the clock's was due) -> assignment received by the UAV.
+    pub end_to_end_event_us: Spread,
+    /// The same by event (`readiness->uav`, `telemetry->uav`, ...).
+    pub end_to_end_by_trigger_us: BTreeMap<String, Spread>,
     /// The last leg: assignment published -> received by the UAV.
     pub assignment_to_uav_us: Spread,
 }
@@ -68,6 +76,7 @@ pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> 
     let summary: Summary = read_json(&dir.summary())
         .map_err(|e| std::io::Error::other(format!("{label}: summary: {e} (run exited {status})")))?;
     let allocator_us = summary.replan_latency_us;
+    let allocator_by_trigger_us = summary.replan_latency_by_trigger_us;
     let (scenario, _) = dir.scenario(&info).map_err(|e| std::io::Error::other(e.to_string()))?;
     let p = &scenario.problem;
     let _ = std::fs::remove_dir_all(&root);
@@ -78,8 +87,11 @@ pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> 
         processes: 2 + info.sink_procs + p.uavs.len(),
         seconds: seconds as f64,
         allocator_us,
-        end_to_end_us: paths.remove(datamule_probe::REPLAN_PATH).unwrap_or_default(),
+        allocator_by_trigger_us,
+        end_to_end_us: paths.get(datamule_probe::REPLAN_PATH).cloned().unwrap_or_default(),
+        end_to_end_event_us: paths.remove(datamule_probe::EVENT_PATH).unwrap_or_default(),
         assignment_to_uav_us: paths.remove(datamule_probe::ASSIGNMENT_PATH).unwrap_or_default(),
+        end_to_end_by_trigger_us: paths.into_iter().filter(|(k, _)| k.ends_with("->uav")).collect(),
     })
 }
 

@@ -78,11 +78,14 @@ pub fn render(r: &BenchReport) -> String {
             "network", "sinks", "UAVs", "procs", "path", "count", "p50", "p99", "p99.9"
         ));
         for c in &r.replan {
-            for (path, x) in [
-                ("allocator: readiness in -> sent", &c.allocator_us),
-                ("readiness published -> at the UAV", &c.end_to_end_us),
-                ("  of which assignment -> at the UAV", &c.assignment_to_uav_us),
-            ] {
+            let mut rows = vec![("allocator: event in -> sent".to_owned(), &c.allocator_us)];
+            rows.extend(c.allocator_by_trigger_us.iter().map(|(k, v)| (format!("  {k}"), v)));
+            rows.push(("event -> at the UAV".to_owned(), &c.end_to_end_event_us));
+            rows.extend(
+                c.end_to_end_by_trigger_us.iter().map(|(k, v)| (format!("  {}", k.trim_end_matches("->uav")), v)),
+            );
+            rows.push(("  of which assignment -> at the UAV".to_owned(), &c.assignment_to_uav_us));
+            for (path, x) in rows {
                 s.push_str(&format!(
                     "{:<16} {:>6} {:>5} {:>6}  {:<36} {:>6} {:>8.0} {:>8.0} {:>8.0}\n",
                     c.network, c.sinks, c.uavs, c.processes, path, x.count, x.p50, x.p99, x.p999

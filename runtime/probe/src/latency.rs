@@ -2,7 +2,7 @@
 //! path from a readiness message to the assignment it triggered arriving
 //! at its UAV.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use datamule_supervisor::Spread;
@@ -12,8 +12,12 @@ use datamule_wire::rundir::RunDir;
 use crate::message::{Message, Tap};
 use crate::{attach, ProbeError, TOPICS};
 
-/// The re-plan path's name in [`latency`]'s table.
+/// The re-plan path's name in [`latency`]'s table: from a readiness.
 pub const REPLAN_PATH: &str = "readiness->uav";
+/// From any event a re-plan answered (a readiness, a telemetry, the
+/// clock's round start or silence deadline, the drain's control); each
+/// also has its own path, `telemetry->uav`, `clock->uav`, `control->uav`.
+pub const EVENT_PATH: &str = "event->uav";
 /// Its last part: an assignment published until its UAV received it.
 pub const ASSIGNMENT_PATH: &str = "assignment->uav";
 
@@ -21,8 +25,11 @@ pub const ASSIGNMENT_PATH: &str = "assignment->uav";
 /// the header's wall time, in microseconds; and the re-plan path
 /// ([`REPLAN_PATH`]): a readiness published until the UAV received the
 /// assignment it triggered (the assignment names its trigger's publish
-/// time, the UAV's telemetry the receipt time of its epoch); and its last
-/// leg ([`ASSIGNMENT_PATH`]): the assignment published until received.
+/// time, the UAV's telemetry the receipt time of its epoch), the same from
+/// every kind of event ([`EVENT_PATH`]; the kind is the message whose
+/// publish time the assignment names, or else the clock's, whose time is
+/// when its event was due); and its last leg ([`ASSIGNMENT_PATH`]): the
+/// assignment published until received.
 pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, ProbeError> {
     let (_, node) = attach(dir)?;
     let taps: Vec<(String, Tap)> =
@@ -32,6 +39,8 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
     let mut triggered: BTreeMap<(u32, u64), u64> = BTreeMap::new();
     let mut received: BTreeMap<(u32, u64), u64> = BTreeMap::new();
     let mut sent: BTreeMap<(u32, u64), u64> = BTreeMap::new();
+    // Publish time -> the kind of message published then.
+    let mut kinds: HashMap<u64, &'static str> = HashMap::new();
     let start = Instant::now();
     // History arrives on connect, published long before: not a delay. The
     // first samples after connecting are skipped for the same reason.
@@ -51,10 +60,19 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
                             triggered.entry(key).or_insert(a.trigger_published_ns);
                         }
                     }
-                    Message::Telemetry(t) if t.epoch_recv_ns > 0 => {
-                        received.entry((t.uav, t.epoch)).or_insert(t.epoch_recv_ns);
+                    Message::Telemetry(t) => {
+                        if t.epoch_recv_ns > 0 {
+                            received.entry((t.uav, t.epoch)).or_insert(t.epoch_recv_ns);
+                        }
+                        kinds.insert(t.header.mono_ns, "telemetry");
                     }
-                    _ => {}
+                    Message::Readiness(r) => {
+                        kinds.insert(r.header.mono_ns, "readiness");
+                    }
+                    Message::Control(c) => {
+                        kinds.insert(c.header.mono_ns, "control");
+                    }
+                    Message::Watermark(_) => {}
                 }
             }
             delays
@@ -66,9 +84,15 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
             break;
         }
     }
-    let path: Vec<f64> =
-        triggered.iter().filter_map(|(k, &t)| received.get(k).map(|&r| r.saturating_sub(t) as f64 / 1e3)).collect();
-    delays.insert(REPLAN_PATH.to_owned(), path);
+    for (k, &t) in &triggered {
+        let Some(&r) = received.get(k) else { continue };
+        let us = r.saturating_sub(t) as f64 / 1e3;
+        let kind = kinds.get(&t).copied().unwrap_or("clock");
+        delays.entry(format!("{kind}->uav")).or_default().push(us);
+        delays.entry(EVENT_PATH.to_owned()).or_default().push(us);
+    }
+    delays.entry(REPLAN_PATH.to_owned()).or_default();
+    delays.entry(EVENT_PATH.to_owned()).or_default();
     let last_leg: Vec<f64> =
         sent.iter().filter_map(|(k, &t)| received.get(k).map(|&r| r.saturating_sub(t) as f64 / 1e3)).collect();
     delays.insert(ASSIGNMENT_PATH.to_owned(), last_leg);

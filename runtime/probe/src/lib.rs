@@ -32,7 +32,7 @@ use iceoryx2::prelude::Node;
 use thiserror::Error;
 
 pub use echo::echo;
-pub use latency::{latency, ASSIGNMENT_PATH, REPLAN_PATH};
+pub use latency::{latency, ASSIGNMENT_PATH, EVENT_PATH, REPLAN_PATH};
 pub use list::list;
 pub use rate::{hz, Rate};
 pub use status::status;

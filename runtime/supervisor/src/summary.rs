@@ -184,8 +184,17 @@ pub struct Summary {
     pub messages_refused: BTreeMap<String, BTreeMap<String, u64>>,
     /// Age of readings at delivery, scenario minutes.
     pub age_of_information_min: Spread,
-    /// Readiness received to assignment published, microseconds.
+    /// Event re-plans, the event taken in to the assignments published,
+    /// microseconds: every re-plan the allocator made in answer to an
+    /// event (the run's first plan and background improvements are not
+    /// events).
     pub replan_latency_us: Spread,
+    /// The same by the event answered: `readiness` (a collection done),
+    /// `telemetry` (a UAV reached a stop, changed phase, broke a bound or
+    /// came back), `clock` (a round's start, a UAV silent past its
+    /// deadline) and `control` (the drain).
+    #[serde(default)]
+    pub replan_latency_by_trigger_us: BTreeMap<String, Spread>,
     /// How the allocator was scheduled while it re-planned (`SCHED_FIFO 10`,
     /// or `normal`, with why a real-time request was refused); its last
     /// incarnation's.
@@ -349,7 +358,9 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.accounting_holds = holds && rows == summary.totals.delivered;
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
-    summary.replan_latency_us = Spread::of(lat.lines().filter_map(|l| l.trim().parse::<f64>().ok()).collect());
+    let (all, by_trigger) = replan_latencies(&lat);
+    summary.replan_latency_us = all;
+    summary.replan_latency_by_trigger_us = by_trigger;
     summary.allocator_scheduling =
         std::fs::read_to_string(dir.allocator_scheduling()).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
     let mut lags = Vec::new();
@@ -417,6 +428,41 @@ fn refused_line(s: &Summary) -> String {
 }
 
 /// The printed summary.
+/// The allocator's latency file: one line per event re-plan, the event's
+/// kind and microseconds (`readiness 230`; a bare number, as older runs
+/// wrote, is a readiness).
+fn replan_latencies(text: &str) -> (Spread, BTreeMap<String, Spread>) {
+    let mut all = Vec::new();
+    let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        let (kind, us) = match (words.next(), words.next()) {
+            (Some(us), None) => ("readiness", us),
+            (Some(kind), Some(us)) => (kind, us),
+            _ => continue,
+        };
+        if let Ok(us) = us.parse::<f64>() {
+            all.push(us);
+            by.entry(kind.to_owned()).or_default().push(us);
+        }
+    }
+    (Spread::of(all), by.into_iter().map(|(k, v)| (k, Spread::of(v))).collect())
+}
+
+/// `kind p99 (count)` for each kind of event re-plan.
+fn by_trigger_line(s: &Summary) -> String {
+    let parts: Vec<String> = s
+        .replan_latency_by_trigger_us
+        .iter()
+        .map(|(k, v)| format!("{k} {:.0}/{:.0} ({})", v.p50, v.p99, v.count))
+        .collect();
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
     format!(
@@ -426,7 +472,8 @@ pub fn render(s: &Summary) -> String {
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
-         re-plan latency (readiness to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (allocator scheduling: {sched})\n\
+         re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (allocator scheduling: {sched})\n\
+         \x20 by event, p50/p99 (re-plans): {by_trigger}\n\
          restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
          messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
@@ -451,6 +498,7 @@ pub fn render(s: &Summary) -> String {
         l50 = s.replan_latency_us.p50,
         l99 = s.replan_latency_us.p99,
         ln = s.replan_latency_us.count,
+        by_trigger = by_trigger_line(s),
         sched = s.allocator_scheduling,
         rt = r("total"),
         wd = s.watchdog_restarts.get("total").copied().unwrap_or(0),
@@ -496,5 +544,15 @@ mod tests {
         assert_eq!(lag(Vec::new()), "", "no arrivals");
         let w = lag((0..100).map(|i| f64::from(i) / 10.0).collect());
         assert!(w.contains("behind the scenario clock by up to 9.9 min (p99 9.8)"), "{w}");
+    }
+
+    #[test]
+    fn event_replans_are_told_apart_by_what_they_answer() {
+        let (all, by) = replan_latencies("readiness 200\nclock 900\n150\ntelemetry x\n\ntelemetry 400\n");
+        assert_eq!(all.count, 4, "every well-formed line, the bare number an older run's readiness");
+        assert_eq!(all.max, 900.0);
+        let counts: Vec<(&str, u64)> = by.iter().map(|(k, v)| (k.as_str(), v.count)).collect();
+        assert_eq!(counts, [("clock", 1), ("readiness", 2), ("telemetry", 1)]);
+        assert_eq!(by["readiness"].max, 200.0);
     }
 }

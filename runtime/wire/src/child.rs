@@ -237,7 +237,8 @@ impl Child {
     /// again without an event (None: at its tick): the wait ends then, and
     /// the next `step` has [`Wake::due`]. A UAV so reaches its next stop
     /// on the clock rather than at its next tick. (The wait's resolution
-    /// is a millisecond, rounded up: it wakes at the time or just after.)
+    /// is a millisecond, rounded up; so it waits the whole milliseconds and
+    /// sleeps the rest, under one, to wake at the time.)
     pub fn serve_until<E: From<IpcError>>(
         &self,
         tick: Duration,
@@ -251,7 +252,9 @@ impl Child {
         loop {
             self.beat();
             let mut wake = Wake::default();
-            let timeout = due.map_or(Duration::MAX, |d| d.saturating_duration_since(Instant::now()));
+            let timeout = due.map_or(Duration::MAX, |d| {
+                Duration::from_millis(d.saturating_duration_since(Instant::now()).as_millis() as u64)
+            });
             let result = waitset.wait_and_process_once_with_timeout(
                 |id| {
                     wake.woken |= id.has_event_from(&woken_by);
@@ -270,6 +273,14 @@ impl Child {
             }
             if wake.woken {
                 let _ = self.wake.try_wait(|_| {});
+            }
+            if let (false, false, Some(d)) = (wake.woken, wake.ticked, due) {
+                // Within the last millisecond (the wait's end, or the
+                // heartbeat's): the rest.
+                let left = d.saturating_duration_since(Instant::now());
+                if left < Duration::from_millis(1) {
+                    std::thread::sleep(left);
+                }
             }
             wake.due = due.is_some_and(|d| Instant::now() >= d);
             if wake == Wake::default() {

@@ -115,6 +115,10 @@ pub struct RuntimeConfig {
     /// loaded host; refused without the right, and then said so
     /// ([`crate::sched`]).
     pub allocator_rt_priority: u32,
+    /// Each UAV asks for `SCHED_FIFO` at this priority (0: normal
+    /// scheduling), so an assignment does not wait for a core; below the
+    /// allocator's, so a UAV never delays a re-plan.
+    pub uav_rt_priority: u32,
 }
 
 impl Default for RuntimeConfig {
@@ -143,6 +147,7 @@ impl Default for RuntimeConfig {
             resend_margin: 0.005,
             dispatch_lead_ms: 10.0,
             allocator_rt_priority: 10,
+            uav_rt_priority: 5,
         }
     }
 }
@@ -205,12 +210,22 @@ impl RuntimeConfig {
                 ),
             ));
         }
-        if cfg.allocator_rt_priority > 99 {
+        for (field, priority) in
+            [("allocator_rt_priority", cfg.allocator_rt_priority), ("uav_rt_priority", cfg.uav_rt_priority)]
+        {
+            if priority > 99 {
+                return Err(bad(
+                    field,
+                    format!("must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got {priority}"),
+                ));
+            }
+        }
+        if cfg.uav_rt_priority > 0 && cfg.uav_rt_priority >= cfg.allocator_rt_priority {
             return Err(bad(
-                "allocator_rt_priority",
+                "uav_rt_priority",
                 format!(
-                    "must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got {}",
-                    cfg.allocator_rt_priority
+                    "must be below allocator_rt_priority ({}), so a UAV never delays a re-plan, got {}",
+                    cfg.allocator_rt_priority, cfg.uav_rt_priority
                 ),
             ));
         }
@@ -247,5 +262,37 @@ impl RuntimeConfig {
     /// The payload size of each reading of sink `sink_id`.
     pub fn reading_bytes_of(&self, sink_id: &str) -> u32 {
         self.sink_reading_bytes.get(sink_id).copied().unwrap_or(self.reading_bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rule(table: serde_json::Value) -> String {
+        match RuntimeConfig::from_table(Some(&table), "s.toml") {
+            Err(e) => e.to_string(),
+            Ok(_) => "accepted".into(),
+        }
+    }
+
+    #[test]
+    fn real_time_priorities_are_checked_and_a_uav_stays_below_the_allocator() {
+        assert_eq!(rule(serde_json::json!({"uav_rt_priority": 5})), "accepted");
+        assert_eq!(rule(serde_json::json!({"uav_rt_priority": 0, "allocator_rt_priority": 0})), "accepted");
+        assert!(
+            rule(serde_json::json!({"allocator_rt_priority": 0})).contains("must be below"),
+            "the default UAVs are real-time"
+        );
+        assert_eq!(
+            rule(serde_json::json!({"allocator_rt_priority": 100})),
+            "s.toml: [runtime] field `allocator_rt_priority`: must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got 100"
+        );
+        assert!(rule(serde_json::json!({"uav_rt_priority": 120})).contains("`uav_rt_priority`: must be 0"));
+        assert_eq!(
+            rule(serde_json::json!({"uav_rt_priority": 10})),
+            "s.toml: [runtime] field `uav_rt_priority`: must be below allocator_rt_priority (10), so a UAV never delays a re-plan, got 10"
+        );
+        assert!(rule(serde_json::json!({"uav_rt_priority": 1, "allocator_rt_priority": 0})).contains("must be below"));
     }
 }

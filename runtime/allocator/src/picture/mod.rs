@@ -42,7 +42,7 @@ use datamule_wire::nodes::node_from_wire;
 
 use crate::commit::{commit, Commit};
 use crate::record::Record;
-use crate::state::{PictureState, UavView};
+use crate::state::{PictureState, Trigger, TriggerKind, UavView};
 
 mod publish;
 
@@ -99,8 +99,9 @@ impl Planner {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Planned {
     pub sent: Vec<Assignment>,
-    /// Receipt wall time of the readiness that triggered it.
-    pub trigger: Option<u64>,
+    /// The event it answers (None: the first plan, or a background
+    /// improvement).
+    pub trigger: Option<Trigger>,
     pub round: u32,
     /// Z of what the fleet will fly (the plan and the committed prefixes)
     /// and the plan's unvisited sinks.
@@ -140,8 +141,7 @@ impl<'a> Picture<'a> {
                 current: vec![None; nu],
                 sent_wall: vec![0; nu],
                 dirty: false,
-                trigger_wall: None,
-                trigger_published: None,
+                trigger: None,
                 dropped: 0,
                 started_wall: None,
                 improved_wall: 0,
@@ -212,7 +212,11 @@ impl<'a> Picture<'a> {
             }
         }
         if changed {
-            self.mark_dirty(Some((recv_wall, r.header.mono_ns)));
+            self.mark_dirty(Some(Trigger {
+                kind: TriggerKind::Readiness,
+                received: recv_wall,
+                published: r.header.mono_ns,
+            }));
         }
     }
 
@@ -274,47 +278,75 @@ impl<'a> Picture<'a> {
             }
         }
         if replan {
-            self.mark_dirty(None);
+            let h = &t.header;
+            self.mark_dirty(Some(Trigger { kind: TriggerKind::Telemetry, received: recv_wall, published: h.mono_ns }));
         }
     }
 
-    /// The run's phase.
+    /// The supervisor's control message: the run's phase. (Its receipt is
+    /// not recorded, so a drain's re-plan is timed from its publish.)
     pub fn on_control(&mut self, c: &Control) {
-        self.on_phase(Phase::of(c));
+        let at = c.header.mono_ns;
+        self.set_phase(Phase::of(c), Some(Trigger { kind: TriggerKind::Control, received: at, published: at }));
     }
 
-    /// The run's phase, from a control message or the run's start.
+    /// The run's phase at its start: the first plan, not timed.
     pub fn on_phase(&mut self, phase: Phase) {
+        self.set_phase(phase, None);
+    }
+
+    fn set_phase(&mut self, phase: Phase, trigger: Option<Trigger>) {
         if phase != self.st.phase {
             self.st.phase = phase;
-            self.mark_dirty(None);
+            self.mark_dirty(trigger);
         }
     }
 
-    /// `trigger`: (receipt, publish) wall times of a readiness message.
-    fn mark_dirty(&mut self, trigger: Option<(u64, u64)>) {
+    /// The picture must be planned again; the first event since the last
+    /// plan is the one the re-plan is timed from.
+    fn mark_dirty(&mut self, trigger: Option<Trigger>) {
         self.st.dirty = true;
-        if let Some((received, published)) = trigger {
-            if self.st.trigger_wall.is_none() {
-                self.st.trigger_wall = Some(received);
-                self.st.trigger_published = Some(published);
-            }
+        if self.st.trigger.is_none() {
+            self.st.trigger = trigger;
         }
     }
 
-    /// Time passes: round starts and silent UAVs.
+    /// Time passes: round starts and silent UAVs, each timed from when it
+    /// was due.
     pub fn on_tick(&mut self, now: f64, wall: u64) {
         let round = self.round_of(now);
         if self.st.round != Some(round) {
+            // The first round is the start, not an event.
+            let trigger = self.st.round.map(|_| {
+                let since_ns = (now - round as f64 * self.round_minutes).max(0.0) / self.minutes_per_ns;
+                Trigger { kind: TriggerKind::Clock, received: wall, published: wall.saturating_sub(since_ns as u64) }
+            });
             self.st.round = Some(round);
-            self.mark_dirty(None);
+            self.mark_dirty(trigger);
         }
+        let silence_ns = self.silence_ns;
+        let mut silent_since: Option<u64> = None;
         for v in &mut self.st.uavs {
-            if v.alive && wall.saturating_sub(v.seen_wall) > self.silence_ns {
+            if v.alive && wall.saturating_sub(v.seen_wall) > silence_ns {
                 v.alive = false;
-                self.st.dirty = true;
+                let due = v.seen_wall + silence_ns;
+                silent_since = Some(silent_since.map_or(due, |d| d.min(due)));
             }
         }
+        if let Some(due) = silent_since {
+            self.mark_dirty(Some(Trigger { kind: TriggerKind::Clock, received: wall, published: due }));
+        }
+    }
+
+    /// Wall time of the clock's next event (a round's start, a live UAV's
+    /// silence deadline), given the step's `now` and `wall`: the allocator
+    /// wakes then rather than at its next tick.
+    pub fn next_due(&self, now: f64, wall: u64) -> Option<u64> {
+        let round = self.st.round?;
+        let to_round_ns = ((round + 1) as f64 * self.round_minutes - now).max(0.0) / self.minutes_per_ns;
+        let round_due = wall.saturating_add(to_round_ns.min(u64::MAX as f64) as u64);
+        let silence = self.st.uavs.iter().filter(|v| v.alive).map(|v| v.seen_wall + self.silence_ns + 1).min();
+        Some(silence.map_or(round_due, |s| s.min(round_due)))
     }
 
     /// The planner's view of now.
@@ -421,18 +453,19 @@ impl<'a> Picture<'a> {
         let started = *self.st.started_wall.get_or_insert(wall);
         let unheard = self.st.uavs.iter().any(|v| v.last.is_none());
         if unheard && wall.saturating_sub(started) <= self.silence_ns {
-            // A readiness heard meanwhile waits for the fleet, not for a
+            // An event heard meanwhile waits for the fleet, not for a
             // re-plan: it is not timed as one.
-            self.st.trigger_wall = None;
-            self.st.trigger_published = None;
+            self.st.trigger = None;
             return None;
         }
         if !self.st.dirty {
             return self.improve(now, wall);
         }
         self.st.dirty = false;
-        let trigger = self.st.trigger_wall.take();
-        let published = self.st.trigger_published.take().unwrap_or(0);
+        // The first plan (nothing flown yet: the run's start, or a restarted
+        // allocator's) answers no event: it is not timed as a re-plan.
+        let trigger = self.st.trigger.take().filter(|_| self.st.current.iter().any(Option::is_some));
+        let published = trigger.map_or(0, |t| t.published);
         let p = self.problem;
         let (state, commits) = self.view(now);
         let plan = match self.planner.solver {
@@ -452,7 +485,12 @@ impl<'a> Picture<'a> {
                         repaired
                     }
                 }
-                None => self.planner.replan.solve(p, &state).ok()?,
+                None => {
+                    // The start: what the problem alone gives the search is
+                    // built now, not at the first event (24 ms at 1,000 x 50).
+                    self.cache.get_or_insert_with(|| SearchCache::new(p));
+                    self.planner.replan.solve(p, &state).ok()?
+                }
             },
         };
         let mut out = self.publish(&state, &commits, plan, published, wall, false);
@@ -504,7 +542,15 @@ impl<'a> Picture<'a> {
                 let (Some(a), true) = (&self.st.current[u], self.st.uavs[u].alive) else {
                     return Vec::new();
                 };
-                let done = self.st.uavs[u].done_under(a);
+                // Repairing alone (no iterations), a route of an earlier
+                // round seeds this round's whole: its sinks are open again.
+                // Else a round's start inserts every sink afresh, which at
+                // 1,000 x 50 took 8 to 10 ms a round start against 4 ms
+                // seeded, at a realised Z no worse (one run each); with
+                // iterations to improve it a fresh start flew 4% cheaper
+                // on the default network (one run each).
+                let seed = self.planner.replan.iterations == Some(0) && Some(a.round) < self.st.round;
+                let done = if seed { 0 } else { self.st.uavs[u].done_under(a) };
                 a.collections()
                     .skip(done)
                     .filter_map(|n| match node_from_wire(p, n) {
@@ -523,8 +569,8 @@ impl<'a> Picture<'a> {
 pub struct Applied {
     /// Assignments to send, in order (new plan first, then re-sends).
     pub sent: Vec<Assignment>,
-    /// Receipt time of the readiness that triggered the new plan.
-    pub trigger: Option<u64>,
+    /// The event the new plan answers.
+    pub trigger: Option<Trigger>,
     /// A snapshot that does not fit the problem was refused.
     pub refused: bool,
     /// The plan made, if one was.

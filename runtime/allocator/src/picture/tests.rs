@@ -324,5 +324,40 @@ fn a_readiness_that_waited_for_the_fleet_is_not_timed_as_a_replan() {
     // News after the start is timed from its receipt.
     pic.on_readiness(&readiness(2, 0.5), 40);
     let next = pic.plan(0.6, 50).expect("a sink's news re-plans");
-    assert_eq!(next.trigger, Some(40));
+    let t = next.trigger.expect("timed");
+    assert_eq!((t.kind, t.received), (TriggerKind::Readiness, 40));
+}
+
+#[test]
+fn the_clock_s_events_are_timed_from_when_they_were_due() {
+    let s = fresh();
+    let p = &s.problem;
+    let cfg = RuntimeConfig::default();
+    let ns_per_min = 1e9 / cfg.time_scale;
+    let silence = cfg.uav_silence_ms * 1_000_000;
+    let mut pic = picture(p, cfg);
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 0).expect("the first plan");
+    assert_eq!(first.trigger, None, "the start answers no event");
+    acknowledge(&mut pic, p, &first.sent, 2);
+    // Heard at 1 us: the next round (at 10 min) is due before anyone's
+    // silence, or the silence first.
+    let round_due = (10.0 * ns_per_min) as u64;
+    assert_eq!(pic.next_due(0.0, 0), Some(round_due.min(1_000 + silence + 1)));
+    // The step that sees round 1 comes half a minute late.
+    let late = (0.5 * ns_per_min) as u64;
+    pic.on_tick(10.5, round_due + late);
+    let next = pic.plan(10.5, round_due + late).expect("a round's start re-plans");
+    let t = next.trigger.expect("timed");
+    assert_eq!(t.kind, TriggerKind::Clock);
+    assert_eq!(t.received, round_due + late);
+    assert!(t.published.abs_diff(round_due) <= 1, "due at the round's start: {} vs {round_due}", t.published);
+    assert!(!next.sent.is_empty(), "the new round's routes go out");
+    assert!(next.sent.iter().all(|a| a.trigger_published_ns == t.published), "each names the event it answers");
+    // A UAV silent past its deadline: due when the deadline passed.
+    let wall = 1_000 + silence + 5_000_000;
+    pic.on_tick(10.6, wall);
+    let dead = pic.plan(10.6, wall).expect("the silent fleet re-plans");
+    let t = dead.trigger.expect("timed");
+    assert_eq!((t.kind, t.received, t.published), (TriggerKind::Clock, wall, 1_000 + silence));
 }
