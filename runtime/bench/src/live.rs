@@ -70,7 +70,10 @@ pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> 
             _ => std::thread::sleep(Duration::from_millis(100)),
         }
     };
-    let left = (seconds as f64 - started.elapsed().as_secs_f64() - 1.0).max(1.0);
+    // The run flies `seconds` from its start (the epoch), after every child
+    // is up: the probe listens until a second before the drain.
+    let since_epoch = datamule_wire::clock::mono_ns().saturating_sub(info.epoch_ns) as f64 / 1e9;
+    let left = (seconds as f64 - since_epoch - 1.0).max(1.0);
     let mut paths = datamule_probe::latency(&dir, left).map_err(|e| std::io::Error::other(e.to_string()))?;
     let status = run.wait()?;
     let summary: Summary = read_json(&dir.summary())
