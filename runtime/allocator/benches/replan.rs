@@ -25,11 +25,7 @@ const ROUND: f64 = 60.0;
 fn replan(c: &mut Criterion) {
     let mut group = c.benchmark_group("allocator-replan");
     group.sample_size(30);
-    let big = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/big-1000x50.toml");
-    for (label, scenario) in [
-        ("30x4", Scenario::default_scenario()),
-        ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
-    ] {
+    for (label, scenario) in networks() {
         let p = &scenario.problem;
         // The default event re-plan (repair and 8 iterations), the repair
         // alone (`replan_iterations = 0`), and the greedy's re-solve.
@@ -92,11 +88,7 @@ fn replan(c: &mut Criterion) {
 fn round_start(c: &mut Criterion) {
     let mut group = c.benchmark_group("allocator-round-start");
     group.sample_size(20);
-    let big = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/big-1000x50.toml");
-    for (label, scenario) in [
-        ("30x4", Scenario::default_scenario()),
-        ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
-    ] {
+    for (label, scenario) in networks() {
         let p = &scenario.problem;
         let cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source).expect("valid");
         let cfg = RuntimeConfig { improve_iterations: 0, ..cfg };
@@ -114,6 +106,15 @@ fn round_start(c: &mut Criterion) {
         });
     }
     group.finish();
+}
+
+/// The built-in network and the shipped 1,000-sink, 50-UAV one.
+fn networks() -> [(&'static str, Scenario); 2] {
+    let big = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/big-1000x50.toml");
+    [
+        ("30x4", Scenario::default_scenario()),
+        ("1000x50", Scenario::load(std::path::Path::new(big)).expect("the shipped scenario")),
+    ]
 }
 
 /// A picture that has heard from every UAV, made its round-start plan and

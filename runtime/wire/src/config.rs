@@ -224,7 +224,8 @@ impl RuntimeConfig {
             return Err(bad(
                 "uav_rt_priority",
                 format!(
-                    "must be below allocator_rt_priority ({}), so a UAV never delays a re-plan, got {}",
+                    "must be below allocator_rt_priority ({}), so a UAV never delays a re-plan (0 for both: \
+                     normal scheduling), got {}",
                     cfg.allocator_rt_priority, cfg.uav_rt_priority
                 ),
             ));
@@ -291,7 +292,7 @@ mod tests {
         assert!(rule(serde_json::json!({"uav_rt_priority": 120})).contains("`uav_rt_priority`: must be 0"));
         assert_eq!(
             rule(serde_json::json!({"uav_rt_priority": 10})),
-            "s.toml: [runtime] field `uav_rt_priority`: must be below allocator_rt_priority (10), so a UAV never delays a re-plan, got 10"
+            "s.toml: [runtime] field `uav_rt_priority`: must be below allocator_rt_priority (10), so a UAV never delays a re-plan (0 for both: normal scheduling), got 10"
         );
         assert!(rule(serde_json::json!({"uav_rt_priority": 1, "allocator_rt_priority": 0})).contains("must be below"));
     }

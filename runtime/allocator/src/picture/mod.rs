@@ -544,11 +544,11 @@ impl<'a> Picture<'a> {
                 };
                 // Repairing alone (no iterations), a route of an earlier
                 // round seeds this round's whole: its sinks are open again.
-                // Else a round's start inserts every sink afresh, which at
-                // 1,000 x 50 took 8 to 10 ms a round start against 4 ms
-                // seeded, at a realised Z no worse (one run each); with
-                // iterations to improve it a fresh start flew 4% cheaper
-                // on the default network (one run each).
+                // Else a round's start inserts every sink afresh: at
+                // 1,000 x 50 that took 8 to 11 ms against 3 to 4 ms
+                // seeded, and the seeded run flew 1.6% cheaper (one run
+                // each). With iterations to improve it, a fresh start
+                // flew 4% cheaper on the default network (one run each).
                 let seed = self.planner.replan.iterations == Some(0) && Some(a.round) < self.st.round;
                 let done = if seed { 0 } else { self.st.uavs[u].done_under(a) };
                 a.collections()
