@@ -537,27 +537,40 @@ impl<'a> Picture<'a> {
         if self.st.current.iter().all(Option::is_none) {
             return None;
         }
+        // Repairing alone (no iterations), a round's start is seeded with
+        // the routes flown last round: each UAV's collections of that round
+        // in the order the sinks' readiness says it made them, then what its
+        // assignment still holds. Else a round's start inserts every sink
+        // afresh: at 1,000 x 50 that took 8 to 11 ms against 3 to 4 ms
+        // seeded with the last assignments alone (which hold a share of the
+        // round), and that seeded run flew 1.6% cheaper (one run each). With
+        // iterations to improve it, a fresh start flew 4% cheaper on the
+        // default network (one run each).
+        let seeding = self.planner.replan.iterations == Some(0);
+        let mut flown: Vec<Vec<(f64, usize)>> = vec![Vec::new(); p.uavs.len()];
+        if let (true, Some(last)) = (seeding, self.st.round.and_then(|r| r.checked_sub(1))) {
+            for (s, r) in self.st.readiness.iter().enumerate() {
+                let Some(r) = r.filter(|r| r.last_collected_by >= 0 && r.last_collected_at >= 0.0) else { continue };
+                if self.round_of(r.last_collected_at) == last {
+                    flown[r.last_collected_by as usize].push((r.last_collected_at, s));
+                }
+            }
+            flown.iter_mut().for_each(|f| f.sort_by(|x, y| x.0.total_cmp(&y.0)));
+        }
         let collect = (0..p.uavs.len())
             .map(|u| {
                 let (Some(a), true) = (&self.st.current[u], self.st.uavs[u].alive) else {
                     return Vec::new();
                 };
-                // Repairing alone (no iterations), a route of an earlier
-                // round seeds this round's whole: its sinks are open again.
-                // Else a round's start inserts every sink afresh: at
-                // 1,000 x 50 that took 8 to 11 ms against 3 to 4 ms
-                // seeded, and the seeded run flew 1.6% cheaper (one run
-                // each). With iterations to improve it, a fresh start
-                // flew 4% cheaper on the default network (one run each).
-                let seed = self.planner.replan.iterations == Some(0) && Some(a.round) < self.st.round;
+                let seed = seeding && Some(a.round) < self.st.round;
                 let done = if seed { 0 } else { self.st.uavs[u].done_under(a) };
-                a.collections()
-                    .skip(done)
-                    .filter_map(|n| match node_from_wire(p, n) {
-                        Some(Node::Sink(s)) if !state.sinks[s].taken => Some(s),
-                        _ => None,
-                    })
-                    .collect()
+                let before = flown[u].iter().filter(|_| seed).map(|&(_, s)| s);
+                let still = a.collections().skip(done).filter_map(|n| match node_from_wire(p, n) {
+                    Some(Node::Sink(s)) => Some(s),
+                    _ => None,
+                });
+                // (A sink twice in the list is kept where it comes first.)
+                before.chain(still).filter(|&s| !state.sinks[s].taken).collect()
             })
             .collect();
         Some(collect)

@@ -361,3 +361,43 @@ fn the_clock_s_events_are_timed_from_when_they_were_due() {
     let t = dead.trigger.expect("timed");
     assert_eq!((t.kind, t.received, t.published), (TriggerKind::Clock, wall, 1_000 + silence));
 }
+
+#[test]
+fn a_repair_only_round_start_flies_last_round_as_it_was_flown() {
+    let s = fresh();
+    let p = &s.problem;
+    let cfg = RuntimeConfig { replan_iterations: 0, improve_iterations: 0, ..RuntimeConfig::default() };
+    let mut pic = picture(p, cfg);
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 0).expect("the first plan").sent;
+    assert!(first.iter().filter(|a| a.n_collect > 1).count() >= 2, "several UAVs fly several sinks");
+    // Each UAV flew its route backwards and landed where it started: the
+    // sinks say so (by whom, when), and the UAVs that they are done.
+    let mut flown: Vec<(u32, Vec<i32>)> = Vec::new();
+    for a in &first {
+        let mut order = collections(a);
+        order.reverse();
+        for (k, &node) in order.iter().enumerate() {
+            let Some(Node::Sink(sink)) = node_from_wire(p, node) else { panic!("a collection at a sink") };
+            let r = Readiness {
+                header: Header { seq: 1, ..Header::default() },
+                sink: sink as u32,
+                produced: 1,
+                last_collected_by: a.uav as i32,
+                last_collected_at: 1.0 + 0.01 * k as f64,
+                ..Readiness::default()
+            };
+            pic.on_readiness(&r, 1_000);
+        }
+        let mut t = telemetry(a.uav, 2, p.uavs[a.uav as usize].base as i32);
+        (t.epoch, t.done) = (a.epoch, a.n_collect);
+        pic.on_telemetry(&t, 1_000);
+        flown.push((a.uav, order));
+    }
+    pic.on_tick(10.5, 1_000_000_000);
+    let next = pic.plan(10.5, 1_000_000_000).expect("round 1 plans").sent;
+    for (u, order) in flown.iter().filter(|(_, o)| o.len() > 1) {
+        let new = next.iter().find(|a| a.uav == *u).map(collections);
+        assert_eq!(new.as_ref(), Some(order), "UAV {u}: round 1 starts from the route it flew");
+    }
+}
