@@ -541,11 +541,12 @@ impl<'a> Picture<'a> {
         // the routes flown last round: each UAV's collections of that round
         // in the order the sinks' readiness says it made them, then what its
         // assignment still holds. Else a round's start inserts every sink
-        // afresh: at 1,000 x 50 that took 8 to 11 ms against 3 to 4 ms
-        // seeded with the last assignments alone (which hold a share of the
-        // round), and that seeded run flew 1.6% cheaper (one run each). With
-        // iterations to improve it, a fresh start flew 4% cheaper on the
-        // default network (one run each).
+        // afresh: at 1,000 x 50 its re-plan took 8 to 11 ms, seeded so 1.4
+        // to 1.8 ms (the last assignments alone hold only the round's last
+        // part: 3 to 4 ms), and rounds 1 and 2 flew 7% cheaper (one run
+        // each). With iterations to improve it, a fresh start flew 4%
+        // cheaper on the default network than the last-assignment seed
+        // (one run each).
         let seeding = self.planner.replan.iterations == Some(0);
         let mut flown: Vec<Vec<(f64, usize)>> = vec![Vec::new(); p.uavs.len()];
         if let (true, Some(last)) = (seeding, self.st.round.and_then(|r| r.checked_sub(1))) {
