@@ -548,8 +548,11 @@ impl<'a> Picture<'a> {
         // cheaper on the default network than the last-assignment seed
         // (one run each).
         let seeding = self.planner.replan.iterations == Some(0);
+        // (The sinks are looked through only when a route needs its seed,
+        // not at every event.)
+        let earlier = self.st.current.iter().flatten().any(|a| Some(a.round) < self.st.round);
         let mut flown: Vec<Vec<(f64, usize)>> = vec![Vec::new(); p.uavs.len()];
-        if let (true, Some(last)) = (seeding, self.st.round.and_then(|r| r.checked_sub(1))) {
+        if let (true, Some(last)) = (seeding && earlier, self.st.round.and_then(|r| r.checked_sub(1))) {
             for (s, r) in self.st.readiness.iter().enumerate() {
                 let Some(r) = r.filter(|r| r.last_collected_by >= 0 && r.last_collected_at >= 0.0) else { continue };
                 if self.round_of(r.last_collected_at) == last {
