@@ -5,6 +5,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
+use datamule_allocator::state::TriggerKind;
 use datamule_supervisor::Spread;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::rundir::RunDir;
@@ -64,13 +65,13 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
                         if t.epoch_recv_ns > 0 {
                             received.entry((t.uav, t.epoch)).or_insert(t.epoch_recv_ns);
                         }
-                        kinds.insert(t.header.mono_ns, "telemetry");
+                        kinds.insert(t.header.mono_ns, TriggerKind::Telemetry.name());
                     }
                     Message::Readiness(r) => {
-                        kinds.insert(r.header.mono_ns, "readiness");
+                        kinds.insert(r.header.mono_ns, TriggerKind::Readiness.name());
                     }
                     Message::Control(c) => {
-                        kinds.insert(c.header.mono_ns, "control");
+                        kinds.insert(c.header.mono_ns, TriggerKind::Control.name());
                     }
                     Message::Watermark(_) => {}
                 }
@@ -87,7 +88,7 @@ pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, P
     for (k, &t) in &triggered {
         let Some(&r) = received.get(k) else { continue };
         let us = r.saturating_sub(t) as f64 / 1e3;
-        let kind = kinds.get(&t).copied().unwrap_or("clock");
+        let kind = kinds.get(&t).copied().unwrap_or(TriggerKind::Clock.name());
         delays.entry(format!("{kind}->uav")).or_default().push(us);
         delays.entry(EVENT_PATH.to_owned()).or_default().push(us);
     }

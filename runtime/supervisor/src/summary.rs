@@ -427,7 +427,6 @@ fn refused_line(s: &Summary) -> String {
     }
 }
 
-/// The printed summary.
 /// The allocator's latency file: one line per event re-plan, the event's
 /// kind and microseconds (`readiness 230`; a bare number, as older runs
 /// wrote, is a readiness).
@@ -449,7 +448,7 @@ fn replan_latencies(text: &str) -> (Spread, BTreeMap<String, Spread>) {
     (Spread::of(all), by.into_iter().map(|(k, v)| (k, Spread::of(v))).collect())
 }
 
-/// `kind p99 (count)` for each kind of event re-plan.
+/// `kind p50/p99 (count)` for each kind of event re-plan.
 fn by_trigger_line(s: &Summary) -> String {
     let parts: Vec<String> = s
         .replan_latency_by_trigger_us
@@ -463,6 +462,7 @@ fn by_trigger_line(s: &Summary) -> String {
     }
 }
 
+/// The printed summary.
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
     format!(
