@@ -74,9 +74,16 @@ impl<'c> Link<'c> {
     /// agent checks them when it takes them, [`Agent::take_heard`]).
     pub fn read_assignments(&self, agent: &mut Agent<'_>) {
         while let Ok(Some(sample)) = self.assignments.receive() {
-            let a: Assignment = *sample.payload();
             // Every UAV's assignments come on one service: another's is
-            // not a refusal. Only the allocator's process plans.
+            // not a refusal, and is passed over on its UAV field alone,
+            // without copying its 14 KiB out (at a round start every UAV
+            // would copy every UAV's: 50 x 50 at 1,000 x 50). Its own is
+            // copied out and checked again there.
+            if sample.payload().uav as usize != agent.u {
+                continue;
+            }
+            let a: Assignment = *sample.payload();
+            // Only the allocator's process plans.
             if a.uav as usize == agent.u
                 && self.child.believe(&sample.header().node_id(), Role::Allocator, Some(a.header.incarnation))
             {

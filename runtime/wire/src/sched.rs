@@ -27,7 +27,9 @@ impl std::fmt::Display for Scheduling {
 }
 
 /// Ask for `SCHED_FIFO` at `priority` (1 to 99; 0: do not ask) for the
-/// whole process, not passed on to processes it forks.
+/// calling thread (Linux schedules threads), not passed on to the threads
+/// or processes it starts (`SCHED_RESET_ON_FORK`): a UAV's state writer
+/// runs at normal priority.
 pub fn request_fifo(priority: u32) -> Scheduling {
     if priority == 0 {
         return Scheduling::Normal(None);

@@ -16,8 +16,8 @@
 //! so a recording replays to the same decisions.
 //!
 //! It re-plans on events: a round start, a sink collected (readiness or
-//! telemetry says so), a UAV reaching a stop or going idle, a UAV that
-//! could not keep a bound, a UAV silent past its deadline (presumed dead:
+//! telemetry says so), a UAV off its plan reaching a stop or going idle
+//! (on plan, that is what the plan has), a UAV that could not keep a bound, a UAV silent past its deadline (presumed dead:
 //! it is planned as unable to fly, so its sinks go to others), a UAV back
 //! after a restart, and the drain phase. Assignments are re-sent while a
 //! UAV's telemetry shows an older epoch, so none is lost for good. A
@@ -259,9 +259,23 @@ impl<'a> Picture<'a> {
                 self.st.dropped += 1;
                 return;
             }
+            // News is what the plan being flown does not have. A phase the
+            // UAV takes on plan (leaving when its route says, waiting at a
+            // sink it reached on time, landing, idle at its route's end) is
+            // not; off plan it is. A count of collections done is of one
+            // epoch's path: the first report under a new epoch (the UAV's
+            // acknowledgement) restarts it, and is not a collection (one
+            // made meanwhile names its sink in `last_collected`). At
+            // 1,000 x 50 (20 to 30 s runs) this took the telemetry re-plans
+            // from about 4,900 to 3,700 (most phases there are off plan: the
+            // flight models lag the clock), and a round start no longer
+            // re-plans at the acknowledgements while UAVs are still hearing
+            // their routes.
+            let off_plan = t.path_index < 0;
             replan |= h.incarnation != prev.header.incarnation
-                || t.done != prev.done
-                || t.phase != prev.phase
+                || (t.done != prev.done && t.epoch == prev.epoch)
+                || t.last_collected != prev.last_collected
+                || (t.phase != prev.phase && off_plan)
                 || t.violations != prev.violations;
         }
         view.last = Some(*t);

@@ -1,6 +1,7 @@
 use super::*;
 use datamule_planner::Scenario;
 use datamule_wire::abi::allocator_to_uav::StopAction;
+use datamule_wire::abi::uav_to_allocator::UavPhase;
 use datamule_wire::abi::{Header, WireNode, MAX_PATH};
 
 fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {
@@ -400,4 +401,46 @@ fn a_repair_only_round_start_flies_last_round_as_it_was_flown() {
         let new = next.iter().find(|a| a.uav == *u).map(collections);
         assert_eq!(new.as_ref(), Some(order), "UAV {u}: round 1 starts from the route it flew");
     }
+}
+
+#[test]
+fn telemetry_the_plan_already_has_is_not_news() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let cfg = RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() };
+    let mut pic = Picture::new(p, 10.0, &cfg);
+    // Each UAV had done 3 collections of an older plan when this one starts.
+    for u in 0..p.uavs.len() {
+        pic.on_telemetry(&Telemetry { done: 3, ..telemetry(u as u32, 1, p.uavs[u].base as i32) }, 0);
+    }
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let a = *first.iter().find(|a| a.collections().next().is_some()).expect("a UAV collects");
+    let u = a.uav;
+    let base = p.uavs[u as usize].base as i32;
+    let report = |seq: u64, phase: UavPhase, path_index: i32, done: u32, last_collected: i32| Telemetry {
+        epoch: a.epoch,
+        epoch_recv_ns: 1_100_000,
+        phase: phase as u32,
+        path_index,
+        stop_index: path_index,
+        done,
+        last_collected,
+        ..telemetry(u, seq, base)
+    };
+    // Its acknowledgement: the count restarts under the new epoch.
+    pic.on_telemetry(&report(2, UavPhase::Idle, 0, 0, -1), 1_200_000);
+    assert!(pic.plan(0.0, 1_300_000).is_none(), "an acknowledgement is not a collection");
+    // It leaves on plan.
+    pic.on_telemetry(&report(3, UavPhase::Flying, 0, 0, -1), 1_400_000);
+    assert!(pic.plan(0.0, 1_500_000).is_none(), "leaving on plan is what the plan has");
+    // Off plan, the same phase is news.
+    pic.on_telemetry(&report(4, UavPhase::Waiting, -1, 0, -1), 1_600_000);
+    let t = pic.plan(0.0, 1_700_000).expect("off plan: re-planned").trigger.expect("timed");
+    assert_eq!((t.kind, t.received), (TriggerKind::Telemetry, 1_600_000));
+    // A collection is news, on plan or off.
+    let sink = a.collections().next().expect("a collection");
+    pic.on_telemetry(&report(5, UavPhase::Flying, 1, 1, sink), 1_800_000);
+    let t = pic.plan(0.0, 1_900_000).expect("a collection re-plans").trigger.expect("timed");
+    assert_eq!((t.kind, t.received), (TriggerKind::Telemetry, 1_800_000));
 }
