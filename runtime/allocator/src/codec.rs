@@ -34,7 +34,7 @@ use crate::state::{Link, PictureState, Trigger, TriggerKind, UavView};
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -250,6 +250,7 @@ fields!(PictureState {
     started_wall,
     improved_wall,
     dispatch_ns,
+    refine,
 });
 fields!(Trigger { kind, received, published });
 fields!(RecordingHeader { format, abi, info_json, scenario_text, source, started_wall_ns });
@@ -498,6 +499,7 @@ mod tests {
             started_wall: Some(5),
             improved_wall: 6,
             dispatch_ns: 7,
+            refine: true,
         };
         vec![
             Record::Snapshot(Box::new(state)),

@@ -148,6 +148,10 @@ pub struct PictureState {
     /// Recent time for an assignment to reach its UAV (decaying maximum,
     /// wall ns): a standing UAV is planned to leave no sooner.
     pub dispatch_ns: u64,
+    /// The last re-plan answered the clock with the repair alone; the
+    /// search's iterations refine it at the next step, as a background
+    /// improvement.
+    pub refine: bool,
 }
 
 #[cfg(test)]

@@ -8,24 +8,27 @@
 //! assigned the same sink in one epoch.
 //!
 //! It plans with the configured solver (`[runtime] solver`): `search`
-//! repairs the plan being flown (the routes of the current assignments, past
-//! the stops done) for the new state, so an event changes what it touches
-//! and keeps the rest; `cooperative` re-solves the fleet. Between events,
-//! idle ticks improve the plan in the background, and a changed route is
-//! sent only if the plan gets cheaper by a margin. Budgets are iterations,
-//! so a recording replays to the same decisions.
+//! repairs the plan being flown (the routes of the current assignments,
+//! past the stops done) for the new state, so an event changes what it
+//! touches and keeps the rest; `cooperative` re-solves the fleet. The
+//! clock's events are answered by the repair alone, and its iterations
+//! follow at the next step. Between events, idle ticks improve the plan in
+//! the background, and a changed route is sent only if the plan gets
+//! cheaper by a margin. Budgets are iterations, so a recording replays to
+//! the same decisions.
 //!
 //! It re-plans on events: a round start, a sink collected (readiness or
-//! telemetry says so), a UAV off its plan reaching a stop or going idle
-//! (on plan, that is what the plan has), a UAV that could not keep a bound, a UAV silent past its deadline (presumed dead:
-//! it is planned as unable to fly, so its sinks go to others), a UAV back
-//! after a restart, and the drain phase. Assignments are re-sent while a
-//! UAV's telemetry shows an older epoch, so none is lost for good. A
-//! restarted allocator rebuilds its picture from the services' history
-//! (last readiness of each sink, last telemetry of each UAV) and fresh
-//! telemetry; epochs are microseconds of the host's monotonic clock (the
-//! step's `wall`, [`datamule_wire::clock::mono_ns`]) and so keep rising
-//! across restarts, whatever the wall clock does.
+//! telemetry says so), a UAV reaching a stop or going idle (with repair
+//! alone, only off its plan), a UAV that could not keep a bound, a UAV
+//! silent past its deadline (presumed dead: it is planned as unable to fly,
+//! so its sinks go to others), a UAV back after a restart, and the drain
+//! phase. Assignments are re-sent while a UAV's telemetry shows an older
+//! epoch, so none is lost for good. A restarted allocator rebuilds its
+//! picture from the services' history (last readiness of each sink, last
+//! telemetry of each UAV) and fresh telemetry; epochs are microseconds of
+//! the host's monotonic clock (the step's `wall`,
+//! [`datamule_wire::clock::mono_ns`]) and so keep rising across restarts,
+//! whatever the wall clock does.
 
 use std::time::Duration;
 
@@ -78,6 +81,8 @@ const MAX_LEAD_NS: f64 = 2e9;
 pub struct Planner {
     pub solver: RuntimeSolver,
     pub replan: Search,
+    /// The replan's repair alone (no iterations): a clock event's answer.
+    pub repair: Search,
     pub improve: Search,
     pub margin: f64,
 }
@@ -89,6 +94,7 @@ impl Planner {
         Planner {
             solver: cfg.solver,
             replan: search(cfg.replan_iterations),
+            repair: search(0),
             improve: search(cfg.improve_iterations),
             margin: cfg.resend_margin,
         }
@@ -146,6 +152,7 @@ impl<'a> Picture<'a> {
                 started_wall: None,
                 improved_wall: 0,
                 dispatch_ns: 0,
+                refine: false,
             },
         }
     }
@@ -259,23 +266,29 @@ impl<'a> Picture<'a> {
                 self.st.dropped += 1;
                 return;
             }
-            // News is what the plan being flown does not have. A phase the
-            // UAV takes on plan (leaving when its route says, waiting at a
-            // sink it reached on time, landing, idle at its route's end) is
-            // not; off plan it is. A count of collections done is of one
-            // epoch's path: the first report under a new epoch (the UAV's
-            // acknowledgement) restarts it, and is not a collection (one
-            // made meanwhile names its sink in `last_collected`). At
-            // 1,000 x 50 (20 to 30 s runs) this took the telemetry re-plans
-            // from about 4,900 to 3,700 (most phases there are off plan: the
-            // flight models lag the clock), and a round start no longer
-            // re-plans at the acknowledgements while UAVs are still hearing
-            // their routes.
-            let off_plan = t.path_index < 0;
+            // News is what the plan being flown does not have: a restart,
+            // a collection (named in `last_collected`, and counted in
+            // `done` within one epoch's path), a bound not kept, a phase
+            // taken off plan. A phase taken on plan (leaving when the route
+            // says, waiting at a sink reached on time, landing, idle at the
+            // route's end) is not, nor is the first report under a new
+            // epoch (the acknowledgement, whose count restarts). Such a
+            // report can change the plan only through the search's
+            // iterations or a greedy re-solve, so it is skipped where an
+            // event is the repair alone (the shipped 1,000-sink scenario).
+            // There (20 to 30 s runs) that took telemetry re-plans from
+            // about 4,900 to 3,700, and a round start no longer re-plans at
+            // the acknowledgements while UAVs are still hearing their
+            // routes. With iterations it is kept: dropping it cost 2.5% of
+            // realised Z on the default network (3 rounds, 14,471 ->
+            // 14,829, two runs each).
+            let repair_only = self.planner.solver == RuntimeSolver::Search && self.planner.replan.iterations == Some(0);
+            let collected = (t.done != prev.done && t.epoch == prev.epoch) || t.last_collected != prev.last_collected;
+            let changed = t.done != prev.done || t.phase != prev.phase;
             replan |= h.incarnation != prev.header.incarnation
-                || (t.done != prev.done && t.epoch == prev.epoch)
-                || t.last_collected != prev.last_collected
-                || (t.phase != prev.phase && off_plan)
+                || collected
+                || (t.phase != prev.phase && t.path_index < 0)
+                || (changed && !repair_only)
                 || t.violations != prev.violations;
         }
         view.last = Some(*t);
@@ -357,6 +370,10 @@ impl<'a> Picture<'a> {
     /// wakes then rather than at its next tick.
     pub fn next_due(&self, now: f64, wall: u64) -> Option<u64> {
         let round = self.st.round?;
+        if self.st.refine {
+            // A clock event's repair is refined at once.
+            return Some(wall);
+        }
         let to_round_ns = ((round + 1) as f64 * self.round_minutes - now).max(0.0) / self.minutes_per_ns;
         let round_due = wall.saturating_add(to_round_ns.min(u64::MAX as f64) as u64);
         let silence = self.st.uavs.iter().filter(|v| v.alive).map(|v| v.seen_wall + self.silence_ns + 1).min();
@@ -473,9 +490,13 @@ impl<'a> Picture<'a> {
             return None;
         }
         if !self.st.dirty {
+            if std::mem::take(&mut self.st.refine) {
+                return self.refine(now, wall);
+            }
             return self.improve(now, wall);
         }
         self.st.dirty = false;
+        self.st.refine = false;
         // The first plan (nothing flown yet: the run's start, or a restarted
         // allocator's) answers no event: it is not timed as a re-plan.
         let trigger = self.st.trigger.take().filter(|_| self.st.current.iter().any(Option::is_some));
@@ -490,9 +511,22 @@ impl<'a> Picture<'a> {
                 // flown are repaired as lists: pricing them first would
                 // cost a pass over the fleet for nothing.)
                 Some(prev) => {
+                    // The clock's events (a round's start re-inserts every
+                    // sink; a silent UAV's sinks go to others) change many
+                    // routes at once: the repair is sent at once and the
+                    // iterations refine it at the next step, so the UAVs
+                    // hear a route without waiting for them (on the default
+                    // network they were 330 to 800 us of a round start's
+                    // re-plan).
+                    let clock = trigger.is_some_and(|t| t.kind == TriggerKind::Clock);
+                    let search = if clock && self.planner.replan.iterations != Some(0) {
+                        self.st.refine = true;
+                        &self.planner.repair
+                    } else {
+                        &self.planner.replan
+                    };
                     let cache = self.cache.get_or_insert_with(|| SearchCache::new(p));
-                    let (repaired, improved) =
-                        self.planner.replan.repair_routes_and_improve_cached(cache, p, &prev, &state).ok()?;
+                    let (repaired, improved) = search.repair_routes_and_improve_cached(cache, p, &prev, &state).ok()?;
                     if self.worth_it(&repaired, &improved) {
                         improved
                     } else {
@@ -522,10 +556,22 @@ impl<'a> Picture<'a> {
             return None;
         }
         self.st.improved_wall = wall;
+        self.improve_with(self.planner.improve, now, wall)
+    }
+
+    /// The step after a clock event's repair: the event re-plan's own
+    /// iterations, from the plan being flown (the repair), sent only if
+    /// worth the churn; a background improvement, not timed as an event.
+    fn refine(&mut self, now: f64, wall: u64) -> Option<Planned> {
+        self.improve_with(self.planner.replan, now, wall)
+    }
+
+    /// `search` from the plan being flown; the plan if worth sending.
+    fn improve_with(&mut self, search: Search, now: f64, wall: u64) -> Option<Planned> {
         let (state, commits) = self.view(now);
         let prev = self.flown_plan(&state)?;
         let cache = self.cache.get_or_insert_with(|| SearchCache::new(self.problem));
-        let (_, better) = self.planner.improve.repair_and_improve_cached(cache, self.problem, &prev, &state).ok()?;
+        let (_, better) = search.repair_and_improve_cached(cache, self.problem, &prev, &state).ok()?;
         if !self.worth_it(&prev, &better) {
             return None;
         }

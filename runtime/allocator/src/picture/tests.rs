@@ -404,10 +404,10 @@ fn a_repair_only_round_start_flies_last_round_as_it_was_flown() {
 }
 
 #[test]
-fn telemetry_the_plan_already_has_is_not_news() {
+fn telemetry_the_plan_already_has_is_not_news_where_an_event_is_the_repair_alone() {
     let s = Scenario::default_scenario();
     let p = &s.problem;
-    let cfg = RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() };
+    let cfg = RuntimeConfig { uav_silence_ms: 10_000, replan_iterations: 0, ..RuntimeConfig::default() };
     let mut pic = Picture::new(p, 10.0, &cfg);
     // Each UAV had done 3 collections of an older plan when this one starts.
     for u in 0..p.uavs.len() {
@@ -434,6 +434,11 @@ fn telemetry_the_plan_already_has_is_not_news() {
     // It leaves on plan.
     pic.on_telemetry(&report(3, UavPhase::Flying, 0, 0, -1), 1_400_000);
     assert!(pic.plan(0.0, 1_500_000).is_none(), "leaving on plan is what the plan has");
+    // With iterations, the same report is a search from the new state.
+    let mut searching = Picture::new(p, 10.0, &RuntimeConfig { replan_iterations: 8, ..cfg });
+    assert!(searching.restore(&pic.snapshot()));
+    searching.on_telemetry(&report(4, UavPhase::Waiting, 0, 0, -1), 1_450_000);
+    assert!(searching.plan(0.0, 1_500_000).is_some(), "with iterations an on-plan phase re-plans");
     // Off plan, the same phase is news.
     pic.on_telemetry(&report(4, UavPhase::Waiting, -1, 0, -1), 1_600_000);
     let t = pic.plan(0.0, 1_700_000).expect("off plan: re-planned").trigger.expect("timed");
@@ -443,4 +448,39 @@ fn telemetry_the_plan_already_has_is_not_news() {
     pic.on_telemetry(&report(5, UavPhase::Flying, 1, 1, sink), 1_800_000);
     let t = pic.plan(0.0, 1_900_000).expect("a collection re-plans").trigger.expect("timed");
     assert_eq!((t.kind, t.received), (TriggerKind::Telemetry, 1_800_000));
+}
+
+#[test]
+fn a_clock_event_is_answered_by_the_repair_and_refined_at_the_next_step() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("the start plans");
+    assert_ne!(pic.next_due(0.0, 1_000_000), Some(1_000_000), "the start is not refined");
+    acknowledge(&mut pic, p, &first.sent, 2);
+    // Round 1 begins (rounds of 10 minutes): the repair alone answers it.
+    let wall = 2_000_000;
+    pic.on_tick(10.5, wall);
+    let repaired = pic.plan(10.5, wall).expect("a round start re-plans");
+    assert_eq!(repaired.trigger.map(|t| t.kind), Some(TriggerKind::Clock));
+    assert!(!repaired.background);
+    // Its iterations are due at once, as a background improvement.
+    assert_eq!(pic.next_due(10.5, wall), Some(wall), "the refinement is due at once");
+    let refined = pic.plan(10.5, wall + 100_000);
+    if let Some(r) = &refined {
+        assert!(r.background && r.trigger.is_none(), "a refinement is not an event's re-plan");
+        assert!(r.z < repaired.z || r.unvisited < repaired.unvisited, "sent only when better");
+    }
+    assert_ne!(pic.next_due(10.5, wall + 100_000), Some(wall + 100_000), "refined once");
+    assert!(pic.plan(10.5, wall + 200_000).is_none(), "nothing more to do");
+    // Repair alone, there is nothing to refine.
+    let cfg = RuntimeConfig { uav_silence_ms: 10_000, replan_iterations: 0, ..RuntimeConfig::default() };
+    let mut alone = picture(p, cfg);
+    alone.on_tick(0.0, 0);
+    let first = alone.plan(0.0, 1_000_000).expect("the start plans");
+    acknowledge(&mut alone, p, &first.sent, 2);
+    alone.on_tick(10.5, wall);
+    assert!(alone.plan(10.5, wall).is_some());
+    assert_ne!(alone.next_due(10.5, wall), Some(wall));
 }
