@@ -26,6 +26,15 @@ fn collections(a: &Assignment) -> Vec<i32> {
     a.collections().collect()
 }
 
+/// A picture whose round 0 is planned and acknowledged; what was sent.
+fn started<'a>(p: &'a Problem, cfg: RuntimeConfig) -> (Picture<'a>, Vec<Assignment>) {
+    let mut pic = picture(p, cfg);
+    pic.on_tick(0.0, 0);
+    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    acknowledge(&mut pic, p, &first, 2);
+    (pic, first)
+}
+
 /// Every UAV acknowledges the epoch it was sent, nothing done yet.
 fn acknowledge(pic: &mut Picture<'_>, p: &Problem, sent: &[Assignment], seq: u64) {
     for a in sent {
@@ -115,11 +124,8 @@ fn plans_each_sink_once_and_drops_replays_and_nan() {
 fn a_replan_sends_only_routes_that_changed() {
     let s = Scenario::default_scenario();
     let p = &s.problem;
-    let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let (mut pic, first) = started(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
     assert_eq!(first.len(), p.uavs.len());
-    acknowledge(&mut pic, p, &first, 2);
     // UAV 0 restarts: it has no assignment any more.
     let mut t = telemetry(0, 1, p.uavs[0].base as i32);
     t.header.incarnation = 1;
@@ -454,11 +460,8 @@ fn telemetry_the_plan_already_has_is_not_news_where_an_event_is_the_repair_alone
 fn a_clock_event_is_answered_by_the_repair_and_refined_at_the_next_step() {
     let s = Scenario::default_scenario();
     let p = &s.problem;
-    let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("the start plans");
+    let (mut pic, _) = started(p, RuntimeConfig { uav_silence_ms: 10_000, ..RuntimeConfig::default() });
     assert_ne!(pic.next_due(0.0, 1_000_000), Some(1_000_000), "the start is not refined");
-    acknowledge(&mut pic, p, &first.sent, 2);
     // Round 1 begins (rounds of 10 minutes): the repair alone answers it.
     let wall = 2_000_000;
     pic.on_tick(10.5, wall);
@@ -476,10 +479,7 @@ fn a_clock_event_is_answered_by_the_repair_and_refined_at_the_next_step() {
     assert!(pic.plan(10.5, wall + 200_000).is_none(), "nothing more to do");
     // Repair alone, there is nothing to refine.
     let cfg = RuntimeConfig { uav_silence_ms: 10_000, replan_iterations: 0, ..RuntimeConfig::default() };
-    let mut alone = picture(p, cfg);
-    alone.on_tick(0.0, 0);
-    let first = alone.plan(0.0, 1_000_000).expect("the start plans");
-    acknowledge(&mut alone, p, &first.sent, 2);
+    let (mut alone, _) = started(p, cfg);
     alone.on_tick(10.5, wall);
     assert!(alone.plan(10.5, wall).is_some());
     assert_ne!(alone.next_due(10.5, wall), Some(wall));
