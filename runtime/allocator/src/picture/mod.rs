@@ -81,8 +81,6 @@ const MAX_LEAD_NS: f64 = 2e9;
 pub struct Planner {
     pub solver: RuntimeSolver,
     pub replan: Search,
-    /// The replan's repair alone (no iterations): a clock event's answer.
-    pub repair: Search,
     pub improve: Search,
     pub margin: f64,
 }
@@ -94,7 +92,6 @@ impl Planner {
         Planner {
             solver: cfg.solver,
             replan: search(cfg.replan_iterations),
-            repair: search(0),
             improve: search(cfg.improve_iterations),
             margin: cfg.resend_margin,
         }
@@ -519,12 +516,11 @@ impl<'a> Picture<'a> {
                     // network they were 330 to 800 us of a round start's
                     // re-plan).
                     let clock = trigger.is_some_and(|t| t.kind == TriggerKind::Clock);
-                    let search = if clock && self.planner.replan.iterations != Some(0) {
+                    let mut search = self.planner.replan;
+                    if clock && search.iterations != Some(0) {
                         self.st.refine = true;
-                        &self.planner.repair
-                    } else {
-                        &self.planner.replan
-                    };
+                        search.iterations = Some(0);
+                    }
                     let cache = self.cache.get_or_insert_with(|| SearchCache::new(p));
                     let (repaired, improved) = search.repair_routes_and_improve_cached(cache, p, &prev, &state).ok()?;
                     if self.worth_it(&repaired, &improved) {
