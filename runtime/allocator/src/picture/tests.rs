@@ -26,11 +26,16 @@ fn collections(a: &Assignment) -> Vec<i32> {
     a.collections().collect()
 }
 
+/// Round 0 begins at scenario time 0 and is planned 1 ms later (wall).
+fn plan_start(pic: &mut Picture<'_>) -> Planned {
+    pic.on_tick(0.0, 0);
+    pic.plan(0.0, 1_000_000).expect("a round start plans")
+}
+
 /// A picture whose round 0 is planned and acknowledged; what was sent.
 fn started<'a>(p: &'a Problem, cfg: RuntimeConfig) -> (Picture<'a>, Vec<Assignment>) {
     let mut pic = picture(p, cfg);
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let first = plan_start(&mut pic).sent;
     acknowledge(&mut pic, p, &first, 2);
     (pic, first)
 }
@@ -102,8 +107,7 @@ fn plans_each_sink_once_and_drops_replays_and_nan() {
         pic.on_telemetry(&nan, 0);
         pic.on_telemetry(&telemetry(99, 9, 0), 0);
         assert_eq!(pic.dropped(), 3);
-        pic.on_tick(0.0, 0);
-        let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+        let planned = plan_start(&mut pic);
         assert_eq!(planned.sent.len(), p.uavs.len());
         let mut seen = std::collections::HashSet::new();
         for a in &planned.sent {
@@ -145,8 +149,7 @@ fn a_warm_replan_after_a_uav_is_lost_keeps_the_other_routes() {
     // No improvement is worth a change here: what is sent is the repair.
     let cfg = RuntimeConfig { uav_silence_ms: 1_000, resend_margin: 1.0, ..RuntimeConfig::default() };
     let mut pic = picture(p, cfg);
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let first = plan_start(&mut pic).sent;
     let flying = first.iter().filter(|a| a.n_collect > 0).count();
     assert!(flying >= 3, "the network needs several UAVs flying, {flying} do");
     acknowledge(&mut pic, p, &first, 2);
@@ -190,8 +193,7 @@ fn assignments_carry_the_path_over_p_and_the_plan_times() {
     let p = &s.problem;
     assert!(!p.metric.is_complete());
     let mut pic = picture(p, RuntimeConfig::default());
-    pic.on_tick(0.0, 0);
-    let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+    let planned = plan_start(&mut pic);
     let state = pic.state(0.0);
     let mut passes = 0;
     for a in &planned.sent {
@@ -234,8 +236,7 @@ fn a_route_too_long_for_an_assignment_is_cut_and_lands() {
     let p = &s.problem;
     for solver in [RuntimeSolver::Cooperative, RuntimeSolver::Search] {
         let mut pic = picture(p, RuntimeConfig { solver, ..RuntimeConfig::default() });
-        pic.on_tick(0.0, 0);
-        let planned = pic.plan(0.0, 1_000_000).expect("a round start plans");
+        let planned = plan_start(&mut pic);
         let a = &planned.sent[0];
         let stops = a.stops();
         assert!(stops.len() <= MAX_PATH && a.n_collect > 100, "{} stops, {} collections", stops.len(), a.n_collect);
@@ -264,8 +265,7 @@ fn a_late_uav_caught_by_the_next_round_finishes_its_route_and_lands_first() {
     for u in 0..p.uavs.len() {
         pic.on_telemetry(&telemetry(u as u32, 1, p.uavs[u].base as i32), 0);
     }
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let first = plan_start(&mut pic).sent;
     assert_eq!(first.iter().find(|b| b.uav == a.uav), Some(&a), "the same plan");
     acknowledge(&mut pic, p, &first, 2);
     // Off plan (late), it has just left its first collection for the
@@ -419,8 +419,7 @@ fn telemetry_the_plan_already_has_is_not_news_where_an_event_is_the_repair_alone
     for u in 0..p.uavs.len() {
         pic.on_telemetry(&Telemetry { done: 3, ..telemetry(u as u32, 1, p.uavs[u].base as i32) }, 0);
     }
-    pic.on_tick(0.0, 0);
-    let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
+    let first = plan_start(&mut pic).sent;
     let a = *first.iter().find(|a| a.collections().next().is_some()).expect("a UAV collects");
     let u = a.uav;
     let base = p.uavs[u as usize].base as i32;
