@@ -96,6 +96,12 @@ impl Planner {
             margin: cfg.resend_margin,
         }
     }
+
+    /// An event is the repair alone (`replan_iterations = 0`): nothing is
+    /// left to search for after it.
+    pub fn repairs_only(&self) -> bool {
+        self.replan.iterations == Some(0)
+    }
 }
 
 /// A plan made: what to send, and the figures of the plan.
@@ -278,8 +284,8 @@ impl<'a> Picture<'a> {
             // the acknowledgements while UAVs are still hearing their
             // routes. With iterations it is kept: dropping it cost 2.5% of
             // realised Z on the default network (3 rounds, 14,471 ->
-            // 14,829, two runs each).
-            let repair_only = self.planner.solver == RuntimeSolver::Search && self.planner.replan.iterations == Some(0);
+            // 14,829, two and three runs).
+            let repair_only = self.planner.solver == RuntimeSolver::Search && self.planner.repairs_only();
             let collected = (t.done != prev.done && t.epoch == prev.epoch) || t.last_collected != prev.last_collected;
             let changed = t.done != prev.done || t.phase != prev.phase;
             replan |= h.incarnation != prev.header.incarnation
@@ -517,7 +523,7 @@ impl<'a> Picture<'a> {
                     // re-plan).
                     let clock = trigger.is_some_and(|t| t.kind == TriggerKind::Clock);
                     let mut search = self.planner.replan;
-                    if clock && search.iterations != Some(0) {
+                    if clock && !self.planner.repairs_only() {
                         self.st.refine = true;
                         search.iterations = Some(0);
                     }
@@ -603,7 +609,7 @@ impl<'a> Picture<'a> {
         // each). With iterations to improve it, a fresh start flew 4%
         // cheaper on the default network than the last-assignment seed
         // (one run each).
-        let seeding = self.planner.replan.iterations == Some(0);
+        let seeding = self.planner.repairs_only();
         // (The sinks are looked through only when a route needs its seed,
         // not at every event.)
         let earlier = self.st.current.iter().flatten().any(|a| Some(a.round) < self.st.round);
