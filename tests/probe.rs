@@ -43,7 +43,7 @@ fn probes_attach_to_a_live_run() {
     assert!(list.status.success(), "{}", String::from_utf8_lossy(&list.stderr));
     let l = text(&list);
     for want in
-        ["datamule/telemetry", "datamule/assignment", "datamule/collect/5", "uav-1-0", "ledger-0", "2 publishers"]
+        ["datamule/telemetry", "datamule/assignment/1", "datamule/collect/5", "uav-1-0", "ledger-0", "2 publishers"]
     {
         assert!(l.contains(want), "{want} missing in:\n{l}");
     }

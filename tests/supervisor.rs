@@ -150,6 +150,6 @@ fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("restart intensity exceeded") && stderr.contains("allocator"), "{stderr}");
     let log = std::fs::read_to_string(dir.join("logs/allocator.log")).unwrap();
-    assert!(log.contains("cannot publish to `datamule/assignment`"), "{log}");
+    assert!(log.contains("cannot publish to `datamule/assignment/0`"), "{log}");
     no_fixture_left(&dir);
 }

@@ -60,7 +60,7 @@ impl<'c> Link<'c> {
         Ok(Link {
             child,
             telemetry: ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
-            assignments: ipc::subscriber(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+            assignments: ipc::assignment_subscriber(node, u)?,
             deliver: ipc::deliver_client(node)?,
             wake_allocator: ipc::notifier(node, ipc::WAKE_ALLOCATOR)?,
             wake_ledger: ipc::notifier(node, ipc::WAKE_LEDGER)?,
@@ -74,20 +74,17 @@ impl<'c> Link<'c> {
     /// agent checks them when it takes them, [`Agent::take_heard`]).
     pub fn read_assignments(&self, agent: &mut Agent<'_>) {
         while let Ok(Some(sample)) = self.assignments.receive() {
-            // Every UAV's assignments come on one service: another's is
-            // not a refusal, and is passed over on its UAV field alone,
-            // without copying its 14 KiB out (at a round start every UAV
-            // would copy every UAV's: 50 x 50 at 1,000 x 50). Its own is
-            // copied out and checked again there.
-            if sample.payload().uav as usize != agent.u {
-                continue;
-            }
             let a: Assignment = *sample.payload();
             // Only the allocator's process plans.
-            if a.uav as usize == agent.u
-                && self.child.believe(&sample.header().node_id(), Role::Allocator, Some(a.header.incarnation))
-            {
+            if !self.child.believe(&sample.header().node_id(), Role::Allocator, Some(a.header.incarnation)) {
+                continue;
+            }
+            // The service is this UAV's own: another UAV's assignment on it
+            // is malformed.
+            if a.uav as usize == agent.u {
                 agent.hear(&a);
+            } else {
+                agent.saved.dropped_messages += 1;
             }
         }
     }

@@ -38,9 +38,10 @@ pub enum AllocatorRunError {
     Ipc(#[from] IpcError),
 }
 
-/// Ports the allocator sends assignments through.
+/// Ports the allocator sends assignments through: each UAV's service and
+/// wake-up.
 struct Outbox {
-    publisher: Publisher<Assignment>,
+    publishers: Vec<Publisher<Assignment>>,
     wakes: Vec<Notifier>,
     incarnation: u32,
     seq: u64,
@@ -51,8 +52,9 @@ impl Outbox {
         self.seq += 1;
         let mut a = *a;
         a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, mono_ns: mono_ns() };
-        let _ = self.publisher.send_copy(a);
-        if let Some(w) = self.wakes.get(a.uav as usize) {
+        let u = a.uav as usize;
+        if let (Some(p), Some(w)) = (self.publishers.get(u), self.wakes.get(u)) {
+            let _ = p.send_copy(a);
             let _ = w.notify();
         }
     }
@@ -67,7 +69,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
     let p = &child.scenario.problem;
     let node = child.node();
     let mut outbox = Outbox {
-        publisher: ipc::publisher(&ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+        publishers: (0..p.uavs.len()).map(|u| ipc::assignment_publisher(node, u)).collect::<Result<_, _>>()?,
         wakes: (0..p.uavs.len()).map(|u| ipc::notifier(node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?,
         incarnation,
         seq: 0,

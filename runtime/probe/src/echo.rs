@@ -19,8 +19,8 @@ pub fn echo(
     json_lines: bool,
     mut emit: impl FnMut(String),
 ) -> Result<(), ProbeError> {
-    let (_, node) = attach(dir)?;
-    let tap = Tap::open(&node, topic)?;
+    let (info, node) = attach(dir)?;
+    let tap = Tap::open(&node, &info, topic)?;
     let mut shown = 0;
     let start = Instant::now();
     while shown < count && start.elapsed() < ECHO_FOR {

@@ -32,9 +32,9 @@ pub const ASSIGNMENT_PATH: &str = "assignment->uav";
 /// when its event was due); and its last leg ([`ASSIGNMENT_PATH`]): the
 /// assignment published until received.
 pub fn latency(dir: &RunDir, seconds: f64) -> Result<BTreeMap<String, Spread>, ProbeError> {
-    let (_, node) = attach(dir)?;
+    let (info, node) = attach(dir)?;
     let taps: Vec<(String, Tap)> =
-        TOPICS.iter().map(|t| Ok(((*t).to_owned(), Tap::open(&node, t)?))).collect::<Result<_, ProbeError>>()?;
+        TOPICS.iter().map(|t| Ok(((*t).to_owned(), Tap::open(&node, &info, t)?))).collect::<Result<_, ProbeError>>()?;
     let mut delays: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     // (uav, epoch) -> trigger publish time; -> receipt at the UAV.
     let mut triggered: BTreeMap<(u32, u64), u64> = BTreeMap::new();

@@ -64,7 +64,7 @@ fn ports_of(node: &Node<Ipc>, name: &str, pattern: &str) -> String {
         match name {
             ipc::TELEMETRY => pubsub!(Telemetry),
             ipc::READINESS => pubsub!(Readiness),
-            ipc::ASSIGNMENT => pubsub!(Assignment),
+            n if n.starts_with(ipc::ASSIGNMENT_PREFIX) => pubsub!(Assignment),
             ipc::WATERMARK => pubsub!(Watermarks),
             ipc::CONTROL => pubsub!(Control),
             ipc::JOURNAL => pubsub!(JournalChunk),

@@ -12,6 +12,7 @@ use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_wire::abi::Header;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, Subscriber};
+use datamule_wire::rundir::RunInfo;
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::{Node, PayloadHeader};
 use serde_json::{json, Value};
@@ -127,13 +128,15 @@ fn decode_control(c: &Control) -> Value {
 pub enum Tap {
     Telemetry(Subscriber<Telemetry>),
     Readiness(Subscriber<Readiness>),
-    Assignment(Subscriber<Assignment>),
+    /// Every UAV's assignment service.
+    Assignment(Vec<Subscriber<Assignment>>),
     Watermark(Subscriber<Watermarks>),
     Control(Subscriber<Control>),
 }
 
 impl Tap {
-    pub fn open(node: &Node<Ipc>, topic: &str) -> Result<Tap, ProbeError> {
+    /// A tap on `topic` of the run `info` describes.
+    pub fn open(node: &Node<Ipc>, info: &RunInfo, topic: &str) -> Result<Tap, ProbeError> {
         fn sub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
             node: &Node<Ipc>,
             name: &str,
@@ -143,7 +146,7 @@ impl Tap {
         Ok(match topic {
             "telemetry" => Tap::Telemetry(sub(node, ipc::TELEMETRY)?),
             "readiness" => Tap::Readiness(sub(node, ipc::READINESS)?),
-            "assignment" => Tap::Assignment(sub(node, ipc::ASSIGNMENT)?),
+            "assignment" => Tap::Assignment(ipc::assignment_subscribers(node, info.uavs)?),
             "watermark" => Tap::Watermark(sub(node, ipc::WATERMARK)?),
             "control" => Tap::Control(sub(node, ipc::CONTROL)?),
             other => return Err(ProbeError::Topic(other.to_owned())),
@@ -171,7 +174,11 @@ impl Tap {
         match self {
             Tap::Telemetry(s) => take!(s, Message::Telemetry),
             Tap::Readiness(s) => take!(s, Message::Readiness),
-            Tap::Assignment(s) => take!(s, |a| Message::Assignment(Box::new(a))),
+            Tap::Assignment(subs) => {
+                for s in subs {
+                    take!(s, |a| Message::Assignment(Box::new(a)))
+                }
+            }
             Tap::Watermark(s) => take!(s, |w| Message::Watermark(Box::new(w))),
             Tap::Control(s) => take!(s, Message::Control),
         }

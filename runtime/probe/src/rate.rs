@@ -46,8 +46,8 @@ pub fn rate_of(samples: &[Received], seconds: f64) -> Rate {
 
 /// `probe hz TOPIC --seconds S`.
 pub fn hz(dir: &RunDir, topic: &str, seconds: f64) -> Result<Rate, ProbeError> {
-    let (_, node) = attach(dir)?;
-    let tap = Tap::open(&node, topic)?;
+    let (info, node) = attach(dir)?;
+    let tap = Tap::open(&node, &info, topic)?;
     // History samples arrive at once on connect; they are not a rate.
     let _ = collect(&node, std::slice::from_ref(&tap), 0.05);
     let got = collect(&node, std::slice::from_ref(&tap), seconds);

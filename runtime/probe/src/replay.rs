@@ -146,9 +146,10 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
     info.supervisor_pid = std::process::id();
     let scenario_path = dir.root.join(&info.scenario_file);
     std::fs::write(&scenario_path, &rec.header.scenario_text).map_err(io(&scenario_path))?;
-    write_json(&dir.info_path(), &info)?;
     let (scenario, _) = dir.scenario(&info)?;
     let p = &scenario.problem;
+    info.uavs = p.uavs.len();
+    write_json(&dir.info_path(), &info)?;
     let config = ipc::run_config(&info.prefix)?;
     let result = (|| {
         let node = ipc::node(&config, "replayer")?;

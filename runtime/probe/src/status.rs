@@ -16,7 +16,7 @@ pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
     let (info, node) = attach(dir)?;
     let (scenario, _) = dir.scenario(&info)?;
     let p = &scenario.problem;
-    let taps = [Tap::open(&node, "telemetry")?, Tap::open(&node, "readiness")?];
+    let taps = [Tap::open(&node, &info, "telemetry")?, Tap::open(&node, &info, "readiness")?];
     let got = collect(&node, &taps, seconds);
     let mut uavs: BTreeMap<u32, Telemetry> = BTreeMap::new();
     let mut sinks: BTreeMap<u32, Readiness> = BTreeMap::new();

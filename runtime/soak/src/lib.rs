@@ -89,7 +89,8 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     cfg.check_sinks(&scenario.problem, &scenario.source)?;
     let sink_ids: Vec<String> = scenario.problem.sinks.iter().map(|s| s.id.clone()).collect();
     let sink_procs = sink_ids.len().div_ceil(cfg.sinks_per_process);
-    let mut monitor = Monitor::new(o, cfg.uav_silence_ms, cfg.watchdog_ms, sink_procs, sink_ids);
+    let mut monitor =
+        Monitor::new(o, cfg.uav_silence_ms, cfg.watchdog_ms, sink_procs, scenario.problem.uavs.len(), sink_ids);
     let opts = RunOptions {
         solver: o.solver,
         scenario: o.scenario.clone(),

@@ -34,7 +34,8 @@ pub(crate) struct Kill {
 }
 
 struct Ports {
-    assignment: Subscriber<Assignment>,
+    /// Every UAV's assignment service.
+    assignment: Vec<Subscriber<Assignment>>,
     telemetry: Subscriber<Telemetry>,
     readiness: Subscriber<Readiness>,
     watermark: Subscriber<Watermarks>,
@@ -90,6 +91,7 @@ pub(crate) struct Monitor {
     rss_end: HashMap<u32, (&'static str, f64)>,
     warm_after: Duration,
     sink_procs: usize,
+    uavs: usize,
     pub(crate) sink_ids: Vec<String>,
 }
 
@@ -115,6 +117,7 @@ impl Monitor {
         silence_ms: u64,
         watchdog_ms: u64,
         sink_procs: usize,
+        uavs: usize,
         sink_ids: Vec<String>,
     ) -> Self {
         let mut rng = o.seed;
@@ -154,6 +157,7 @@ impl Monitor {
             rss_end: HashMap::new(),
             warm_after: o.duration.mul_f64(0.3),
             sink_procs,
+            uavs,
             sink_ids,
         }
     }
@@ -182,7 +186,7 @@ impl Monitor {
         if self.ports.is_none() {
             let n = w.node;
             self.ports = Some(Ports {
-                assignment: ipc::subscriber(&ipc::open_pubsub(n, ipc::ASSIGNMENT)?, ipc::ASSIGNMENT)?,
+                assignment: ipc::assignment_subscribers(n, self.uavs)?,
                 telemetry: ipc::subscriber(&ipc::open_pubsub(n, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
                 readiness: ipc::subscriber(&ipc::open_pubsub(n, ipc::READINESS)?, ipc::READINESS)?,
                 watermark: ipc::subscriber(&ipc::open_pubsub(n, ipc::WATERMARK)?, ipc::WATERMARK)?,
@@ -195,7 +199,7 @@ impl Monitor {
     fn observe(&mut self, now_min: f64) {
         let Some(ports) = &self.ports else { return };
         let mut seen: Vec<(Role, usize, u32)> = Vec::new();
-        while let Ok(Some(a)) = ports.assignment.receive() {
+        for a in ports.assignment.iter().flat_map(|s| std::iter::from_fn(|| s.receive().ok().flatten())) {
             let a: Assignment = *a.payload();
             seen.push((Role::Allocator, 0, a.header.incarnation));
             let newer = self.routes.get(&a.uav).is_none_or(|(e, _)| a.epoch > *e);

@@ -184,6 +184,7 @@ impl Setup {
             round_minutes,
             handover_lease_min: cfg.handover_lease_min.unwrap_or(2.0 * round_minutes),
             sink_procs: scenario.problem.sinks.len().div_ceil(cfg.sinks_per_process),
+            uavs: scenario.problem.uavs.len(),
             supervisor_pid: std::process::id(),
             runtime: cfg.clone(),
         };

@@ -38,6 +38,9 @@ pub struct RunInfo {
     pub round_minutes: f64,
     pub handover_lease_min: f64,
     pub sink_procs: usize,
+    /// UAVs in the scenario: one assignment service each.
+    #[serde(default)]
+    pub uavs: usize,
     pub supervisor_pid: u32,
     /// The `[runtime]` table in force: the scenario's, with the command
     /// line's overrides (children read it here, not from the scenario).

@@ -151,7 +151,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
     a.n_stops = 1;
     a.path[0] = Stop { node: 0, action: 2, ..Stop::default() };
-    report.cases.push(("assignment-epoch", send_if_port(node, ipc::ASSIGNMENT, a)));
+    report.cases.push(("assignment-epoch", send_if_port(node, &ipc::assignment(0), a)));
     let drain = Control {
         header: header(1, 0),
         phase: Phase::Drain as u32,
@@ -206,9 +206,9 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     Ok(report)
 }
 
-/// `squat`: SIGKILL the allocator and take its one assignment publisher
-/// before the replacement does (cleaning the dead node's port itself, as
-/// the supervisor would), then hold it. The replacement must fail to start,
+/// `squat`: SIGKILL the allocator and take its one publisher of UAV 0's
+/// assignments before the replacement does (cleaning the dead node's port
+/// itself, as the supervisor would), then hold it. The replacement must fail to start,
 /// loudly. Returns once it holds the port (the caller then waits for its
 /// standard input to close, keeping the port).
 fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config) -> Result<RogueReport, RogueError> {
@@ -222,13 +222,14 @@ fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config)
     };
     let mut victim = pid(dir).ok_or_else(|| RogueError::Db("no allocator in children.json".into()))?;
     kill(victim);
-    let factory = ipc::open_pubsub::<Assignment>(node, ipc::ASSIGNMENT)?;
+    let name = ipc::assignment(0);
+    let factory = ipc::open_pubsub::<Assignment>(node, &name)?;
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
         // The dead allocator's node and port go first (as the supervisor
         // cleans them before its restart).
         ipc::remove_dead_nodes(config);
-        match ipc::publisher(&factory, ipc::ASSIGNMENT) {
+        match ipc::publisher(&factory, &name) {
             Ok(p) => {
                 let mut report = RogueReport::default();
                 report.cases.push(("squat", format!("holding the assignment publisher (killed {victim})")));

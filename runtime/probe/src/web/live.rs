@@ -229,7 +229,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
     let (info, node): (RunInfo, _) = attach(dir)?;
     let taps = ["telemetry", "readiness", "assignment", "control"]
         .iter()
-        .map(|t| Tap::open(&node, t))
+        .map(|t| Tap::open(&node, &info, t))
         .collect::<Result<Vec<_>, _>>()?;
     let clock = info.clock();
     let mut live = Live::new(p);

@@ -42,7 +42,8 @@ pub struct RunServices {
     pub control: PubSub<Control>,
     pub telemetry: PubSub<Telemetry>,
     pub readiness: PubSub<Readiness>,
-    pub assignment: PubSub<Assignment>,
+    /// One per UAV ([`assignment`]).
+    pub assignment: Vec<PubSub<Assignment>>,
     pub watermark: PubSub<Watermarks>,
     pub journal: PubSub<JournalChunk>,
     pub heartbeat: PubSub<Heartbeat>,
@@ -83,17 +84,23 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         .max_nodes(nodes)
         .create()
         .map_err(|e| err("create", READINESS, e))?;
-    // Assignments must not be overwritten unread.
-    let assignment = pubsub(ASSIGNMENT)?
-        .publish_subscribe::<Assignment>()
-        .enable_safe_overflow(false)
-        .max_publishers(1)
-        .max_subscribers(l.uavs + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(l.uavs)
-        .subscriber_max_buffer_size(l.uavs + 32)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", ASSIGNMENT, e))?;
+    // One service per UAV: its assignments must not be overwritten unread,
+    // and its history holds its latest for a restarted UAV or a late probe.
+    let assignment = (0..l.uavs)
+        .map(|u| {
+            let name = assignment(u);
+            pubsub(&name)?
+                .publish_subscribe::<Assignment>()
+                .enable_safe_overflow(false)
+                .max_publishers(1)
+                .max_subscribers(1 + PROBE_SLOTS + RESTART_SLACK)
+                .history_size(1)
+                .subscriber_max_buffer_size(ASSIGNMENT_BUFFER)
+                .max_nodes(nodes)
+                .create()
+                .map_err(|e| err("create", &name, e))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let watermark = pubsub(WATERMARK)?
         .publish_subscribe::<Watermarks>()
         .max_publishers(1)

@@ -29,8 +29,9 @@ use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
 pub use create::{create_all, create_replay, Limits, RunServices};
 pub use names::*;
 pub use ports::{
-    client, collect_client, collect_server, deliver_client, deliver_server, listener, lossless_publisher, notifier,
-    open_event, open_pubsub, open_rr, publisher, server, subscriber, UavWakes,
+    assignment_publisher, assignment_subscriber, assignment_subscribers, client, collect_client, collect_server,
+    deliver_client, deliver_server, listener, lossless_publisher, notifier, open_event, open_pubsub, open_rr,
+    publisher, server, subscriber, UavWakes,
 };
 pub use wait::{await_start, should_stop, spin_for, wait_error, ANSWER_SPIN};
 

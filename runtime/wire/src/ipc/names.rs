@@ -16,13 +16,19 @@ pub const MAX_COLLECT_BATCHES: usize = 16;
 /// Batches a UAV can carry: each collected batch is held in a loaned
 /// delivery sample until it is delivered.
 pub const MAX_ONBOARD_BATCHES: usize = 64;
+/// Assignments one subscriber may hold unread on a UAV's service (a UAV
+/// reads them even while it waits for an answer; a fuller buffer drops the
+/// newest, and the allocator sends it again while the UAV's telemetry
+/// shows an older epoch).
+pub const ASSIGNMENT_BUFFER: usize = 16;
 /// Payload room a port starts with; its segment grows by powers of two.
 pub const INITIAL_SLICE_BYTES: usize = 64 << 10;
 
 pub const CONTROL: &str = "datamule/control";
 pub const READINESS: &str = "datamule/readiness";
 pub const TELEMETRY: &str = "datamule/telemetry";
-pub const ASSIGNMENT: &str = "datamule/assignment";
+/// Where every UAV's assignment service's name starts ([`assignment`]).
+pub const ASSIGNMENT_PREFIX: &str = "datamule/assignment/";
 pub const WATERMARK: &str = "datamule/watermark";
 pub const DELIVER: &str = "datamule/deliver";
 /// Every child's heartbeat, to the supervisor's watchdog.
@@ -43,6 +49,11 @@ pub fn collect_service(sink_proc: usize) -> String {
 }
 pub fn wake_sinks(sink_proc: usize) -> String {
     format!("datamule/wake/sinks/{sink_proc}")
+}
+/// UAV `uav`'s assignments: one service per UAV, so a UAV receives only
+/// its own and the allocator's send reaches one UAV and the observers.
+pub fn assignment(uav: usize) -> String {
+    format!("{ASSIGNMENT_PREFIX}{uav}")
 }
 pub fn wake_uav(uav: usize) -> String {
     format!("datamule/wake/uav/{uav}")

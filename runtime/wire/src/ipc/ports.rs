@@ -6,11 +6,12 @@ use std::fmt::Debug;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 
-use super::names::{collect_service, DELIVER, INITIAL_SLICE_BYTES};
+use super::names::{assignment, collect_service, DELIVER, INITIAL_SLICE_BYTES};
 use super::{
     err, service_name, Client, CollectClient, CollectServer, CollectService, DeliverClient, DeliverServer,
     DeliverService, Event, Ipc, IpcError, Listener, Notifier, PubSub, Publisher, ReqRes, Server, Subscriber,
 };
+use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
 
@@ -48,6 +49,24 @@ pub fn open_rr<Q: Debug + ZeroCopySend, R: Debug + ZeroCopySend>(
 /// A subscriber, connected at once.
 pub fn subscriber<T: Debug + ZeroCopySend>(f: &PubSub<T>, name: &str) -> Result<Subscriber<T>, IpcError> {
     f.subscriber_builder().create().map_err(|e| err("subscribe to", name, e))
+}
+
+/// A subscriber to UAV `uav`'s assignments.
+pub fn assignment_subscriber(node: &Node<Ipc>, uav: usize) -> Result<Subscriber<Assignment>, IpcError> {
+    let name = assignment(uav);
+    subscriber(&open_pubsub(node, &name)?, &name)
+}
+
+/// A subscriber on each of `uavs` UAVs' assignment services (an observer's:
+/// the probe's, the soak's), in UAV order.
+pub fn assignment_subscribers(node: &Node<Ipc>, uavs: usize) -> Result<Vec<Subscriber<Assignment>>, IpcError> {
+    (0..uavs).map(|u| assignment_subscriber(node, u)).collect()
+}
+
+/// The publisher of UAV `uav`'s assignments (the allocator's).
+pub fn assignment_publisher(node: &Node<Ipc>, uav: usize) -> Result<Publisher<Assignment>, IpcError> {
+    let name = assignment(uav);
+    publisher(&open_pubsub(node, &name)?, &name)
 }
 
 /// A publisher that drops a sample for a full subscriber rather than
