@@ -252,9 +252,22 @@ impl Child {
         loop {
             self.beat();
             let mut wake = Wake::default();
-            let timeout = due.map_or(Duration::MAX, |d| {
-                Duration::from_millis(d.saturating_duration_since(Instant::now()).as_millis() as u64)
-            });
+            // Drained before every wait, not only after a wake-up. iceoryx2
+            // 0.10's listener can be left marked as notified with nothing in
+            // its socket (a notification sent while it drains is drained with
+            // it); notifiers then send nothing, and a process that drains only
+            // when woken is never woken again: it ran on its tick alone (the
+            // allocator at 1,000 x 50 answered readiness 0 to 50 ms late in
+            // some runs). Draining resets the mark; whatever it finds is a
+            // wake-up, so the wait does not block.
+            let pending = self.wake.try_wait(|_| {}).is_ok_and(|n| n > 0);
+            let timeout = if pending {
+                Duration::ZERO
+            } else {
+                due.map_or(Duration::MAX, |d| {
+                    Duration::from_millis(d.saturating_duration_since(Instant::now()).as_millis() as u64)
+                })
+            };
             let result = waitset.wait_and_process_once_with_timeout(
                 |id| {
                     wake.woken |= id.has_event_from(&woken_by);
@@ -274,6 +287,7 @@ impl Child {
             if wake.woken {
                 let _ = self.wake.try_wait(|_| {});
             }
+            wake.woken |= pending;
             if let (false, false, Some(d)) = (wake.woken, wake.ticked, due) {
                 // Within the last millisecond (the wait's end, or the
                 // heartbeat's): the rest.
