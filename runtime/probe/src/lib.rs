@@ -55,6 +55,10 @@ pub enum ProbeError {
     Topic(String),
     #[error("probe web: {0}")]
     Web(String),
+    #[error(
+        "the run's info.json names no UAVs (a run started by an older datamule): its assignments cannot be tapped"
+    )]
+    NoUavs,
 }
 
 /// Whether a run is still going: its supervisor lives and no summary yet.

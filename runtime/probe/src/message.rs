@@ -146,6 +146,7 @@ impl Tap {
         Ok(match topic {
             "telemetry" => Tap::Telemetry(sub(node, ipc::TELEMETRY)?),
             "readiness" => Tap::Readiness(sub(node, ipc::READINESS)?),
+            "assignment" if info.uavs == 0 => return Err(ProbeError::NoUavs),
             "assignment" => Tap::Assignment(ipc::assignment_subscribers(node, info.uavs)?),
             "watermark" => Tap::Watermark(sub(node, ipc::WATERMARK)?),
             "control" => Tap::Control(sub(node, ipc::CONTROL)?),
