@@ -22,6 +22,9 @@ use datamule_wire::rundir::RunDir;
 
 /// Live checks run this often.
 const CHECK_EVERY: Duration = Duration::from_secs(1);
+/// A child is sampled for the warm-up's RSS only once it has run this long
+/// ([`rss_by_pid`]).
+const RSS_SETTLE: Duration = Duration::from_secs(3);
 
 /// One SIGKILL and when its victim's replacement was first heard from.
 #[derive(Debug)]
@@ -355,10 +358,10 @@ impl Watcher for Monitor {
         if self.last_check.is_none_or(|t| t.elapsed() >= CHECK_EVERY) {
             // /proc is read at the check's 1 s cadence, not every tick.
             if self.rss_warm.is_none() && w.elapsed >= self.warm_after {
-                self.rss_warm = Some(rss_by_pid(w.children));
+                self.rss_warm = Some(rss_by_pid(w.children, RSS_SETTLE));
             }
             if !w.draining {
-                self.rss_end = rss_by_pid(w.children);
+                self.rss_end = rss_by_pid(w.children, Duration::ZERO);
             }
             self.check(w.dir);
             self.last_check = Some(Instant::now());

@@ -11,9 +11,17 @@ pub fn rss_kb(pid: u32) -> Option<f64> {
     s.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// RSS of every live child, by pid, with its kind.
-pub fn rss_by_pid(children: &[Supervised]) -> HashMap<u32, (&'static str, f64)> {
-    children.iter().filter_map(|c| Some((c.pid()?, (c.role.name(), rss_kb(c.pid()?)?)))).collect()
+/// RSS of every live child started at least `settled` ago, by pid, with
+/// its kind. A child sampled while it still starts is small and would
+/// read as growth: in one CI soak a sink was killed about when the warm-up
+/// was sampled, and the sinks' growth read 1.28 (1.00 in the runs beside
+/// it, where the warm-up caught the old process).
+pub fn rss_by_pid(children: &[Supervised], settled: std::time::Duration) -> HashMap<u32, (&'static str, f64)> {
+    children
+        .iter()
+        .filter(|c| c.ready && c.spawned_at.elapsed() >= settled)
+        .filter_map(|c| Some((c.pid()?, (c.role.name(), rss_kb(c.pid()?)?))))
+        .collect()
 }
 
 /// Per kind, the mean of end / warm-up over processes alive at both (a
