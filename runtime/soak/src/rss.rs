@@ -15,7 +15,7 @@ pub fn rss_kb(pid: u32) -> Option<f64> {
 /// its kind. A child sampled while it still starts is small and would
 /// read as growth: in one CI soak a sink was killed about when the warm-up
 /// was sampled, and the sinks' growth read 1.28 (1.00 in the runs beside
-/// it, where the warm-up caught the old process).
+/// it).
 pub fn rss_by_pid(children: &[Supervised], settled: std::time::Duration) -> HashMap<u32, (&'static str, f64)> {
     children
         .iter()
