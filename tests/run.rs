@@ -127,6 +127,10 @@ fn a_run_flies_rounds_and_accounts_for_every_reading() {
     // allows it, else normal and why.
     let sched = s["allocator_scheduling"].as_str().unwrap_or_default();
     assert!(sched.starts_with("SCHED_FIFO ") || sched.starts_with("normal"), "{sched:?}");
+    // And so does each of the fixture's 2 UAVs (none "unknown").
+    let uav_sched = s["uav_scheduling"].as_object().expect("uav_scheduling");
+    assert_eq!(uav_sched.values().map(|n| n.as_u64().unwrap()).sum::<u64>(), 2, "{uav_sched:?}");
+    assert!(uav_sched.keys().all(|k| k.starts_with("SCHED_FIFO ") || k.starts_with("normal")), "{uav_sched:?}");
     // A second run into the same directory is refused.
     let again =
         finish(start(&["run", &fixture("small-run.toml"), "--rounds", "1", "--run-dir", dir.to_str().unwrap()]));

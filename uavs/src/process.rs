@@ -11,7 +11,7 @@ use datamule_wire::clock::Stamper;
 use datamule_wire::ipc::IpcError;
 use datamule_wire::nodes::node_from_wire;
 use datamule_wire::refusals::{Follow, MALFORMED};
-use datamule_wire::rundir::{read_json, RunDir};
+use datamule_wire::rundir::{read_json, RunDir, RunDirError};
 use thiserror::Error;
 
 use crate::agent::{Agent, Need, UavSaved};
@@ -24,6 +24,8 @@ pub enum UavRunError {
     Setup(#[from] ChildSetupError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
 }
 
 /// Run UAV `u` until SIGTERM.
@@ -32,10 +34,13 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let link = Link::open(&child, u)?;
-    // Real-time before the start, if asked ([runtime] uav_rt_priority).
-    if cfg.uav_rt_priority > 0 {
-        tracing::info!("UAV {u} scheduling: {}", datamule_wire::sched::request_fifo(cfg.uav_rt_priority));
-    }
+    // Real-time before the start, if asked ([runtime] uav_rt_priority);
+    // the summary says which it got.
+    let scheduling = datamule_wire::sched::request_fifo(cfg.uav_rt_priority);
+    tracing::info!("UAV {u} scheduling: {scheduling}");
+    let sched_path = dir.uav_scheduling(u);
+    std::fs::write(&sched_path, format!("{scheduling}\n"))
+        .map_err(|source| RunDirError::Io { path: sched_path.clone(), source })?;
     let Some(start) = child.start() else { return Ok(()) };
     let saved: UavSaved =
         read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });

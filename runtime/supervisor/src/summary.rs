@@ -200,6 +200,10 @@ pub struct Summary {
     /// incarnation's.
     #[serde(default)]
     pub allocator_scheduling: String,
+    /// How the UAVs were scheduled (`SCHED_FIFO 5`, `normal`, ...): how
+    /// many UAVs, by their last incarnations, got each.
+    #[serde(default)]
+    pub uav_scheduling: BTreeMap<String, usize>,
     /// Rows in the ledger (equals `totals.delivered`).
     pub ledger_rows: u64,
     /// Repeated deliveries the ledger's key refused (harmless, counted).
@@ -363,6 +367,11 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.replan_latency_by_trigger_us = by_trigger;
     summary.allocator_scheduling =
         std::fs::read_to_string(dir.allocator_scheduling()).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
+    for u in 0..p.uavs.len() {
+        let got =
+            std::fs::read_to_string(dir.uav_scheduling(u)).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
+        *summary.uav_scheduling.entry(got).or_default() += 1;
+    }
     let mut lags = Vec::new();
     for u in 0..p.uavs.len() {
         let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
@@ -462,6 +471,16 @@ fn by_trigger_line(s: &Summary) -> String {
     }
 }
 
+/// `SCHED_FIFO 5 (50)`, or each way the UAVs were scheduled with its count.
+fn uav_scheduling_line(s: &Summary) -> String {
+    let parts: Vec<String> = s.uav_scheduling.iter().map(|(k, n)| format!("{k} ({n})")).collect();
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
 /// The printed summary.
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
@@ -472,7 +491,7 @@ pub fn render(s: &Summary) -> String {
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
-         re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (allocator scheduling: {sched})\n\
+         re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (scheduling: allocator {sched}; UAVs {uav_sched})\n\
          \x20 by event, p50/p99 (re-plans): {by_trigger}\n\
          restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
          messages refused: {refused}\n\
@@ -500,6 +519,7 @@ pub fn render(s: &Summary) -> String {
         ln = s.replan_latency_us.count,
         by_trigger = by_trigger_line(s),
         sched = s.allocator_scheduling,
+        uav_sched = uav_scheduling_line(s),
         rt = r("total"),
         wd = s.watchdog_restarts.get("total").copied().unwrap_or(0),
         refused = refused_line(s),

@@ -162,6 +162,12 @@ impl RunDir {
         self.state().join("allocator-scheduling.txt")
     }
 
+    /// How UAV `u` is scheduled (as [`RunDir::allocator_scheduling`]),
+    /// written by each of its incarnations.
+    pub fn uav_scheduling(&self, u: usize) -> PathBuf {
+        self.state().join(format!("uav-{u}-scheduling.txt"))
+    }
+
     /// One JSON line per plan the allocator made: round, Z, unvisited
     /// sinks, whether it was a background improvement.
     pub fn allocator_plans(&self) -> PathBuf {
