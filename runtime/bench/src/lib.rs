@@ -58,7 +58,7 @@ pub use stats::Case;
 
 use answer::{answer_waits, PLACEMENTS};
 use hop::{data_work, iox_pingpong, unix_pingpong};
-use live::{big_network, idle_cpu, payload_run, replan_live};
+use live::{big_network, idle_cpu, payload_run, replan_live, BIG_REPLAN_TIME_SCALE};
 use stats::{combine, spread_us, TRIALS};
 
 /// Why a benchmark could not be run.
@@ -232,9 +232,9 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         // that changes a route has one, and most collections go as planned
         // (1 sample in 45 s in the last run; 0 to 7 in 15 s before).
         progress("live re-plan, built-in network (45 s)");
-        replan.push(replan_live("paper", None, 45).map_err(io)?);
-        progress("live re-plan, 1000 sinks / 50 UAVs (30 s)");
-        replan.push(replan_live("big", Some(&big_network()), 30).map_err(io)?);
+        replan.push(replan_live("paper", None, 45, None).map_err(io)?);
+        progress("live re-plan, 1000 sinks / 50 UAVs (30 s, time scale 10)");
+        replan.push(replan_live("big", Some(&big_network()), 30, Some(BIG_REPLAN_TIME_SCALE)).map_err(io)?);
     }
     let idle_cpu_percent = if has(Part::Idle) {
         progress("idle CPU (10 s)");

@@ -16,6 +16,8 @@ pub struct ReplanCase {
     pub uavs: usize,
     pub processes: usize,
     pub seconds: f64,
+    /// Scenario minutes per wall second the run flew at.
+    pub time_scale: f64,
     /// In the allocator: an event taken in -> assignments sent, every event
     /// re-plan (the run's summary), microseconds.
     pub allocator_us: Spread,
@@ -33,15 +35,26 @@ pub struct ReplanCase {
     pub assignment_to_uav_us: Spread,
 }
 
+/// Scenario minutes per wall second of the 1,000-sink live re-plan case:
+/// five times the scenario's own (2, what 2 cores keep up with), as every
+/// figure of the case has been measured, for five times the events.
+pub(crate) const BIG_REPLAN_TIME_SCALE: f64 = 10.0;
+
 /// The 1,000-sink, 50-UAV network of the live re-plan case (shipped as
 /// `scenarios/big-1000x50.toml`).
 pub(crate) fn big_network() -> String {
     include_str!("../../../scenarios/big-1000x50.toml").to_owned()
 }
 
-/// Fly `scenario` (None: the built-in network) for `seconds` and measure
-/// its re-plans with a latency probe attached.
-pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> std::io::Result<ReplanCase> {
+/// Fly `scenario` (None: the built-in network) for `seconds` at
+/// `time_scale` (None: the scenario's own) and measure its re-plans with a
+/// latency probe attached.
+pub(crate) fn replan_live(
+    label: &str,
+    scenario: Option<&str>,
+    seconds: u64,
+    time_scale: Option<f64>,
+) -> std::io::Result<ReplanCase> {
     let root = std::env::temp_dir().join(format!("datamule-bench-replan-{}-{label}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root)?;
@@ -52,6 +65,9 @@ pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> 
         let path = root.join("scenario.toml");
         std::fs::write(&path, text)?;
         cmd.arg(path);
+    }
+    if let Some(scale) = time_scale {
+        cmd.args(["--time-scale", &scale.to_string()]);
     }
     let mut run = cmd
         .args(["--duration", &format!("{seconds}s"), "--quiet", "--run-dir"])
@@ -89,6 +105,7 @@ pub(crate) fn replan_live(label: &str, scenario: Option<&str>, seconds: u64) -> 
         uavs: p.uavs.len(),
         processes: 2 + info.sink_procs + p.uavs.len(),
         seconds: seconds as f64,
+        time_scale: info.time_scale,
         allocator_us,
         allocator_by_trigger_us,
         end_to_end_us: paths.get(datamule_probe::REPLAN_PATH).cloned().unwrap_or_default(),

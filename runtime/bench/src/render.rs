@@ -91,6 +91,10 @@ pub fn render(r: &BenchReport) -> String {
                     c.network, c.sinks, c.uavs, c.processes, path, x.count, x.p50, x.p99, x.p999
                 ));
             }
+            s.push_str(&format!(
+                "{:<16} ({:.0} s at {} scenario minutes per second)\n",
+                c.network, c.seconds, c.time_scale
+            ));
         }
     }
     s.push_str(&format!(
