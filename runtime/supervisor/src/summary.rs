@@ -10,6 +10,7 @@
 //! assuming it.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::PathBuf;
 
 use datamule_ledger::db as ledger;
 use datamule_planner::Problem;
@@ -365,15 +366,13 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let (all, by_trigger) = replan_latencies(&lat);
     summary.replan_latency_us = all;
     summary.replan_latency_by_trigger_us = by_trigger;
-    summary.allocator_scheduling =
-        std::fs::read_to_string(dir.allocator_scheduling()).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
-    for u in 0..p.uavs.len() {
-        let got =
-            std::fs::read_to_string(dir.uav_scheduling(u)).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
-        *summary.uav_scheduling.entry(got).or_default() += 1;
-    }
+    // How a process was scheduled, as its last incarnation wrote it.
+    let scheduling =
+        |path: PathBuf| std::fs::read_to_string(path).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
+    summary.allocator_scheduling = scheduling(dir.allocator_scheduling());
     let mut lags = Vec::new();
     for u in 0..p.uavs.len() {
+        *summary.uav_scheduling.entry(scheduling(dir.uav_scheduling(u))).or_default() += 1;
         let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
         for line in text.lines() {
             let mut it = line.split_whitespace().map(str::parse::<f64>);
