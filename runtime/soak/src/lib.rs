@@ -23,7 +23,7 @@
 mod check;
 mod monitor;
 pub mod report;
-mod rss;
+pub mod rss;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -139,7 +139,8 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         m.violation("the final drain timed out: UAVs still carried readings".into());
     }
     delivered_after_last_fault(&mut m, &dir, &summary);
-    let rss_growth_ratio = m.rss_growth();
+    let rss = m.rss_pairs();
+    let rss_growth_ratio = rss::growth(&rss);
     for (k, r) in &rss_growth_ratio {
         if *r > MAX_RSS_GROWTH {
             m.violation(format!("{k}: RSS grew by a factor of {r:.2} (goal: at most {MAX_RSS_GROWTH})"));
@@ -163,6 +164,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         },
         restarts: summary.restarts.clone(),
         rss_growth_ratio,
+        rss,
         shm_entries_left: shm_left,
         checks: m.checks,
         summary,

@@ -90,8 +90,8 @@ pub(crate) struct Monitor {
     last_check: Option<Instant>,
     pub(crate) checks: u64,
     pub(crate) last_fault_min: f64,
-    rss_warm: Option<HashMap<u32, (&'static str, f64)>>,
-    rss_end: HashMap<u32, (&'static str, f64)>,
+    rss_warm: Option<HashMap<u32, (&'static str, crate::rss::Rss)>>,
+    rss_end: HashMap<u32, (&'static str, crate::rss::Rss)>,
     warm_after: Duration,
     sink_procs: usize,
     uavs: usize,
@@ -180,9 +180,9 @@ impl Monitor {
         }
     }
 
-    /// RSS growth per process kind, warm-up to end.
-    pub(crate) fn rss_growth(&self) -> std::collections::BTreeMap<String, f64> {
-        crate::rss::growth(self.rss_warm.as_ref().unwrap_or(&HashMap::new()), &self.rss_end)
+    /// The processes whose RSS is compared, warm-up to end.
+    pub(crate) fn rss_pairs(&self) -> Vec<crate::rss::RssPair> {
+        crate::rss::pairs(self.rss_warm.as_ref().unwrap_or(&HashMap::new()), &self.rss_end)
     }
 
     fn open_ports(&mut self, w: &Watch<'_>) -> Result<(), SupervisorError> {

@@ -32,6 +32,9 @@ pub struct SoakReport {
     /// RSS at the end over RSS after warm-up (30% of the run), per process
     /// kind: the mean over its processes alive at both times.
     pub rss_growth_ratio: BTreeMap<String, f64>,
+    /// The processes compared for it, with their RSS at both times (KiB).
+    #[serde(default)]
+    pub rss: Vec<crate::rss::RssPair>,
     /// This run's shared-memory entries (its iceoryx2 prefix) left after it.
     #[serde(default)]
     pub shm_entries_left: usize,
@@ -39,12 +42,46 @@ pub struct SoakReport {
     pub summary: Summary,
 }
 
+/// For each kind, the process whose RSS grew most (all are in the JSON).
+fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
+    let mut largest: BTreeMap<&str, &crate::rss::RssPair> = BTreeMap::new();
+    let ratio = |p: &crate::rss::RssPair| p.end.total_kb / p.warm.total_kb;
+    for p in pairs {
+        let e = largest.entry(p.kind.as_str()).or_insert(p);
+        if ratio(p) > ratio(e) {
+            *e = p;
+        }
+    }
+    let mib = |kb: f64| kb / 1024.0;
+    let parts: Vec<String> = largest
+        .values()
+        .map(|p| {
+            format!(
+                "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0})",
+                p.kind,
+                p.pid,
+                mib(p.warm.total_kb),
+                mib(p.end.total_kb),
+                mib(p.warm.anon_kb),
+                mib(p.end.anon_kb),
+                mib(p.warm.shmem_kb),
+                mib(p.end.shmem_kb)
+            )
+        })
+        .collect();
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
 /// The printed report.
 pub fn render(r: &SoakReport) -> String {
     let mut s = format!(
         "soak: seed {}, {:.1} s, {} kills {:?}, {} freezes ({} past the watchdog), {} live checks\n\
          recovery (kill to first useful message, ms): p50 {:.0}, p99 {:.0}, max {:.0} over {} ({} unrecovered)\n\
-         restarts: {:?}, {} by the watchdog\nRSS growth (end / warm-up): {:?}\n/dev/shm entries of the run left: {}\n\
+         restarts: {:?}, {} by the watchdog\nRSS growth (end / warm-up): {:?}\n  largest by kind (MiB, warm-up -> end): {}\n/dev/shm entries of the run left: {}\n\
          readings: {}\n",
         r.seed,
         r.duration_s,
@@ -61,6 +98,7 @@ pub fn render(r: &SoakReport) -> String {
         r.restarts,
         r.summary.watchdog_restarts.get("total").copied().unwrap_or(0),
         r.rss_growth_ratio.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>(),
+        largest_growth_line(&r.rss),
         r.shm_entries_left,
         r.summary.totals,
     );
