@@ -161,7 +161,10 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         }
         if let Some(t) = out.trigger {
             let us = mono_ns().saturating_sub(t.received) / 1_000;
-            let _ = writeln!(latencies, "{} {us}", t.kind.name());
+            // And how long the event waited to be read (the summary's
+            // `event_read_delay_by_trigger_us`).
+            let read_us = t.received.saturating_sub(t.published) / 1_000;
+            let _ = writeln!(latencies, "{} {us} {read_us}", t.kind.name());
         }
         if let Some(planned) = &out.planned {
             let _ = writeln!(

@@ -23,6 +23,9 @@ pub struct ReplanCase {
     pub allocator_us: Spread,
     /// The same by event (`readiness`, `telemetry`, `clock`, `control`).
     pub allocator_by_trigger_us: BTreeMap<String, Spread>,
+    /// The event each of those re-plans answered first: published -> taken
+    /// in by the allocator, by kind (the run's summary).
+    pub allocator_read_by_trigger_us: BTreeMap<String, Spread>,
     /// End to end: readiness published -> assignment received by the UAV
     /// (`probe latency`), microseconds.
     pub end_to_end_us: Spread,
@@ -96,6 +99,7 @@ pub(crate) fn replan_live(
         .map_err(|e| std::io::Error::other(format!("{label}: summary: {e} (run exited {status})")))?;
     let allocator_us = summary.replan_latency_us;
     let allocator_by_trigger_us = summary.replan_latency_by_trigger_us;
+    let allocator_read_by_trigger_us = summary.event_read_delay_by_trigger_us;
     let (scenario, _) = dir.scenario(&info).map_err(|e| std::io::Error::other(e.to_string()))?;
     let p = &scenario.problem;
     let _ = std::fs::remove_dir_all(&root);
@@ -108,6 +112,7 @@ pub(crate) fn replan_live(
         time_scale: info.time_scale,
         allocator_us,
         allocator_by_trigger_us,
+        allocator_read_by_trigger_us,
         end_to_end_us: paths.get(datamule_probe::REPLAN_PATH).cloned().unwrap_or_default(),
         end_to_end_event_us: paths.remove(datamule_probe::EVENT_PATH).unwrap_or_default(),
         assignment_to_uav_us: paths.remove(datamule_probe::ASSIGNMENT_PATH).unwrap_or_default(),

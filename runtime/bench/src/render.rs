@@ -80,6 +80,7 @@ pub fn render(r: &BenchReport) -> String {
         for c in &r.replan {
             let mut rows = vec![("allocator: event in -> sent".to_owned(), &c.allocator_us)];
             rows.extend(c.allocator_by_trigger_us.iter().map(|(k, v)| (format!("  {k}"), v)));
+            rows.extend(c.allocator_read_by_trigger_us.iter().map(|(k, v)| (format!("  {k}: published -> read"), v)));
             rows.push(("event -> at the UAV".to_owned(), &c.end_to_end_event_us));
             rows.extend(
                 c.end_to_end_by_trigger_us.iter().map(|(k, v)| (format!("  {}", k.trim_end_matches("->uav")), v)),

@@ -196,6 +196,12 @@ pub struct Summary {
     /// deadline) and `control` (the drain).
     #[serde(default)]
     pub replan_latency_by_trigger_us: BTreeMap<String, Spread>,
+    /// For the event each of those re-plans answered first: published ->
+    /// taken in by the allocator, by kind (microseconds; for the clock,
+    /// how late the allocator woke for it). Where the allocator's wake-up
+    /// is late, this is where it shows.
+    #[serde(default)]
+    pub event_read_delay_by_trigger_us: BTreeMap<String, Spread>,
     /// How the allocator was scheduled while it re-planned (`SCHED_FIFO 10`,
     /// or `normal`, with why a real-time request was refused); its last
     /// incarnation's.
@@ -363,9 +369,10 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     summary.accounting_holds = holds && rows == summary.totals.delivered;
     summary.age_of_information_min = Spread::of(ages);
     let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
-    let (all, by_trigger) = replan_latencies(&lat);
-    summary.replan_latency_us = all;
-    summary.replan_latency_by_trigger_us = by_trigger;
+    let lat = replan_latencies(&lat);
+    summary.replan_latency_us = lat.all;
+    summary.replan_latency_by_trigger_us = lat.by_trigger;
+    summary.event_read_delay_by_trigger_us = lat.read_by_trigger;
     // How a process was scheduled, as its last incarnation wrote it.
     let scheduling =
         |path: PathBuf| std::fs::read_to_string(path).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
@@ -438,31 +445,44 @@ fn refused_line(s: &Summary) -> String {
 /// The allocator's latency file: one line per event re-plan, the event's
 /// kind and microseconds (`readiness 230`; a bare number, as older runs
 /// wrote, is a readiness).
-fn replan_latencies(text: &str) -> (Spread, BTreeMap<String, Spread>) {
+/// The allocator's re-plan timings (`state/allocator-latency.txt`).
+struct ReplanLatencies {
+    /// Event taken in -> assignments sent, every event re-plan.
+    all: Spread,
+    /// The same by the kind of event answered.
+    by_trigger: BTreeMap<String, Spread>,
+    /// The event published -> taken in by the allocator, by kind.
+    read_by_trigger: BTreeMap<String, Spread>,
+}
+
+/// One line per event re-plan: `kind us [read_us]` (an older run's
+/// readiness: a bare `us`; older runs have no read delay).
+fn replan_latencies(text: &str) -> ReplanLatencies {
     let mut all = Vec::new();
     let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut read: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for line in text.lines() {
         let mut words = line.split_whitespace();
-        let (kind, us) = match (words.next(), words.next()) {
-            (Some(us), None) => ("readiness", us),
-            (Some(kind), Some(us)) => (kind, us),
+        let (kind, us, read_us) = match (words.next(), words.next(), words.next()) {
+            (Some(us), None, _) => ("readiness", us, None),
+            (Some(kind), Some(us), read_us) => (kind, us, read_us),
             _ => continue,
         };
         if let Ok(us) = us.parse::<f64>() {
             all.push(us);
             by.entry(kind.to_owned()).or_default().push(us);
+            if let Some(Ok(r)) = read_us.map(str::parse::<f64>) {
+                read.entry(kind.to_owned()).or_default().push(r);
+            }
         }
     }
-    (Spread::of(all), by.into_iter().map(|(k, v)| (k, Spread::of(v))).collect())
+    let spreads = |m: BTreeMap<String, Vec<f64>>| m.into_iter().map(|(k, v)| (k, Spread::of(v))).collect();
+    ReplanLatencies { all: Spread::of(all), by_trigger: spreads(by), read_by_trigger: spreads(read) }
 }
 
 /// `kind p50/p99 (count)` for each kind of event re-plan.
-fn by_trigger_line(s: &Summary) -> String {
-    let parts: Vec<String> = s
-        .replan_latency_by_trigger_us
-        .iter()
-        .map(|(k, v)| format!("{k} {:.0}/{:.0} ({})", v.p50, v.p99, v.count))
-        .collect();
+fn by_trigger_line(by: &BTreeMap<String, Spread>) -> String {
+    let parts: Vec<String> = by.iter().map(|(k, v)| format!("{k} {:.0}/{:.0} ({})", v.p50, v.p99, v.count)).collect();
     if parts.is_empty() {
         "none".into()
     } else {
@@ -492,6 +512,7 @@ pub fn render(s: &Summary) -> String {
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
          re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (scheduling: allocator {sched}; UAVs {uav_sched})\n\
          \x20 by event, p50/p99 (re-plans): {by_trigger}\n\
+         \x20 event published -> read by the allocator, p50/p99 (re-plans): {read_by_trigger}\n\
          restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
          messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
@@ -516,7 +537,8 @@ pub fn render(s: &Summary) -> String {
         l50 = s.replan_latency_us.p50,
         l99 = s.replan_latency_us.p99,
         ln = s.replan_latency_us.count,
-        by_trigger = by_trigger_line(s),
+        by_trigger = by_trigger_line(&s.replan_latency_by_trigger_us),
+        read_by_trigger = by_trigger_line(&s.event_read_delay_by_trigger_us),
         sched = s.allocator_scheduling,
         uav_sched = uav_scheduling_line(s),
         rt = r("total"),
@@ -567,11 +589,14 @@ mod tests {
 
     #[test]
     fn event_replans_are_told_apart_by_what_they_answer() {
-        let (all, by) = replan_latencies("readiness 200\nclock 900\n150\ntelemetry x\n\ntelemetry 400\n");
-        assert_eq!(all.count, 4, "every well-formed line, the bare number an older run's readiness");
-        assert_eq!(all.max, 900.0);
-        let counts: Vec<(&str, u64)> = by.iter().map(|(k, v)| (k.as_str(), v.count)).collect();
-        assert_eq!(counts, [("clock", 1), ("readiness", 2), ("telemetry", 1)]);
-        assert_eq!(by["readiness"].max, 200.0);
+        let lat = replan_latencies("readiness 200 35\nclock 900\n150\ntelemetry x\n\ntelemetry 400 12\nclock 700 x\n");
+        assert_eq!(lat.all.count, 5, "every well-formed line, the bare number an older run's readiness");
+        assert_eq!(lat.all.max, 900.0);
+        let counts: Vec<(&str, u64)> = lat.by_trigger.iter().map(|(k, v)| (k.as_str(), v.count)).collect();
+        assert_eq!(counts, [("clock", 2), ("readiness", 2), ("telemetry", 1)]);
+        assert_eq!(lat.by_trigger["readiness"].max, 200.0);
+        // The read delay where a line has one (a run before it had none).
+        let read: Vec<(&str, f64)> = lat.read_by_trigger.iter().map(|(k, v)| (k.as_str(), v.max)).collect();
+        assert_eq!(read, [("readiness", 35.0), ("telemetry", 12.0)]);
     }
 }
