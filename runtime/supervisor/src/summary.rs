@@ -428,13 +428,8 @@ pub fn human_bytes(b: f64) -> String {
     }
 }
 
-/// `allocator 3 unauthorised, uav-0 2 malformed`, or `none`.
-fn refused_line(s: &Summary) -> String {
-    let parts: Vec<String> = s
-        .messages_refused
-        .iter()
-        .flat_map(|(who, kinds)| kinds.iter().filter(|(_, n)| **n > 0).map(move |(k, n)| format!("{who} {n} {k}")))
-        .collect();
+/// `a, b, c`, or `none` for no parts.
+fn comma_list_or_none(parts: &[String]) -> String {
     if parts.is_empty() {
         "none".into()
     } else {
@@ -442,9 +437,16 @@ fn refused_line(s: &Summary) -> String {
     }
 }
 
-/// The allocator's latency file: one line per event re-plan, the event's
-/// kind and microseconds (`readiness 230`; a bare number, as older runs
-/// wrote, is a readiness).
+/// `allocator 3 unauthorised, uav-0 2 malformed`, or `none`.
+fn refused_line(s: &Summary) -> String {
+    let parts: Vec<String> = s
+        .messages_refused
+        .iter()
+        .flat_map(|(who, kinds)| kinds.iter().filter(|(_, n)| **n > 0).map(move |(k, n)| format!("{who} {n} {k}")))
+        .collect();
+    comma_list_or_none(&parts)
+}
+
 /// The allocator's re-plan timings (`state/allocator-latency.txt`).
 struct ReplanLatencies {
     /// Event taken in -> assignments sent, every event re-plan.
@@ -483,21 +485,13 @@ fn replan_latencies(text: &str) -> ReplanLatencies {
 /// `kind p50/p99 (count)` for each kind of event re-plan.
 fn by_trigger_line(by: &BTreeMap<String, Spread>) -> String {
     let parts: Vec<String> = by.iter().map(|(k, v)| format!("{k} {:.0}/{:.0} ({})", v.p50, v.p99, v.count)).collect();
-    if parts.is_empty() {
-        "none".into()
-    } else {
-        parts.join(", ")
-    }
+    comma_list_or_none(&parts)
 }
 
 /// `SCHED_FIFO 5 (50)`, or each way the UAVs were scheduled with its count.
 fn uav_scheduling_line(s: &Summary) -> String {
     let parts: Vec<String> = s.uav_scheduling.iter().map(|(k, n)| format!("{k} ({n})")).collect();
-    if parts.is_empty() {
-        "none".into()
-    } else {
-        parts.join(", ")
-    }
+    comma_list_or_none(&parts)
 }
 
 /// The printed summary.
