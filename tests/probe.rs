@@ -14,8 +14,7 @@ fn datamule(args: &[&str]) -> Output {
 
 #[test]
 fn probes_attach_to_a_live_run() {
-    let dir = std::env::temp_dir().join(format!("datamule-probe-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = common::Scratch::new("probe");
     let fixture = format!("{}/tests/fixtures/small-run.toml", env!("CARGO_MANIFEST_DIR"));
     let run = Command::new(env!("CARGO_BIN_EXE_datamule"))
         .args(["run", &fixture, "--duration", "10s", "--quiet", "--run-dir", dir.to_str().unwrap()])

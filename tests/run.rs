@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -11,10 +11,8 @@ fn fixture(name: &str) -> String {
     format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
-fn run_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("datamule-run-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn run_dir(tag: &str) -> common::Scratch {
+    common::Scratch::new(&format!("run-{tag}"))
 }
 
 /// `datamule run` of the small fixture for `duration` into `dir`.
@@ -418,7 +416,7 @@ fn the_run_directory_is_private_to_its_user() {
     ]));
     check_run(&dir, &out);
     for path in [
-        dir.clone(),
+        dir.to_path_buf(),
         dir.join("logs"),
         dir.join("state"),
         dir.join("ledger.sqlite"),

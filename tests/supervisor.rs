@@ -5,26 +5,23 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::process::{Command, Output};
 
 fn fixture(name: &str) -> String {
     format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
-fn run_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("datamule-policy-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn run_dir(tag: &str) -> common::Scratch {
+    common::Scratch::new(&format!("policy-{tag}"))
 }
 
-fn run_with(kind: &str, tag: &str) -> (Output, String, PathBuf) {
+fn run_with(kind: &str, tag: &str) -> (Output, String, common::Scratch) {
     let dir = run_dir(tag);
     let out = Command::new(env!("CARGO_BIN_EXE_datamule"))
         .args(["run", &fixture("policy.toml"), "--duration", "2s", "--quiet", "--launch-prefix"])
         .arg(format!("sink-1={} {kind}", common::testkit_bin("datamule-fixture").display()))
         .arg("--run-dir")
-        .arg(&dir)
+        .arg(&*dir)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();

@@ -80,8 +80,7 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
         assert!(ok && chromium().is_some(), "chromium is not installed and {script} could not install it");
     }
     let deadline = Instant::now() + Duration::from_secs(120);
-    let dir = std::env::temp_dir().join(format!("datamule-web-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = common::Scratch::new("web");
     let fixture = format!("{}/tests/fixtures/small-geo.toml", env!("CARGO_MANIFEST_DIR"));
     let mut run = Stopped(
         datamule()

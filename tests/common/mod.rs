@@ -1,9 +1,47 @@
 //! Helpers shared by the end-to-end tests.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 pub mod cdp;
+
+/// A test's run directory under the system's temp directory
+/// (`datamule-NAME-PID`), emptied when made and removed when the test
+/// passes. A failed test keeps it, and says where, to look into: a run
+/// directory holds a ledger, buffers and logs, tens of MB each, and the
+/// suite left about 150 MB behind on every pass before.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    pub fn new(name: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("datamule-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        Scratch(dir)
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept {} for a look", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
 
 /// A test-only executable of the `datamule-testkit` crate, which is built
 /// beside `datamule` by `cargo test --workspace` (its own tests need it).
