@@ -9,7 +9,8 @@ pub mod cdp;
 /// (`datamule-NAME-PID`), emptied when made and removed when the test
 /// passes. A failed test keeps it, and says where, to look into: a run
 /// directory holds a ledger, buffers and logs, tens of MB each, and the
-/// suite left about 150 MB behind on every pass before.
+/// suite left about 240 MB behind on every pass before (2.7 GB in /tmp
+/// here after a few days).
 pub struct Scratch(PathBuf);
 
 impl Scratch {
