@@ -8,7 +8,7 @@ pub mod cdp;
 /// A test's run directory under the system's temp directory
 /// (`datamule-NAME-PID`), emptied when made and removed when the test
 /// passes. A failed test keeps it, and says where, to look into: a run
-/// directory holds a ledger, buffers and logs (6 to 36 MB here), and the
+/// directory holds a ledger, buffers and logs (6 to 42 MB here), and the
 /// suite left about 240 MB behind on every pass before (2.7 GB in /tmp
 /// here after a few days).
 pub struct Scratch(PathBuf);
