@@ -29,5 +29,5 @@ pub mod process;
 pub mod saver;
 
 pub use agent::{Carried, UavSaved};
-pub use link::take_batch;
+pub use link::{take_answer, take_batch, Hold};
 pub use process::{run, UavRunError};

@@ -134,7 +134,8 @@ impl<'c> Link<'c> {
         let Ok(pending) = client.send_copy(req) else { return false };
         let _ = wake.notify();
         let mut got: Vec<Carried> = Vec::new();
-        let (mut refused, mut room_left) = (0u64, room);
+        let mut refused = 0u64;
+        let mut hold = Hold { room, on_board: agent.carried_bytes() };
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // Only the sink process's own answer counts.
@@ -143,10 +144,8 @@ impl<'c> Link<'c> {
                 }
                 // The header is copied out of shared memory before it is
                 // checked; each payload is checked against the slice it is in.
-                let b: CollectBatch = *answer.user_header();
-                let before = got.len();
-                refused += take_batch(&b, answer.payload(), sink, room_left, &mut self.pool.borrow_mut(), &mut got);
-                room_left -= got[before..].iter().map(|c| c.payload.len() as u64).sum::<u64>();
+                let (b, bad) = take_answer(&answer, sink, &mut hold, &mut self.pool.borrow_mut(), &mut got);
+                refused += bad;
                 if b.more == 0 {
                     return true;
                 }
@@ -321,16 +320,43 @@ fn batch_len(carried: &[Carried]) -> usize {
     n
 }
 
+/// [`take_batch`] of a batch received (its header copied out first), whose
+/// pages the UAV then gives back ([`ipc::give_back_read_pages`]): what it
+/// carries is its own copy, and the sinks' segments it has read stay out
+/// of its RSS. Returns the header and the readings refused.
+pub fn take_answer(
+    answer: &ipc::CollectAnswer,
+    sink: usize,
+    hold: &mut Hold,
+    pool: &mut Pool,
+    got: &mut Vec<Carried>,
+) -> (CollectBatch, u64) {
+    let b: CollectBatch = *answer.user_header();
+    let refused = take_batch(&b, answer.payload(), sink, hold, pool, got);
+    ipc::give_back_read_pages(answer);
+    (b, refused)
+}
+
+/// What a UAV can still take in a hand-over, and what it holds already:
+/// payload bytes. Each reading taken moves its bytes from one to the other.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hold {
+    /// Bytes it can still carry (u64::MAX: no limit).
+    pub room: u64,
+    /// Bytes on board: what the payload pool counts its peak from.
+    pub on_board: u64,
+}
+
 /// Take the readings of one hand-over batch of `sink` (its header `b`,
 /// copied out; its payload slice `slice`) into `got`, copying each payload
-/// out; `room`: payload bytes the UAV can still carry. Returns how many
-/// readings were refused as malformed (not this sink's, seq 0, a time
-/// that is not finite, a payload outside the slice).
+/// out, as far as `hold.room` allows. Returns how many readings were
+/// refused as malformed (not this sink's, seq 0, a time that is not
+/// finite, a payload outside the slice).
 pub fn take_batch(
     b: &CollectBatch,
     slice: &[u8],
     sink: usize,
-    mut room: u64,
+    hold: &mut Hold,
     pool: &mut Pool,
     got: &mut Vec<Carried>,
 ) -> u64 {
@@ -346,15 +372,14 @@ pub fn take_batch(
             refused += 1;
             continue;
         };
-        if payload.len() as u64 > room {
+        let len = payload.len() as u64;
+        if len > hold.room {
             // More than asked for: left at the sink, which hands it again.
             continue;
         }
-        // What the UAV's memory holds besides: its memory less the room
-        // (none for a UAV without a limit, whose room is unbounded).
-        let on_board = pool.memory.map_or(0, |m| m.saturating_sub(room));
-        room -= payload.len() as u64;
-        got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: pool.copy_of(payload, on_board) });
+        got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: pool.copy_of(payload, hold.on_board) });
+        hold.room -= len;
+        hold.on_board += len;
     }
     refused
 }
@@ -378,14 +403,41 @@ mod tests {
         b.readings[4] = reading(5, 40, 30); // does not fit the room left
         let mut got = Vec::new();
         let mut pool = Pool::new(Some(45));
-        assert_eq!(take_batch(&b, &slice, 3, 45, &mut pool, &mut got), 2);
+        let mut hold = Hold { room: 45, on_board: 0 };
+        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got), 2);
+        assert_eq!(hold, Hold { room: 5, on_board: 40 }, "the two taken moved from room to on board");
         assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 4]);
         assert_eq!(&got[1].payload[..], &slice[10..40]);
         // A count beyond the batch's capacity: the excess is refused.
         b.count = u32::MAX;
-        assert!(take_batch(&b, &slice, 3, u64::MAX, &mut pool, &mut Vec::new()) >= u32::MAX as u64 - MAX_BATCH as u64);
+        let free = || Hold { room: u64::MAX, on_board: 0 };
+        assert!(
+            take_batch(&b, &slice, 3, &mut free(), &mut pool, &mut Vec::new()) >= u32::MAX as u64 - MAX_BATCH as u64
+        );
         // Another sink's answer is not ours.
-        assert_eq!(take_batch(&CollectBatch { sink: 9, ..b }, &slice, 3, u64::MAX, &mut pool, &mut got), 1);
+        assert_eq!(take_batch(&CollectBatch { sink: 9, ..b }, &slice, 3, &mut free(), &mut pool, &mut got), 1);
+    }
+
+    #[test]
+    fn a_uav_without_a_memory_limit_keeps_a_buffer_for_every_reading_it_carried() {
+        // Four readings of 10 bytes in one batch, taken by a UAV with no
+        // limit: the pool's peak is the 40 bytes carried, so all four
+        // buffers are kept for the next hand-over (before, its peak counted
+        // only the reading being copied, and three of four were freed).
+        let slice = vec![7u8; 40];
+        let mut b = CollectBatch { sink: 3, count: 4, ..CollectBatch::default() };
+        for k in 0..4 {
+            b.readings[k] = reading(k as u64 + 1, 10 * k as u64, 10);
+        }
+        let mut pool = Pool::new(None);
+        let mut got = Vec::new();
+        let mut hold = Hold { room: u64::MAX, on_board: 0 };
+        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got), 0);
+        assert_eq!(hold.on_board, 40);
+        for c in got.drain(..) {
+            pool.give(c.payload, 0);
+        }
+        assert_eq!(pool.bytes(), 40);
     }
 
     #[test]

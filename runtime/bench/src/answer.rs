@@ -150,6 +150,7 @@ pub(crate) fn answer_pingpong(
                             // As the ledger does: copied out first.
                             let d: Delivery = *req.user_header();
                             let body = req.payload().to_vec();
+                            ipc::give_back_read_pages(&req);
                             std::hint::black_box((&d, &body));
                             let _ = req.send_copy(DeliveryAck { accepted: d.count, ..DeliveryAck::default() });
                             true
@@ -206,10 +207,10 @@ pub(crate) fn answer_pingpong(
                     }
                     // As the UAV does: the header copied out, each payload
                     // checked and copied into its own memory.
+                    let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
                     let mut poll = || {
                         while let Ok(Some(r)) = pending.receive() {
-                            let b: CollectBatch = *r.user_header();
-                            datamule_uavs::take_batch(&b, r.payload(), 0, u64::MAX, &mut pool, &mut carried);
+                            let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, &mut pool, &mut carried);
                             if b.more == 0 {
                                 done = true;
                             }

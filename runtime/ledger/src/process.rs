@@ -119,6 +119,9 @@ impl Ledger<'_> {
                     continue;
                 }
                 copied.push((d, req.payload().to_vec()));
+                // Its pages are given back: the ledger's RSS does not grow
+                // with every UAV's delivery segment it has read.
+                ipc::give_back_read_pages(&req);
                 requests.push(req);
             }
             if requests.is_empty() {

@@ -13,6 +13,7 @@
 
 mod create;
 mod names;
+mod pages;
 mod ports;
 mod wait;
 
@@ -28,6 +29,7 @@ use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
 
 pub use create::{create_all, create_replay, Limits, RunServices};
 pub use names::*;
+pub use pages::{give_back_read_pages, SharedPayload};
 pub use ports::{
     assignment_publisher, assignment_subscriber, assignment_subscribers, client, collect_client, collect_server,
     deliver_client, deliver_server, listener, lossless_publisher, notifier, open_event, open_pubsub, open_rr,
@@ -50,11 +52,15 @@ pub type Notifier = iceoryx2::port::notifier::Notifier<Ipc>;
 pub type CollectService = request_response::PortFactory<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectServer = iceoryx2::port::server::Server<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectClient = iceoryx2::port::client::Client<Ipc, CollectRequest, (), [u8], CollectBatch>;
+/// One hand-over batch as the UAV receives it.
+pub type CollectAnswer = iceoryx2::response::Response<Ipc, [u8], CollectBatch>;
 /// Delivery: a byte slice of payloads with the readings' metadata as user
 /// header, answered by an ack.
 pub type DeliverService = request_response::PortFactory<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type DeliverServer = iceoryx2::port::server::Server<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type DeliverClient = iceoryx2::port::client::Client<Ipc, [u8], Delivery, DeliveryAck, ()>;
+/// One delivery as the ledger receives it.
+pub type DeliveryIn = iceoryx2::active_request::ActiveRequest<Ipc, [u8], Delivery, DeliveryAck, ()>;
 /// A delivery sample loaned and filled: what a UAV carries.
 pub type Onboard = iceoryx2::request_mut::RequestMut<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type Listener = iceoryx2::port::listener::Listener<Ipc>;

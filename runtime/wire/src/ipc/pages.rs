@@ -1,0 +1,154 @@
+//! Giving back the pages of a received payload once it has been read.
+//!
+//! A process that reads another's samples maps the pages of that process's
+//! data segment as it touches them, and keeps them mapped: they count in
+//! its RSS (`RssShmem`) until the process ends. A UAV that collected from
+//! every sink process of a run held the pages of every sink's hand-over
+//! segment it had ever read (in a 64 KiB soak, a UAV's shared memory went
+//! from 23 to 116 MB while its own stayed under 75 MB), so its RSS grew
+//! with the sinks it had met, not with what it carried.
+//!
+//! `MADV_DONTNEED` on a shared mapping drops only this process's page
+//! table entries; the bytes stay in the shared-memory object, and a later
+//! read maps them again with a minor fault (the kernel maps 16 pages a
+//! fault here: 18 faults a MiB). So it is safe on a sample still held, and
+//! it changes no byte that anyone reads. It costs a 4 MiB hand-over about
+//! 0.5 ms (`datamule bench --only handover`, p50 1.7-2.3 ms with it
+//! against 1.2-1.7 ms without, alternated in one sitting); without it the
+//! 64 KiB soak's UAVs grew 1.46x beyond their payload, with it 1.02x.
+
+use std::ffi::c_void;
+use std::ptr::NonNull;
+use std::sync::OnceLock;
+
+use nix::sys::mman::{madvise, MmapAdvise};
+
+use super::{CollectAnswer, DeliveryIn};
+
+/// A received sample whose payload lies in another process's shared
+/// memory (iceoryx2 maps data segments `MAP_SHARED`).
+pub trait SharedPayload {
+    fn shared_bytes(&self) -> &[u8];
+}
+
+/// A hand-over batch, as the UAV receives it.
+impl SharedPayload for CollectAnswer {
+    fn shared_bytes(&self) -> &[u8] {
+        self.payload()
+    }
+}
+
+/// A delivery, as the ledger receives it.
+impl SharedPayload for DeliveryIn {
+    fn shared_bytes(&self) -> &[u8] {
+        self.payload()
+    }
+}
+
+fn page_size() -> usize {
+    static PAGE: OnceLock<usize> = OnceLock::new();
+    *PAGE.get_or_init(|| {
+        nix::unistd::sysconf(nix::unistd::SysconfVar::PAGE_SIZE).ok().flatten().map_or(4096, |p| p as usize)
+    })
+}
+
+/// The whole pages inside `[addr, addr + len)`: start and length.
+fn whole_pages(addr: usize, len: usize, page: usize) -> Option<(usize, usize)> {
+    let start = addr.checked_add(page - 1)? & !(page - 1);
+    let end = addr.checked_add(len)? & !(page - 1);
+    (end > start).then(|| (start, end - start))
+}
+
+/// Unmap, from this process only, the whole pages of `msg`'s payload: it
+/// has been read (copied out). The pages at either end, shared with
+/// other samples' bytes, stay. Returns the bytes given back; 0 when the
+/// kernel refused (the pages then simply stay mapped).
+pub fn give_back_read_pages(msg: &impl SharedPayload) -> usize {
+    give_back(msg.shared_bytes())
+}
+
+/// [`give_back_read_pages`] of a slice known to lie in a shared mapping.
+fn give_back(bytes: &[u8]) -> usize {
+    let Some((start, len)) = whole_pages(bytes.as_ptr() as usize, bytes.len(), page_size()) else { return 0 };
+    let Some(ptr) = NonNull::new(start as *mut c_void) else { return 0 };
+    // SAFETY: the range lies inside the payload, which iceoryx2 has mapped
+    // `MAP_SHARED` from a shared-memory object (never private or anonymous
+    // memory, where `MADV_DONTNEED` would zero it): the advice drops this
+    // process's page table entries only, the contents stay in the object,
+    // and any later read of the payload maps the same bytes again.
+    #[allow(unsafe_code)]
+    let done = unsafe { madvise(ptr, len, MmapAdvise::MADV_DONTNEED) };
+    done.map_or(0, |()| len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_whole_pages_inside_a_range_are_given_back() {
+        assert_eq!(whole_pages(4096, 8192, 4096), Some((4096, 8192)));
+        assert_eq!(whole_pages(4095, 8192, 4096), Some((4096, 4096)), "the ends are partial pages");
+        assert_eq!(whole_pages(4095, 8193, 4096), Some((4096, 8192)), "an end on a page boundary");
+        assert_eq!(whole_pages(4097, 8190, 4096), None, "no whole page");
+        assert_eq!(whole_pages(0, 100, 4096), None);
+        assert_eq!(whole_pages(usize::MAX - 10, 5, 4096), None, "no overflow");
+    }
+
+    /// Resident KiB of the mapping that starts at `addr` (`/proc/self/smaps`).
+    fn rss_kb_of_mapping(addr: usize) -> u64 {
+        let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+        let mut lines = smaps.lines().skip_while(|l| {
+            let start = l.split('-').next().and_then(|a| usize::from_str_radix(a, 16).ok());
+            start != Some(addr)
+        });
+        lines.next().expect("the mapping is listed");
+        let rss = lines.find(|l| l.starts_with("Rss:")).expect("its Rss line");
+        rss.split_whitespace().nth(1).unwrap().parse().unwrap()
+    }
+
+    #[test]
+    fn a_shared_mapping_keeps_its_bytes_and_leaves_the_rss() {
+        use nix::fcntl::OFlag;
+        use nix::sys::mman::{mmap, munmap, shm_open, shm_unlink, MapFlags, ProtFlags};
+        use nix::sys::stat::Mode;
+        use std::num::NonZeroUsize;
+
+        let name = format!("/datamule-pages-test-{}", std::process::id());
+        let fd = shm_open(name.as_str(), OFlag::O_CREAT | OFlag::O_RDWR | OFlag::O_EXCL, Mode::S_IRUSR | Mode::S_IWUSR)
+            .unwrap();
+        let _ = shm_unlink(name.as_str());
+        let len = 64 * page_size();
+        nix::unistd::ftruncate(&fd, len as i64).unwrap();
+        // SAFETY: a fresh mapping of a fresh object, used only here.
+        #[allow(unsafe_code)]
+        let ptr = unsafe {
+            mmap(
+                None,
+                NonZeroUsize::new(len).unwrap(),
+                ProtFlags::PROT_READ | ProtFlags::PROT_WRITE,
+                MapFlags::MAP_SHARED,
+                &fd,
+                0,
+            )
+        }
+        .unwrap();
+        // SAFETY: the mapping is `len` bytes, readable and writable.
+        #[allow(unsafe_code)]
+        let bytes = unsafe { std::slice::from_raw_parts_mut(ptr.as_ptr().cast::<u8>(), len) };
+        for (i, b) in bytes.iter_mut().enumerate() {
+            *b = (i % 251) as u8;
+        }
+        let before = rss_kb_of_mapping(ptr.as_ptr() as usize);
+        assert!(before >= (len / 1024) as u64, "every page was touched: {before} KiB");
+        // A payload that starts inside the first page and ends inside the last.
+        let given = give_back(&bytes[10..len - 10]);
+        assert_eq!(given, len - 2 * page_size());
+        let after = rss_kb_of_mapping(ptr.as_ptr() as usize);
+        assert!(after <= (2 * page_size() / 1024) as u64, "only the two end pages stay: {after} KiB");
+        assert!(bytes.iter().enumerate().all(|(i, &b)| b == (i % 251) as u8), "the bytes are unchanged");
+        // SAFETY: nothing refers to the mapping any more.
+        #[allow(unsafe_code)]
+        unsafe { munmap(ptr, len) }.unwrap();
+    }
+}
