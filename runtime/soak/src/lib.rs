@@ -72,7 +72,7 @@ impl std::fmt::Debug for SoakOptions {
 }
 
 /// A process kind's RSS may grow by at most this factor from the warm-up
-/// to the end of a soak.
+/// to the end of a soak, beyond what its payload peak grew by.
 const MAX_RSS_GROWTH: f64 = 1.2;
 
 /// Run a soak; the report is written to `RUN_DIR/soak-report.json`.
@@ -141,9 +141,12 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     delivered_after_last_fault(&mut m, &dir, &summary);
     let rss = m.rss_pairs();
     let rss_growth_ratio = rss::growth(&rss);
+    let rss_whole_growth_ratio = rss::growth_by(&rss, rss::RssPair::whole_growth);
     for (k, r) in &rss_growth_ratio {
         if *r > MAX_RSS_GROWTH {
-            m.violation(format!("{k}: RSS grew by a factor of {r:.2} (goal: at most {MAX_RSS_GROWTH})"));
+            m.violation(format!(
+                "{k}: RSS grew by a factor of {r:.2} beyond its payload (goal: at most {MAX_RSS_GROWTH})"
+            ));
         }
     }
     let mut kills_by_role = BTreeMap::new();
@@ -164,6 +167,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         },
         restarts: summary.restarts.clone(),
         rss_growth_ratio,
+        rss_whole_growth_ratio,
         rss,
         shm_entries_left: shm_left,
         checks: m.checks,

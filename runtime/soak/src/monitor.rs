@@ -85,6 +85,9 @@ pub(crate) struct Monitor {
     /// When each UAV's telemetry was last seen: a UAV silent past the
     /// deadline is presumed dead (by the allocator too), and its route void.
     heard: HashMap<u32, Instant>,
+    /// The most payload bytes each UAV incarnation has reported carrying
+    /// (telemetry, sent after each collection): what its RSS may grow by.
+    payload_peak: HashMap<(u32, u32), u64>,
     silence: Duration,
     pub(crate) violations: Vec<String>,
     last_check: Option<Instant>,
@@ -151,6 +154,7 @@ impl Monitor {
             routes: HashMap::new(),
             suspects: HashMap::new(),
             heard: HashMap::new(),
+            payload_peak: HashMap::new(),
             silence: Duration::from_millis(silence_ms),
             violations: Vec::new(),
             last_check: None,
@@ -217,8 +221,11 @@ impl Monitor {
             }
         }
         while let Ok(Some(t)) = ports.telemetry.receive() {
-            seen.push((Role::Uav, t.payload().uav as usize, t.payload().header.incarnation));
-            self.heard.insert(t.payload().uav, Instant::now());
+            let t: Telemetry = *t.payload();
+            seen.push((Role::Uav, t.uav as usize, t.header.incarnation));
+            self.heard.insert(t.uav, Instant::now());
+            let peak = self.payload_peak.entry((t.uav, t.header.incarnation)).or_default();
+            *peak = (*peak).max(t.carried_bytes);
         }
         while let Ok(Some(r)) = ports.readiness.receive() {
             seen.push((Role::Sink, r.payload().header.sender as usize, r.payload().header.incarnation));
@@ -357,11 +364,16 @@ impl Watcher for Monitor {
         self.inject(w);
         if self.last_check.is_none_or(|t| t.elapsed() >= CHECK_EVERY) {
             // /proc is read at the check's 1 s cadence, not every tick.
+            let peaks = &self.payload_peak;
+            let peak = |c: &Supervised| match c.role {
+                Role::Uav => peaks.get(&(c.index as u32, c.incarnation)).copied().unwrap_or(0),
+                _ => 0,
+            };
             if self.rss_warm.is_none() && w.elapsed >= self.warm_after {
-                self.rss_warm = Some(rss_by_pid(w.children, RSS_SETTLE));
+                self.rss_warm = Some(rss_by_pid(w.children, RSS_SETTLE, peak));
             }
             if !w.draining {
-                self.rss_end = rss_by_pid(w.children, Duration::ZERO);
+                self.rss_end = rss_by_pid(w.children, Duration::ZERO, peak);
             }
             self.check(w.dir);
             self.last_check = Some(Instant::now());

@@ -29,9 +29,15 @@ pub struct SoakReport {
     pub freezes_past_watchdog: u64,
     pub recovery_ms: Recovery,
     pub restarts: BTreeMap<String, u32>,
-    /// RSS at the end over RSS after warm-up (30% of the run), per process
-    /// kind: the mean over its processes alive at both times.
+    /// RSS at the end over RSS after warm-up (30% of the run), less what
+    /// the process's payload peak grew by in between (UAVs: the most
+    /// payload carried at once; see `rss::RssPair::growth`), per process
+    /// kind: the mean over its processes alive at both times. The checked
+    /// figure.
     pub rss_growth_ratio: BTreeMap<String, f64>,
+    /// The same of the whole RSS, nothing discounted.
+    #[serde(default)]
+    pub rss_whole_growth_ratio: BTreeMap<String, f64>,
     /// The processes compared for it, with their RSS at both times (KiB).
     #[serde(default)]
     pub rss: Vec<crate::rss::RssPair>,
@@ -45,7 +51,7 @@ pub struct SoakReport {
 /// For each kind, the process whose RSS grew most (all are in the JSON).
 fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
     let mut largest: BTreeMap<&str, &crate::rss::RssPair> = BTreeMap::new();
-    let ratio = |p: &crate::rss::RssPair| p.end.total_kb / p.warm.total_kb;
+    let ratio = crate::rss::RssPair::growth;
     for p in pairs {
         let e = largest.entry(p.kind.as_str()).or_insert(p);
         if ratio(p) > ratio(e) {
@@ -57,7 +63,7 @@ fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
         .values()
         .map(|p| {
             format!(
-                "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0})",
+                "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0}, payload peak {:.0} -> {:.0})",
                 p.kind,
                 p.pid,
                 mib(p.warm.total_kb),
@@ -65,7 +71,9 @@ fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
                 mib(p.warm.anon_kb),
                 mib(p.end.anon_kb),
                 mib(p.warm.shmem_kb),
-                mib(p.end.shmem_kb)
+                mib(p.end.shmem_kb),
+                mib(p.warm.payload_peak_kb),
+                mib(p.end.payload_peak_kb)
             )
         })
         .collect();
@@ -76,12 +84,16 @@ fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
     }
 }
 
+fn ratios(by_kind: &BTreeMap<String, f64>) -> Vec<String> {
+    by_kind.iter().map(|(k, v)| format!("{k} {v:.2}")).collect()
+}
+
 /// The printed report.
 pub fn render(r: &SoakReport) -> String {
     let mut s = format!(
         "soak: seed {}, {:.1} s, {} kills {:?}, {} freezes ({} past the watchdog), {} live checks\n\
          recovery (kill to first useful message, ms): p50 {:.0}, p99 {:.0}, max {:.0} over {} ({} unrecovered)\n\
-         restarts: {:?}, {} by the watchdog\nRSS growth (end / warm-up): {:?}\n  largest by kind (MiB, warm-up -> end): {}\n/dev/shm entries of the run left: {}\n\
+         restarts: {:?}, {} by the watchdog\nRSS growth (end / warm-up, less the payload peak's growth): {:?}; of the whole RSS: {:?}\n  largest by kind (MiB, warm-up -> end): {}\n/dev/shm entries of the run left: {}\n\
          readings: {}\n",
         r.seed,
         r.duration_s,
@@ -97,7 +109,8 @@ pub fn render(r: &SoakReport) -> String {
         r.recovery_ms.unrecovered,
         r.restarts,
         r.summary.watchdog_restarts.get("total").copied().unwrap_or(0),
-        r.rss_growth_ratio.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>(),
+        ratios(&r.rss_growth_ratio),
+        ratios(&r.rss_whole_growth_ratio),
         largest_growth_line(&r.rss),
         r.shm_entries_left,
         r.summary.totals,

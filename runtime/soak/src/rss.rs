@@ -8,12 +8,16 @@ use serde::{Deserialize, Serialize};
 
 /// Resident memory of one process, KiB (`/proc/PID/status`): in all, and
 /// of it the process's own anonymous memory and the shared memory it has
-/// touched (for a UAV, the pages of the sinks' hand-over segments it read).
+/// touched (for a UAV, its own delivery segment and the connections to the
+/// sinks); for a UAV also the most payload it had carried at once so far,
+/// KiB (from its telemetry): its payload buffers are kept up to that peak.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rss {
     pub total_kb: f64,
     pub anon_kb: f64,
     pub shmem_kb: f64,
+    #[serde(default)]
+    pub payload_peak_kb: f64,
 }
 
 /// RSS of one process.
@@ -22,7 +26,12 @@ pub fn rss_of(pid: u32) -> Option<Rss> {
     let field = |name: &str| -> Option<f64> {
         s.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
     };
-    Some(Rss { total_kb: field("VmRSS:")?, anon_kb: field("RssAnon:")?, shmem_kb: field("RssShmem:")? })
+    Some(Rss {
+        total_kb: field("VmRSS:")?,
+        anon_kb: field("RssAnon:")?,
+        shmem_kb: field("RssShmem:")?,
+        payload_peak_kb: 0.0,
+    })
 }
 
 /// RSS of every live child started at least `settled` ago, by pid, with
@@ -30,11 +39,19 @@ pub fn rss_of(pid: u32) -> Option<Rss> {
 /// read as growth: in one CI soak a sink was killed about when the warm-up
 /// was sampled, and the sinks' growth read 1.28 (1.00 in the runs beside
 /// it).
-pub fn rss_by_pid(children: &[Supervised], settled: std::time::Duration) -> HashMap<u32, (&'static str, Rss)> {
+/// `payload_peak`: a child's most payload carried at once so far, bytes.
+pub fn rss_by_pid(
+    children: &[Supervised],
+    settled: std::time::Duration,
+    payload_peak: impl Fn(&Supervised) -> u64,
+) -> HashMap<u32, (&'static str, Rss)> {
     children
         .iter()
         .filter(|c| c.ready && c.spawned_at.elapsed() >= settled)
-        .filter_map(|c| Some((c.pid()?, (c.role.name(), rss_of(c.pid()?)?))))
+        .filter_map(|c| {
+            let rss = Rss { payload_peak_kb: payload_peak(c) as f64 / 1024.0, ..rss_of(c.pid()?)? };
+            Some((c.pid()?, (c.role.name(), rss)))
+        })
         .collect()
 }
 
@@ -62,15 +79,38 @@ pub fn pairs(warm: &HashMap<u32, (&'static str, Rss)>, end: &HashMap<u32, (&'sta
     out
 }
 
-/// Per kind, the mean of end / warm-up of the whole RSS over `pairs`.
-pub fn growth(pairs: &[RssPair]) -> BTreeMap<String, f64> {
+impl RssPair {
+    /// End over warm-up of the whole RSS.
+    pub fn whole_growth(&self) -> f64 {
+        self.end.total_kb / self.warm.total_kb
+    }
+
+    /// End over warm-up of the RSS less what its payload peak grew by in
+    /// between: memory beyond the payload it carries. A UAV's payload
+    /// buffers are its own copies of the readings on board, kept for reuse
+    /// up to the most it has carried at once (`uavs::link::Pool`), so a
+    /// UAV that meets a longer tour after the warm-up holds more, and that
+    /// is data, not a leak; anything else that grows still shows.
+    pub fn growth(&self) -> f64 {
+        let payload = (self.end.payload_peak_kb - self.warm.payload_peak_kb).max(0.0);
+        (self.end.total_kb - payload) / self.warm.total_kb
+    }
+}
+
+/// Per kind, the mean over `pairs` of `f` (a ratio of one pair).
+pub fn growth_by(pairs: &[RssPair], f: impl Fn(&RssPair) -> f64) -> BTreeMap<String, f64> {
     let mut sums: BTreeMap<String, (f64, f64)> = BTreeMap::new();
     for p in pairs {
         let s = sums.entry(p.kind.clone()).or_default();
-        s.0 += p.end.total_kb / p.warm.total_kb;
+        s.0 += f(p);
         s.1 += 1.0;
     }
     sums.into_iter().map(|(k, (s, n))| (k, s / n)).collect()
+}
+
+/// Per kind, the mean of [`RssPair::growth`] over `pairs`.
+pub fn growth(pairs: &[RssPair]) -> BTreeMap<String, f64> {
+    growth_by(pairs, RssPair::growth)
 }
 
 #[cfg(test)]
@@ -100,6 +140,22 @@ mod tests {
         assert_eq!(g["uav"], 1.5);
         assert_eq!(g["sink"], 1.0);
         assert_eq!(g.len(), 2);
+    }
+
+    #[test]
+    fn growth_discounts_only_what_the_payload_peak_grew_by() {
+        let at = |total_kb, payload_peak_kb| Rss { total_kb, payload_peak_kb, ..Rss::default() };
+        let pair = |warm, end| RssPair { kind: "uav".into(), pid: 1, warm, end };
+        // 100 -> 150 KiB while the payload peak went 10 -> 50: 40 of the 50
+        // are payload, so 110 / 100.
+        let p = pair(at(100.0, 10.0), at(150.0, 50.0));
+        assert_eq!((p.whole_growth(), p.growth()), (1.5, 1.1));
+        // A peak that did not grow discounts nothing: a leak still shows.
+        assert_eq!(pair(at(100.0, 50.0), at(150.0, 50.0)).growth(), 1.5);
+        // Nor does a peak lower at the end (it cannot be; say it were).
+        assert_eq!(pair(at(100.0, 50.0), at(150.0, 10.0)).growth(), 1.5);
+        let g = growth_by(&[p.clone(), pair(at(100.0, 0.0), at(130.0, 0.0))], RssPair::whole_growth);
+        assert_eq!(g["uav"], 1.4);
     }
 
     #[test]
