@@ -47,6 +47,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     let at = node_from_wire(p, saved.at).unwrap_or(Node::Base(p.uavs[u].base));
     let stamp = Stamper::new(u as u32, incarnation, start.clock);
     let mut agent = Agent::new(u, p, start.clock, cfg.sinks_per_process, dir.clone(), at, stamp, saved);
+    agent.note_memory();
     agent.save();
     let telemetry_period = Duration::from_secs_f64(1.0 / cfg.telemetry_hz);
     // The agent counts what it refuses in its saved state; the refusal
@@ -108,6 +109,7 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
         // Assignments read during the hand-over, at the times they came
         // (the telemetry below acknowledges a new one).
         agent.take_heard();
+        agent.note_memory();
         agent.save();
         link.send_telemetry(agent);
         if !ok {

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use datamule_ledger::db as ledger;
 use datamule_planner::Problem;
 use datamule_sinks::store::{self, Held};
-use datamule_uavs::UavSaved;
+use datamule_uavs::{MemoryPeak, UavSaved};
 use datamule_wire::rundir::{read_json, RunDir};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -136,6 +136,16 @@ pub struct Conformance {
     pub rounds: Vec<RoundConformance>,
 }
 
+/// A UAV's memory at its highest (its saved [`MemoryPeak`]), beside its
+/// limit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UavMemory {
+    /// The scenario's `memory` for it, bytes (None: no limit).
+    pub limit_bytes: Option<u64>,
+    #[serde(flatten)]
+    pub peak: MemoryPeak,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UavConformance {
     pub energy_planned: f64,
@@ -211,6 +221,10 @@ pub struct Summary {
     /// many UAVs, by their last incarnations, got each.
     #[serde(default)]
     pub uav_scheduling: BTreeMap<String, usize>,
+    /// Each UAV's memory at its highest (resident, sampled after each of
+    /// its collections and deliveries, over its incarnations), by UAV id.
+    #[serde(default)]
+    pub uav_memory: BTreeMap<String, UavMemory>,
     /// Rows in the ledger (equals `totals.delivered`).
     pub ledger_rows: u64,
     /// Repeated deliveries the ledger's key refused (harmless, counted).
@@ -286,6 +300,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let mut conf = Conformance::default();
     let mut deviations = Vec::new();
     let mut realised: BTreeMap<u32, f64> = BTreeMap::new();
+    let mut uav_memory = BTreeMap::new();
     for u in 0..p.uavs.len() {
         if let Ok(saved) = read_json::<UavSaved>(&dir.uav_state(u)) {
             let c = &saved.conformance;
@@ -304,6 +319,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             for (&r, &z) in &c.realised {
                 *realised.entry(r).or_default() += z;
             }
+            uav_memory.insert(p.uavs[u].id.clone(), UavMemory { limit_bytes: p.uavs[u].memory, peak: saved.memory });
             for (s, q, bytes) in saved.carried {
                 if let Some(on_board) = carried.get_mut(s as usize) {
                     on_board.insert(q, bytes);
@@ -325,6 +341,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     }
     let mut summary = Summary {
         scenario: p.name.clone(),
+        uav_memory,
         ledger_rows: rows,
         ledger_duplicates_refused: duplicates,
         ledger_rejected: rejected,
@@ -494,6 +511,22 @@ fn uav_scheduling_line(s: &Summary) -> String {
     comma_list_or_none(&parts)
 }
 
+/// The UAV with the highest resident memory: `U2 187 MiB (own 147, shared
+/// 30), payload peak 128 MiB of a 128 MiB limit`.
+fn uav_memory_line(s: &Summary) -> String {
+    let top = s.uav_memory.iter().max_by(|a, b| a.1.peak.rss.total_kb.total_cmp(&b.1.peak.rss.total_kb));
+    let Some((id, m)) = top else { return "none".into() };
+    let kib = |kb: f64| human_bytes(kb * 1024.0);
+    let limit = m.limit_bytes.map_or_else(|| "no limit".into(), |b| format!("a {} limit", human_bytes(b as f64)));
+    format!(
+        "{id} {} (own {}, shared {}), payload peak {} of {limit}",
+        kib(m.peak.rss.total_kb),
+        kib(m.peak.rss.anon_kb),
+        kib(m.peak.rss.shmem_kb),
+        human_bytes(m.peak.payload_peak_bytes as f64)
+    )
+}
+
 /// The printed summary.
 pub fn render(s: &Summary) -> String {
     let r = |k: &str| s.restarts.get(k).copied().unwrap_or(0);
@@ -513,6 +546,7 @@ pub fn render(s: &Summary) -> String {
          arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
          flight model behind the clock at arrivals (min): p50 {g50:.2}, p99 {g99:.2}, max {gmax:.2}\n\
          bound violations: waiting {vw}, lateness {vl}, battery {vb}, memory {vm}\n\
+         UAV memory at its highest (resident): {uav_memory}\n\
          rounds (planned Z -> realised): {rounds_z}{drained}{lagged}",
         scenario = s.scenario,
         rounds = s.rounds,
@@ -556,6 +590,7 @@ pub fn render(s: &Summary) -> String {
         vl = s.conformance.violations.lateness,
         vb = s.conformance.violations.battery,
         vm = s.conformance.violations.memory,
+        uav_memory = uav_memory_line(s),
         rounds_z = s
             .conformance
             .rounds

@@ -4,8 +4,8 @@
 //! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
 //! run directory every child reads its setup from ([`rundir`]) and the
 //! `[runtime]` table ([`config`]), the skeleton of a child process's
-//! loop ([`child`]), and real-time scheduling for the re-plan path
-//! ([`sched`]).
+//! loop ([`child`]), real-time scheduling for the re-plan path
+//! ([`sched`]), and a process's resident memory ([`resident`]).
 //!
 //! Nothing here is one process's behaviour: the allocator, ledger, sinks
 //! and UAVs live in their own crates and depend on this one; this crate
@@ -19,6 +19,7 @@ pub mod config;
 pub mod ipc;
 pub mod nodes;
 pub mod refusals;
+pub mod resident;
 pub mod rundir;
 pub mod sched;
 pub mod seal;

@@ -18,6 +18,7 @@ use datamule_wire::abi::uav_to_allocator::{
 use datamule_wire::abi::{Header, Reading, NO_NODE};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::nodes::node_to_wire;
+use datamule_wire::resident::Resident;
 use datamule_wire::rundir::RunDir;
 use serde::{Deserialize, Serialize};
 
@@ -82,6 +83,32 @@ pub struct UavSaved {
     pub dropped_messages: u64,
     #[serde(default)]
     pub conformance: Conformance,
+    #[serde(default)]
+    pub memory: MemoryPeak,
+}
+
+/// A UAV's memory at its highest, over its incarnations: sampled from
+/// `/proc/self/status` after each collection and delivery, where what it
+/// holds changes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct MemoryPeak {
+    /// Resident memory at the highest sample.
+    pub rss: Resident,
+    /// The most of its own (anonymous) memory in any sample, KiB.
+    pub anon_peak_kb: f64,
+    /// The most payload bytes it had on board at once.
+    pub payload_peak_bytes: u64,
+}
+
+impl MemoryPeak {
+    /// Take in a sample `now`, with `carried` payload bytes on board.
+    pub fn note(&mut self, now: Resident, carried: u64) {
+        if now.total_kb > self.rss.total_kb {
+            self.rss = now;
+        }
+        self.anon_peak_kb = self.anon_peak_kb.max(now.anon_kb);
+        self.payload_peak_bytes = self.payload_peak_bytes.max(carried);
+    }
 }
 
 /// A stop of the path being flown (an assignment's [`Stop`], checked).
@@ -326,6 +353,14 @@ impl<'a> Agent<'a> {
         match self.stop_index() {
             Some(i) if self.on_time => i as i32,
             _ => -1,
+        }
+    }
+
+    /// Sample this process's memory into the peak it keeps.
+    pub fn note_memory(&mut self) {
+        if let Some(now) = datamule_wire::resident::of_self() {
+            let carried = self.carried_bytes();
+            self.saved.memory.note(now, carried);
         }
     }
 
