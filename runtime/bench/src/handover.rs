@@ -4,7 +4,8 @@
 //! from the buffer straight into the loaned message, and taken by the
 //! UAV's own code into its memory; beside the same work through a Unix
 //! socket (payloads read from the same buffer into a buffer, written to
-//! the socket, read by the UAV into its memory).
+//! the socket, read by the UAV into its memory), and the work both pay
+//! (the buffer read, the copy) timed alone.
 
 use std::io::{Read, Write};
 use std::mem::MaybeUninit;
@@ -24,7 +25,8 @@ use datamule_supervisor::Spread;
 /// One hand-over case.
 #[derive(Debug, Clone, Serialize)]
 pub struct HandoverCase {
-    /// `runtime` (iceoryx2, the run's path) or `unix socket`.
+    /// `runtime` (iceoryx2, the run's path), `unix socket`, or the work
+    /// both pay, in one thread: `buffer read alone`, `copy alone`.
     pub transport: &'static str,
     pub readings: u64,
     pub bytes_per_reading: u32,
@@ -43,13 +45,19 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
     std::fs::create_dir_all(&dir).map_err(BenchError::Io)?;
     let store = dir.join("sink.sqlite");
     make_store(&store, READINGS, READING_BYTES).map_err(|e| BenchError::Io(std::io::Error::other(e)))?;
-    progress(&format!("hand-over of {READINGS} x {} KiB, runtime and unix socket", READING_BYTES >> 10));
-    let (mut rt, mut ux) = (Vec::new(), Vec::new());
+    progress(&format!(
+        "hand-over of {READINGS} x {} KiB, runtime, unix socket and the work alone",
+        READING_BYTES >> 10
+    ));
+    let (mut rt, mut ux, mut read, mut copy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..TRIALS {
         let (rtts, _) =
             answer_pingpong("collect", Load::Store(store.clone()), AnswerWait::Adaptive, CROSS_CORE, ITERS)?;
         rt.push(spread_us(rtts, false));
         ux.push(spread_us(unix_handover(&store).map_err(BenchError::Io)?, false));
+        let (r, c) = work_alone(&store).map_err(BenchError::Io)?;
+        read.push(spread_us(r, false));
+        copy.push(spread_us(c, false));
     }
     let _ = std::fs::remove_dir_all(&dir);
     let case = |transport, trials| HandoverCase {
@@ -58,7 +66,46 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
         bytes_per_reading: READING_BYTES,
         round_trip_us: combine(trials),
     };
-    Ok(vec![case("runtime", rt), case("unix socket", ux)])
+    Ok(vec![case("runtime", rt), case("unix socket", ux), case("buffer read alone", read), case("copy alone", copy)])
+}
+
+/// What both transports do besides moving the bytes, in one thread on one
+/// core: the sink's reading of the payloads from its buffer (SQLite), and
+/// the UAV's copy of them into its reused buffers (from a warm cache: in
+/// a hand-over the bytes come from the other core). A fresh buffer is made
+/// only at the first pass, which the warm-up leaves out.
+fn work_alone(store: &Path) -> std::io::Result<(Vec<f64>, Vec<f64>)> {
+    pin(CROSS_CORE.0);
+    let mut st = open_store(store).map_err(std::io::Error::other)?;
+    let warm = ITERS / 10 + 5;
+    let (mut read, mut copy) = (Vec::with_capacity(ITERS), Vec::with_capacity(ITERS));
+    let mut bufs: Vec<Vec<MaybeUninit<u8>>> = Vec::new();
+    let mut carried: Vec<Box<[u8]>> = Vec::new();
+    for i in 0..ITERS + warm {
+        let handed =
+            st.hand_over(0, 0, i as f64, f64::NEG_INFINITY, u64::MAX, LIMITS).map_err(std::io::Error::other)?.concat();
+        bufs.resize_with(handed.len(), Vec::new);
+        carried.resize_with(handed.len(), Box::default);
+        let (mut read_ns, mut copy_ns) = (0u128, 0u128);
+        for ((h, buf), dst) in handed.iter().zip(bufs.iter_mut()).zip(carried.iter_mut()) {
+            buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
+            let start = Instant::now();
+            let src = st.read_payload(h, buf).map_err(std::io::Error::other)?;
+            let mid = Instant::now();
+            if dst.len() != src.len() {
+                *dst = vec![0u8; src.len()].into_boxed_slice();
+            }
+            dst.copy_from_slice(src);
+            read_ns += (mid - start).as_nanos();
+            copy_ns += mid.elapsed().as_nanos();
+        }
+        std::hint::black_box(&carried);
+        if i >= warm {
+            read.push(read_ns as f64);
+            copy.push(copy_ns as f64);
+        }
+    }
+    Ok((read, copy))
 }
 
 /// The same hand-over through a Unix socket: for each reading, its seq

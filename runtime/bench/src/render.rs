@@ -43,12 +43,12 @@ pub fn render(r: &BenchReport) -> String {
     if !r.handover.is_empty() {
         s.push_str(&format!(
             "\nhand-over from a sink buffer into the UAV's memory, the run's code (us, round trip)\n\
-             {:<12} {:>9} {:>9} {:>9} {:>9}\n",
+             {:<17} {:>9} {:>9} {:>9} {:>9}\n",
             "transport", "readings", "p50", "p99", "max"
         ));
         for c in &r.handover {
             s.push_str(&format!(
-                "{:<12} {:>9} {:>9.1} {:>9.1} {:>9.1}\n",
+                "{:<17} {:>9} {:>9.1} {:>9.1} {:>9.1}\n",
                 c.transport,
                 format!("{} x {} KiB", c.readings, c.bytes_per_reading >> 10),
                 c.round_trip_us.p50,

@@ -13,9 +13,10 @@
 //! read maps them again with a minor fault (the kernel maps 16 pages a
 //! fault here: 18 faults a MiB). So it is safe on a sample still held, and
 //! it changes no byte that anyone reads. It costs a 4 MiB hand-over about
-//! 0.5 ms (`datamule bench --only handover`, p50 1.7-2.3 ms with it
-//! against 1.2-1.7 ms without, alternated in one sitting); without it the
-//! 64 KiB soak's UAVs grew 1.46x beyond their payload, with it 1.02x.
+//! 0.5 ms (`datamule bench --only handover`, p50 1.94 and 2.05 ms with it
+//! against 1.19 and 1.67 ms without, alternated in one sitting); without
+//! it the 64 KiB soak's UAVs grew 1.46x beyond their payload, with it
+//! 1.02x.
 
 use std::ffi::c_void;
 use std::ptr::NonNull;
