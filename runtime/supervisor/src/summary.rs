@@ -221,8 +221,9 @@ pub struct Summary {
     /// many UAVs, by their last incarnations, got each.
     #[serde(default)]
     pub uav_scheduling: BTreeMap<String, usize>,
-    /// Each UAV's memory at its highest (resident, sampled after each of
-    /// its collections and deliveries, over its incarnations), by UAV id.
+    /// Each UAV's memory at its highest (resident, sampled at each start
+    /// and after each collection and delivery, over its incarnations), by
+    /// UAV id.
     #[serde(default)]
     pub uav_memory: BTreeMap<String, UavMemory>,
     /// Rows in the ledger (equals `totals.delivered`).

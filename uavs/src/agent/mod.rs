@@ -88,8 +88,8 @@ pub struct UavSaved {
 }
 
 /// A UAV's memory at its highest, over its incarnations: sampled from
-/// `/proc/self/status` after each collection and delivery, where what it
-/// holds changes.
+/// `/proc/self/status` at each start and after each collection and
+/// delivery, where what it holds changes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct MemoryPeak {
     /// Resident memory at the highest sample.

@@ -15,8 +15,8 @@
 //! it changes no byte that anyone reads. It costs a 4 MiB hand-over about
 //! 0.5 ms (`datamule bench --only handover`, p50 1.94 and 2.05 ms with it
 //! against 1.19 and 1.67 ms without, alternated in one sitting); without
-//! it the 64 KiB soak's UAVs grew 1.46x beyond their payload, with it
-//! 1.02x.
+//! it the 64 KiB soak's UAVs grew 1.46x beyond their payload (one run),
+//! with it 1.00x to 1.06x (three runs).
 
 use std::ffi::c_void;
 use std::ptr::NonNull;
