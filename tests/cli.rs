@@ -1,7 +1,8 @@
 //! End-to-end tests of the `datamule` binary.
 
-use std::path::PathBuf;
 use std::process::{Command, Output};
+
+mod common;
 
 fn datamule(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_datamule")).args(args).output().expect("runs the binary")
@@ -19,10 +20,11 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("datamule-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+/// A test's own scratch directory, removed when it passes.
+fn scratch(test: &str) -> common::Scratch {
+    let dir = common::Scratch::new(&format!("cli-{test}"));
+    std::fs::create_dir_all(&*dir).unwrap();
+    dir
 }
 
 #[test]
@@ -107,7 +109,8 @@ fn rounds_report_the_period() {
 
 #[test]
 fn svg_map_is_written() {
-    let path = tmp("map.svg");
+    let dir = scratch("svg");
+    let path = dir.join("map.svg");
     let o = datamule(&["plan", &scenario("cape-town.toml"), "--svg", path.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let svg = std::fs::read_to_string(&path).unwrap();
@@ -131,7 +134,8 @@ fn exact_solver_on_a_small_scenario_and_refused_on_a_large_one() {
 
 #[test]
 fn a_malformed_scenario_is_refused_with_a_clear_error() {
-    let path = tmp("bad.toml");
+    let dir = scratch("malformed");
+    let path = dir.join("bad.toml");
     std::fs::write(
         &path,
         "[[base]]\nid = \"B1\"\npos = [0.0, 0.0, 0.0]\n[[uav]]\nid = \"U\"\nbase = \"B1\"\nspeed = -1.0\n",
@@ -162,7 +166,8 @@ fn experiment_list_and_one_experiment_writes_csv_svg_and_png() {
     for name in ["paths", "speed-distribution", "parameters", "late-threshold", "waiting-threshold", "persistent"] {
         assert!(out.contains(name), "{out}");
     }
-    let dir = tmp("exp");
+    let scratch = scratch("experiment");
+    let dir = scratch.join("exp");
     let o = datamule(&["experiment", "late-threshold", "--out", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(dir.join("late-threshold.csv")).unwrap();
@@ -179,14 +184,15 @@ fn experiment_list_and_one_experiment_writes_csv_svg_and_png() {
 
 #[test]
 fn replay_refuses_a_file_that_is_not_a_whole_recording() {
-    let junk = tmp("junk.rec");
+    let dir = scratch("replay");
+    let junk = dir.join("junk.rec");
     std::fs::write(&junk, "this is not a recording").unwrap();
     let o = datamule(&["probe", "replay", junk.to_str().unwrap()]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("junk.rec: not a datamule recording"), "{}", stderr(&o));
 
     // Magic and a header frame that stops short.
-    let cut = tmp("cut.rec");
+    let cut = dir.join("cut.rec");
     std::fs::write(&cut, b"datamule-rec\n\x40\x00\x00\x00abc").unwrap();
     let o = datamule(&["probe", "replay", cut.to_str().unwrap()]);
     assert!(!o.status.success());
@@ -229,7 +235,8 @@ fn evaluate_costs_routes_from_elsewhere_and_search_starts_from_them() {
     for r in round["routes"].as_array().unwrap() {
         routes.insert(r["uav"].as_str().unwrap().to_string(), r["collect"].clone());
     }
-    let file = tmp("routes.json");
+    let dir = scratch("evaluate");
+    let file = dir.join("routes.json");
     std::fs::write(&file, serde_json::json!({ "routes": routes, "solver": "elsewhere" }).to_string()).unwrap();
     let net = scenario("paper-random.toml");
     let evaluated = plan_json(&["evaluate", &net, file.to_str().unwrap(), "--json"]);

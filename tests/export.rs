@@ -3,8 +3,10 @@
 //! needs; the `geojson` crate's parser) and checked against the planner's
 //! own flown path.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
+
+mod common;
 
 use datamule_planner::flight::{flown_path, Action};
 use datamule_planner::model::Node;
@@ -18,10 +20,10 @@ fn scenario(name: &str) -> String {
     format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("datamule-export-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// A test's own scratch directory, removed when it passes.
+fn fresh_dir(name: &str) -> common::Scratch {
+    let dir = common::Scratch::new(&format!("export-{name}"));
+    std::fs::create_dir_all(&*dir).unwrap();
     dir
 }
 
