@@ -109,9 +109,11 @@ fn step(agent: &mut Agent<'_>, link: &Link<'_>) {
         // Assignments read during the hand-over, at the times they came
         // (the telemetry below acknowledges a new one).
         agent.take_heard();
-        agent.note_memory();
         agent.save();
         link.send_telemetry(agent);
+        // After the telemetry the allocator re-plans on, not before it (a
+        // sample reads /proc, about 22 us); the next save keeps it.
+        agent.note_memory();
         if !ok {
             return;
         }

@@ -66,12 +66,12 @@ fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
                 "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0}, payload peak {:.0} -> {:.0})",
                 p.kind,
                 p.pid,
-                mib(p.warm.total_kb),
-                mib(p.end.total_kb),
-                mib(p.warm.anon_kb),
-                mib(p.end.anon_kb),
-                mib(p.warm.shmem_kb),
-                mib(p.end.shmem_kb),
+                mib(p.warm.mem.total_kb),
+                mib(p.end.mem.total_kb),
+                mib(p.warm.mem.anon_kb),
+                mib(p.end.mem.anon_kb),
+                mib(p.warm.mem.shmem_kb),
+                mib(p.end.mem.shmem_kb),
                 mib(p.warm.payload_peak_kb),
                 mib(p.end.payload_peak_kb)
             )

@@ -4,26 +4,18 @@
 use std::collections::{BTreeMap, HashMap};
 
 use datamule_supervisor::Supervised;
+use datamule_wire::resident::Resident;
 use serde::{Deserialize, Serialize};
 
-/// Resident memory of one process, KiB (`/proc/PID/status`): in all, and
-/// of it the process's own anonymous memory and the shared memory it has
-/// touched (for a UAV, its own delivery segment and the connections to the
-/// sinks); for a UAV also the most payload it had carried at once so far,
-/// KiB (from its telemetry): its payload buffers are kept up to that peak.
+/// Resident memory of one process ([`Resident`], KiB); for a UAV also the
+/// most payload it had carried at once so far, KiB (from its telemetry):
+/// its payload buffers are kept up to that peak.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rss {
-    pub total_kb: f64,
-    pub anon_kb: f64,
-    pub shmem_kb: f64,
+    #[serde(flatten)]
+    pub mem: Resident,
     #[serde(default)]
     pub payload_peak_kb: f64,
-}
-
-/// RSS of one process.
-pub fn rss_of(pid: u32) -> Option<Rss> {
-    let r = datamule_wire::resident::of(pid)?;
-    Some(Rss { total_kb: r.total_kb, anon_kb: r.anon_kb, shmem_kb: r.shmem_kb, payload_peak_kb: 0.0 })
 }
 
 /// RSS of every live child started at least `settled` ago, by pid, with
@@ -41,7 +33,8 @@ pub fn rss_by_pid(
         .iter()
         .filter(|c| c.ready && c.spawned_at.elapsed() >= settled)
         .filter_map(|c| {
-            let rss = Rss { payload_peak_kb: payload_peak(c) as f64 / 1024.0, ..rss_of(c.pid()?)? };
+            let mem = datamule_wire::resident::of(c.pid()?)?;
+            let rss = Rss { mem, payload_peak_kb: payload_peak(c) as f64 / 1024.0 };
             Some((c.pid()?, (c.role.name(), rss)))
         })
         .collect()
@@ -63,7 +56,7 @@ pub fn pairs(warm: &HashMap<u32, (&'static str, Rss)>, end: &HashMap<u32, (&'sta
     let mut out: Vec<RssPair> = end
         .iter()
         .filter_map(|(&pid, &(kind, end))| {
-            let &(_, warm) = warm.get(&pid).filter(|(_, w)| w.total_kb > 0.0)?;
+            let &(_, warm) = warm.get(&pid).filter(|(_, w)| w.mem.total_kb > 0.0)?;
             Some(RssPair { kind: kind.to_owned(), pid, warm, end })
         })
         .collect();
@@ -74,7 +67,7 @@ pub fn pairs(warm: &HashMap<u32, (&'static str, Rss)>, end: &HashMap<u32, (&'sta
 impl RssPair {
     /// End over warm-up of the whole RSS.
     pub fn whole_growth(&self) -> f64 {
-        self.end.total_kb / self.warm.total_kb
+        self.end.mem.total_kb / self.warm.mem.total_kb
     }
 
     /// End over warm-up of the RSS less what its payload peak grew by in
@@ -85,7 +78,7 @@ impl RssPair {
     /// is data, not a leak; anything else that grows still shows.
     pub fn growth(&self) -> f64 {
         let payload = (self.end.payload_peak_kb - self.warm.payload_peak_kb).max(0.0);
-        (self.end.total_kb - payload) / self.warm.total_kb
+        (self.end.mem.total_kb - payload) / self.warm.mem.total_kb
     }
 }
 
@@ -111,7 +104,7 @@ mod tests {
 
     #[test]
     fn only_processes_alive_at_both_times_are_compared_and_averaged_by_kind() {
-        let kb = |total_kb| Rss { total_kb, ..Rss::default() };
+        let kb = |total_kb| Rss { mem: Resident { total_kb, ..Resident::default() }, ..Rss::default() };
         let warm = HashMap::from([
             (1, ("uav", kb(100.0))),
             (2, ("uav", kb(50.0))),
@@ -136,7 +129,7 @@ mod tests {
 
     #[test]
     fn growth_discounts_only_what_the_payload_peak_grew_by() {
-        let at = |total_kb, payload_peak_kb| Rss { total_kb, payload_peak_kb, ..Rss::default() };
+        let at = |total_kb, payload_peak_kb| Rss { mem: Resident { total_kb, ..Resident::default() }, payload_peak_kb };
         let pair = |warm, end| RssPair { kind: "uav".into(), pid: 1, warm, end };
         // 100 -> 150 KiB while the payload peak went 10 -> 50: 40 of the 50
         // are payload, so 110 / 100.
@@ -148,11 +141,5 @@ mod tests {
         assert_eq!(pair(at(100.0, 50.0), at(150.0, 10.0)).growth(), 1.5);
         let g = growth_by(&[p.clone(), pair(at(100.0, 0.0), at(130.0, 0.0))], RssPair::whole_growth);
         assert_eq!(g["uav"], 1.4);
-    }
-
-    #[test]
-    fn this_process_has_a_resident_size_of_which_some_is_its_own() {
-        let r = rss_of(std::process::id()).expect("/proc/PID/status");
-        assert!(r.total_kb > 0.0 && r.anon_kb > 0.0 && r.payload_peak_kb == 0.0, "{r:?}");
     }
 }

@@ -88,7 +88,7 @@ pub struct UavSaved {
 }
 
 /// A UAV's memory at its highest, over its incarnations: sampled from
-/// `/proc/self/status` at each start and after each collection and
+/// `/proc/PID/status` at each start and after each collection and
 /// delivery, where what it holds changes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct MemoryPeak {
@@ -358,7 +358,7 @@ impl<'a> Agent<'a> {
 
     /// Sample this process's memory into the peak it keeps.
     pub fn note_memory(&mut self) {
-        if let Some(now) = datamule_wire::resident::of_self() {
+        if let Some(now) = datamule_wire::resident::of(std::process::id()) {
             let carried = self.carried_bytes();
             self.saved.memory.note(now, carried);
         }

@@ -10,9 +10,9 @@
 //!
 //! `MADV_DONTNEED` on a shared mapping drops only this process's page
 //! table entries; the bytes stay in the shared-memory object, and a later
-//! read maps them again with a minor fault (the kernel maps 16 pages a
-//! fault here: 18 faults a MiB). So it is safe on a sample still held, and
-//! it changes no byte that anyone reads. It costs a 4 MiB hand-over about
+//! read maps them again with minor faults (about 18 a MiB, counted with
+//! `getrusage` in the hand-over benchmark). So it is safe on a sample
+//! still held, and it changes no byte that anyone reads. It costs a 4 MiB hand-over about
 //! 0.5 ms (`datamule bench --only handover`, p50 1.94 and 2.05 ms with it
 //! against 1.19 and 1.67 ms without, alternated in one sitting); without
 //! it the 64 KiB soak's UAVs grew 1.46x beyond their payload (one run),
