@@ -96,6 +96,14 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
     s
 }
 
+/// The fixture's large readings went as staged samples, its small ones
+/// in batches: both hand-over paths carried readings.
+fn check_both_paths(s: &serde_json::Value) {
+    let h = &s["handed_over"];
+    let (all, staged) = (h["readings"].as_u64().unwrap(), h["staged"].as_u64().unwrap());
+    assert!(staged > 0 && all > staged, "{h}");
+}
+
 /// A pid that exists but is not ours any more (reused by another program)
 /// counts as gone; one of ours, running or a zombie nobody reaped, does
 /// not.
@@ -129,17 +137,17 @@ fn a_run_flies_rounds_and_accounts_for_every_reading() {
     let uav_sched = s["uav_scheduling"].as_object().expect("uav_scheduling");
     assert_eq!(uav_sched.values().map(|n| n.as_u64().unwrap()).sum::<u64>(), 2, "{uav_sched:?}");
     assert!(uav_sched.keys().all(|k| k.starts_with("SCHED_FIFO ") || k.starts_with("normal")), "{uav_sched:?}");
-    // Each UAV's memory at its highest: sampled, and at least the payload
-    // it had on board then (its own copies of the readings); some UAV
-    // carried something.
+    // Each UAV's memory at its highest: sampled; some UAV carried
+    // something. (Its own memory need not hold what it carried: a staged
+    // reading stays in its sink's segment until it is delivered.)
     let mem = s["uav_memory"].as_object().expect("uav_memory");
     assert_eq!(mem.len(), 2, "{mem:?}");
     for m in mem.values() {
         let (rss, anon) = (m["rss"]["total_kb"].as_f64().unwrap(), m["anon_peak_kb"].as_f64().unwrap());
         assert!(rss > 0.0 && anon > 0.0 && anon <= rss, "{m}");
-        assert!(anon * 1024.0 >= m["payload_peak_bytes"].as_f64().unwrap(), "{m}");
     }
     assert!(mem.values().any(|m| m["payload_peak_bytes"].as_u64().unwrap() > 0), "{mem:?}");
+    check_both_paths(&s);
     // A second run into the same directory is refused.
     let again =
         finish(start(&["run", &fixture("small-run.toml"), "--rounds", "1", "--run-dir", dir.to_str().unwrap()]));
@@ -259,6 +267,7 @@ fn kill_each_role(solver: &str) {
         assert_eq!(kinds.get("unauthorised"), None, "{who}: {s}");
     }
     assert_eq!(s["conformance"]["solver"], solver, "{s}");
+    check_both_paths(&s);
 }
 
 #[test]

@@ -12,7 +12,9 @@
 
 pub mod checkpoint;
 pub mod process;
+pub mod stage;
 pub mod store;
 
-pub use process::{run, send_batch, SinkRunError, LIMITS};
+pub use process::{run, send_batches, CollectRequestIn, SinkRunError, LIMITS};
+pub use stage::{Stage, StageCounts};
 pub use store::{BatchLimits, Counters, Handed, Hosted, SinkStore};

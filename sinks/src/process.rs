@@ -6,8 +6,10 @@ use std::time::Duration;
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Phase;
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Header, MAX_BATCH, MAX_BATCH_BYTES};
+use std::collections::HashSet;
+
+use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest, STAGED};
+use datamule_wire::abi::{starts_new_message, Header, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Role;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
@@ -18,6 +20,7 @@ use datamule_wire::seal::Key;
 use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
+use crate::stage::Stage;
 use crate::store::{BatchLimits, Handed, Hosted, SinkStore};
 
 /// How a hand-over is cut into messages.
@@ -43,6 +46,7 @@ pub enum SinkRunError {
 struct Proc {
     sinks: Vec<u32>,
     store: SinkStore,
+    stage: Stage,
     clock: SimClock,
     lease: f64,
     rate: f64,
@@ -78,14 +82,28 @@ impl Proc {
         let _ = self.readiness.send_copy(r);
     }
 
+    /// Produce what is due for `sinks`, staging what is staged.
+    fn produce(&mut self, sinks: &[u32], now: f64) -> Result<(), rusqlite::Error> {
+        let stage = &mut self.stage;
+        let (_, loans) = self.store.produce_staged(sinks, now, self.rate, &mut |r, p| stage.write(r, p))?;
+        self.stage.keep(loans);
+        // A full buffer may have dropped staged readings.
+        self.stage.prune(&self.store);
+        Ok(())
+    }
+
     fn tick(&mut self, marks: &[(u32, u64)], republish: bool) -> Result<(), rusqlite::Error> {
         let now = self.clock.now();
         // A long write-ahead log is finished here, between transactions,
         // so that it starts over ([`crate::checkpoint`]).
         self.store.finish_checkpoint();
         self.store.release_all(marks)?;
+        self.stage.prune(&self.store);
         if self.phase == Phase::Run {
-            self.store.produce_all(&self.sinks, now, self.rate)?;
+            let sinks = std::mem::take(&mut self.sinks);
+            let made = self.produce(&sinks, now);
+            self.sinks = sinks;
+            made?;
         }
         // Production alone changes only the pending counts, which the
         // allocator uses for memory planning: they go out with the periodic
@@ -112,7 +130,7 @@ impl Proc {
             let uav = r.uav as usize;
             if !child.believe(&req.header().node_id(), Role::Uav(uav), Some(r.header.incarnation)) {
                 let no = CollectBatch { header, sink: r.sink, status: 2, ..CollectBatch::default() };
-                if let Err(e) = send_batch(&self.store, &req, no, &[]) {
+                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
                     tracing::warn!("{e}");
                 }
                 continue;
@@ -120,7 +138,7 @@ impl Proc {
             if !self.sinks.contains(&r.sink) {
                 child.refuse(MALFORMED, 1);
                 let no = CollectBatch { header, sink: r.sink, status: 1, ..CollectBatch::default() };
-                if let Err(e) = send_batch(&self.store, &req, no, &[]) {
+                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
                     tracing::warn!("{e}");
                 }
                 continue;
@@ -129,27 +147,20 @@ impl Proc {
             // Produce what came due since the last tick, so the UAV gets
             // every reading made before it asked.
             if self.phase == Phase::Run {
-                self.store.produce(r.sink, now, self.rate)?;
+                self.produce(&[r.sink], now)?;
             }
-            let batches = self.store.hand_over(r.sink, r.uav, now, self.lease, r.max_bytes, LIMITS)?;
-            let last = batches.len().saturating_sub(1);
-            for i in 0..batches.len().max(1) {
-                let part = batches.get(i).map_or(&[][..], Vec::as_slice);
-                let b = CollectBatch {
-                    header: self.header(),
-                    sink: r.sink,
-                    count: part.len() as u32,
-                    more: u32::from(i < last),
-                    ..CollectBatch::default()
-                };
-                if let Err(e) = send_batch(&self.store, &req, b, part) {
-                    tracing::warn!("{e}");
-                }
-            }
+            let handed = self.store.choose(r.sink, now, self.lease, r.max_bytes, LIMITS).concat();
+            // Staged samples go first: the UAV has them once it has the
+            // batches that list them.
+            let staged = self.stage.send(&handed, &r, self.stamp.stamp());
+            let stamp = &mut self.stamp;
+            send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp());
             drop(req);
             if let Err(e) = self.uav_wakes.notify(child.node(), r.uav as usize) {
                 tracing::warn!("{e}");
             }
+            // Marked once the UAV has its answer ([`SinkStore::mark_handed`]).
+            self.store.mark_handed(r.sink, r.uav, now, handed.iter(), staged.len())?;
             self.publish(r.sink);
             // A hand-over re-plans: wake the allocator at once.
             let _ = self.wake_allocator.notify();
@@ -158,18 +169,61 @@ impl Proc {
     }
 }
 
-/// Answer with one batch: a slice loaned from the sink's segment, each
-/// payload read into it straight from the buffer, the readings' metadata
-/// (with their offsets) as its header. A batch that cannot be loaned, read
-/// or sent is not sent: its readings stay buffered and go out again after
-/// the lease (the caller logs why).
-pub fn send_batch(
+/// Answer a hand-over of `handed` (of `sink`) in batches within
+/// [`LIMITS`]: each a slice loaned from the sink's segment, the payloads
+/// read into it straight from the buffer, the readings' metadata (with
+/// their offsets) as its header; a reading in `staged` is listed at
+/// [`STAGED`] and takes no room (its sample went before). The last batch
+/// says so (`more` 0); an empty hand-over is one empty batch. A batch that
+/// cannot be loaned, read or sent is not sent (logged): its readings stay
+/// buffered and go out again after the lease.
+pub fn send_batches(
     store: &SinkStore,
-    req: &iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>,
+    req: &CollectRequestIn,
+    sink: u32,
+    handed: &[Handed],
+    staged: &HashSet<(u32, u64)>,
+    mut header: impl FnMut() -> Header,
+) {
+    let is_staged = |h: &Handed| staged.contains(&(h.reading.sink, h.reading.seq));
+    let mut parts: Vec<&[Handed]> = Vec::new();
+    let (mut from, mut bytes) = (0, 0u64);
+    for (i, h) in handed.iter().enumerate() {
+        let b = if is_staged(h) { 0 } else { h.reading.bytes as u64 };
+        if starts_new_message(i - from, bytes, b, LIMITS.readings, LIMITS.bytes) {
+            parts.push(&handed[from..i]);
+            (from, bytes) = (i, 0);
+        }
+        bytes += b;
+    }
+    parts.push(&handed[from..]);
+    let last = parts.len() - 1;
+    for (i, part) in parts.into_iter().enumerate() {
+        let b = CollectBatch {
+            header: header(),
+            sink,
+            count: part.len() as u32,
+            more: u32::from(i < last),
+            ..CollectBatch::default()
+        };
+        if let Err(e) = send_batch(store, req, b, part, &is_staged) {
+            tracing::warn!("{e}");
+        }
+    }
+}
+
+/// The request of a hand-over, as the sink process serves it.
+pub type CollectRequestIn = iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>;
+
+/// Answer with one batch of `part` (see [`send_batches`]).
+fn send_batch(
+    store: &SinkStore,
+    req: &CollectRequestIn,
     mut b: CollectBatch,
     part: &[Handed],
+    is_staged: &impl Fn(&Handed) -> bool,
 ) -> Result<(), String> {
-    let total: usize = part.iter().map(|h| h.reading.bytes as usize).sum();
+    let total: usize = part.iter().filter(|h| !is_staged(h)).map(|h| h.reading.bytes as usize).sum();
     // A slice of at least one byte: an empty answer still has a body.
     let mut msg = req
         .loan_slice_uninit(total.max(1))
@@ -177,6 +231,10 @@ pub fn send_batch(
     let buf = msg.payload_mut();
     let mut at = 0usize;
     for (k, h) in part.iter().enumerate() {
+        if is_staged(h) {
+            b.readings[k] = datamule_wire::abi::Reading { offset: STAGED, ..h.reading };
+            continue;
+        }
         let n = h.reading.bytes as usize;
         store.read_payload(h, &mut buf[at..at + n]).map_err(|e| {
             format!("hand-over of sink {}: payload of reading {} unreadable: {e}", b.sink, h.reading.seq)
@@ -188,9 +246,9 @@ pub fn send_batch(
         byte.write(0);
     }
     *msg.user_header_mut() = b;
-    // SAFETY: every byte of the payload was written above: each reading's
-    // range by `read_payload` (which fails unless it fills its range
-    // exactly), and the rest (the one byte of an empty answer) with 0.
+    // SAFETY: every byte of the payload was written above: each batched
+    // reading's range by `read_payload` (which fails unless it fills its
+    // range exactly), and the rest (the one byte of an empty answer) with 0.
     #[allow(unsafe_code)]
     let msg = unsafe { msg.assume_init() };
     msg.send().map(|_| ()).map_err(|e| format!("hand-over of sink {} not sent: {e:?}", b.sink))
@@ -216,6 +274,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let store = SinkStore::open(&path, &hosted, cfg.buffer_capacity, key).map_err(db_err)?;
     let node = child.node();
     let server = ipc::collect_server(node, index)?;
+    let stage = Stage::open(node, index, &hosted)?;
     let watermarks = ipc::subscriber(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
     let readiness = ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?;
     let wake_allocator = ipc::notifier(node, ipc::WAKE_ALLOCATOR)?;
@@ -223,6 +282,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let mut proc = Proc {
         sinks,
         store,
+        stage,
         clock: start.clock,
         lease: child.info.handover_lease_min,
         rate: cfg.readings_per_min,

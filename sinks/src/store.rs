@@ -42,12 +42,11 @@ pub struct BatchLimits {
     pub batches: usize,
 }
 
-/// A reading handed over: its metadata (offset still 0) and where its
-/// payload is in the buffer (its row in `payloads`) ([`SinkStore::read_payload`]).
+/// A reading handed over: its metadata (offset still 0); its payload is
+/// in the buffer ([`SinkStore::read_payload`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Handed {
     pub reading: Reading,
-    rowid: i64,
 }
 
 /// One hosted sink's counters.
@@ -68,16 +67,19 @@ struct Entry {
     produced_at: f64,
     bytes: u64,
     handed_at: Option<f64>,
+    mac: [u8; MAC_LEN],
 }
 
 /// The durable buffer of one sink process.
 ///
 /// Beside the database it keeps each hosted sink's buffered readings in
-/// memory (seq, time, size, when handed), loaded when it opens and changed
+/// memory (seq, time, size, when handed, MAC), loaded when it opens and changed
 /// only after the transaction that changes the rows commits: counting a
 /// sink's readings and what is pending (every tick and every readiness)
 /// used to be SQL aggregates over the sink's rows, and at 1,000 sinks a
-/// UAV's hand-over request waited behind them.
+/// UAV's hand-over request waited behind them. A hand-over is chosen from
+/// memory too: a query for it cost a staged 4 MiB hand-over most of its
+/// time (`datamule bench --only handover`).
 #[derive(Debug)]
 pub struct SinkStore {
     /// Checkpoints `db`'s log; neither connection checkpoints on close.
@@ -131,14 +133,15 @@ impl SinkStore {
                  DELETE FROM payloads WHERE sink = old.sink AND seq = old.seq; END;
              CREATE TABLE IF NOT EXISTS counters (sink INTEGER PRIMARY KEY, produced INTEGER NOT NULL,
                  dropped INTEGER NOT NULL, last_collected_at REAL NOT NULL, last_collected_by INTEGER NOT NULL,
-                 produced_bytes INTEGER NOT NULL, dropped_bytes INTEGER NOT NULL);
+                 produced_bytes INTEGER NOT NULL, dropped_bytes INTEGER NOT NULL,
+                 handed INTEGER NOT NULL, handed_staged INTEGER NOT NULL);
              CREATE TABLE IF NOT EXISTS dropped (sink INTEGER NOT NULL, seq INTEGER NOT NULL, bytes INTEGER NOT NULL,
                  PRIMARY KEY (sink, seq));",
         )?;
         let mut counters = HashMap::new();
         for h in hosted {
             let s = h.index;
-            db.execute("INSERT OR IGNORE INTO counters VALUES (?1, 0, 0, -1.0, -1, 0, 0)", params![s])?;
+            db.execute("INSERT OR IGNORE INTO counters VALUES (?1, 0, 0, -1.0, -1, 0, 0, 0, 0)", params![s])?;
             let c = db.query_row(
                 "SELECT produced, dropped, last_collected_at, last_collected_by, produced_bytes, dropped_bytes
                  FROM counters WHERE sink = ?1",
@@ -159,9 +162,18 @@ impl SinkStore {
         let mut buffered: HashMap<u32, BTreeMap<u64, Entry>> =
             hosted.iter().map(|h| (h.index, BTreeMap::new())).collect();
         {
-            let mut q = db.prepare("SELECT sink, seq, produced_at, bytes, handed_at FROM buffer")?;
+            let mut q = db.prepare("SELECT sink, seq, produced_at, bytes, handed_at, mac FROM buffer")?;
             let rows = q.query_map([], |r| {
-                let entry = Entry { produced_at: r.get(2)?, bytes: r.get::<_, i64>(3)? as u64, handed_at: r.get(4)? };
+                let mut entry = Entry {
+                    produced_at: r.get(2)?,
+                    bytes: r.get::<_, i64>(3)? as u64,
+                    handed_at: r.get(4)?,
+                    mac: [0; MAC_LEN],
+                };
+                let mac: Vec<u8> = r.get(5)?;
+                if mac.len() == MAC_LEN {
+                    entry.mac.copy_from_slice(&mac);
+                }
                 Ok((r.get::<_, u32>(0)?, r.get::<_, i64>(1)? as u64, entry))
             })?;
             for row in rows {
@@ -192,6 +204,19 @@ impl SinkStore {
     /// hand-over request waits behind the tick). Returns how many were
     /// produced.
     pub fn produce_all(&mut self, sinks: &[u32], now: f64, rate: f64) -> Result<u64, rusqlite::Error> {
+        self.produce_staged(sinks, now, rate, &mut |_, _| None::<()>).map(|(made, _)| made)
+    }
+
+    /// [`SinkStore::produce_all`], offering each new reading and its
+    /// payload to `stage` (which may copy it, [`crate::stage`]); returns
+    /// what `stage` made of the readings committed.
+    pub fn produce_staged<T>(
+        &mut self,
+        sinks: &[u32],
+        now: f64,
+        rate: f64,
+        stage: &mut impl FnMut(&Reading, &[u8]) -> Option<T>,
+    ) -> Result<(u64, Vec<T>), rusqlite::Error> {
         let due = (now * rate).floor().max(0.0) as u64;
         let todo: Vec<(u32, Counters)> = sinks
             .iter()
@@ -199,10 +224,11 @@ impl SinkStore {
             .filter(|(_, c)| due > c.produced)
             .collect();
         if todo.is_empty() {
-            return Ok(0);
+            return Ok((0, Vec::new()));
         }
         let tx = self.db.unchecked_transaction()?;
         let mut done = Vec::with_capacity(todo.len());
+        let mut staged = Vec::new();
         // Rows inserted, and how many of the oldest each sink dropped:
         // applied to the memory once committed.
         let mut inserted = Vec::new();
@@ -220,8 +246,10 @@ impl SinkStore {
                     seal::generate_payload(&h.id, seq, &mut payload);
                     let mac = self.key.mac(&h.id, seq, at, &payload);
                     if ins.execute(params![sink, seq as i64, at, payload.len() as i64, &mac[..]])? == 1 {
-                        let entry = Entry { produced_at: at, bytes: payload.len() as u64, handed_at: None };
+                        let entry = Entry { produced_at: at, bytes: payload.len() as u64, handed_at: None, mac };
                         inserted.push((sink, seq, entry));
+                        let r = Reading { sink, seq, produced_at: at, bytes: payload.len() as u32, mac, offset: 0 };
+                        staged.extend(stage(&r, &payload));
                     }
                     put.execute(params![sink, seq as i64, &payload[..]])?;
                     c.produced_bytes += payload.len() as u64;
@@ -271,7 +299,12 @@ impl SinkStore {
             self.counters.insert(sink, c);
             made += n;
         }
-        Ok(made)
+        Ok((made, staged))
+    }
+
+    /// Whether reading `seq` of `sink` is in the buffer.
+    pub fn holds(&self, sink: u32, seq: u64) -> bool {
+        self.buffered.get(&sink).is_some_and(|b| b.contains_key(&seq))
     }
 
     /// Free the readings at or below each (sink, watermark) that were
@@ -304,10 +337,8 @@ impl SinkStore {
         Ok(freed)
     }
 
-    /// Hand readings to a UAV: those never handed, or handed longer ago
-    /// than the lease, oldest first, at most `max_bytes` of payload, packed
-    /// into batches within `limits`. Their payloads are read afterwards,
-    /// straight into each batch's message ([`SinkStore::read_payload`]).
+    /// Hand readings to a UAV: [`SinkStore::choose`], then
+    /// [`SinkStore::mark_handed`].
     pub fn hand_over(
         &mut self,
         sink: u32,
@@ -317,60 +348,77 @@ impl SinkStore {
         max_bytes: u64,
         limits: BatchLimits,
     ) -> Result<Vec<Vec<Handed>>, rusqlite::Error> {
-        let limit = limits.readings * limits.batches;
-        let tx = self.db.unchecked_transaction()?;
-        let mut out = Vec::new();
-        {
-            let mut q = tx.prepare_cached(
-                "SELECT p.rowid, b.seq, b.produced_at, b.bytes, b.mac FROM buffer b
-                 JOIN payloads p ON p.sink = b.sink AND p.seq = b.seq
-                 WHERE b.sink = ?1 AND (b.handed_at IS NULL OR b.handed_at < ?2) ORDER BY b.seq LIMIT ?3",
-            )?;
-            let rows = q.query_map(params![sink, now - lease, limit as i64], |r| {
-                let mac: Vec<u8> = r.get(4)?;
-                let mut reading = Reading {
-                    sink,
-                    seq: r.get::<_, i64>(1)? as u64,
-                    produced_at: r.get(2)?,
-                    bytes: r.get(3)?,
-                    ..Reading::default()
-                };
-                if mac.len() == MAC_LEN {
-                    reading.mac.copy_from_slice(&mac);
-                }
-                Ok(Handed { reading, rowid: r.get(0)? })
-            })?;
-            let (mut total, mut batch_bytes) = (0u64, 0u64);
-            for h in rows {
-                let h = h?;
-                let b = h.reading.bytes as u64;
-                if total + b > max_bytes {
+        let out = self.choose(sink, now, lease, max_bytes, limits);
+        self.mark_handed(sink, uav, now, out.iter().flatten(), 0)?;
+        Ok(out)
+    }
+
+    /// The readings to hand to a UAV: those never handed, or handed longer
+    /// ago than the lease, oldest first, at most `max_bytes` of payload,
+    /// packed into batches within `limits` (chosen from memory). Their
+    /// payloads are read afterwards, straight into each batch's message
+    /// ([`SinkStore::read_payload`]).
+    pub fn choose(&self, sink: u32, now: f64, lease: f64, max_bytes: u64, limits: BatchLimits) -> Vec<Vec<Handed>> {
+        let mut out: Vec<Vec<Handed>> = Vec::new();
+        let Some(b) = self.buffered.get(&sink) else { return out };
+        let pending = b.iter().filter(|(_, e)| e.handed_at.is_none_or(|h| h < now - lease)).map(|(&seq, e)| {
+            let reading =
+                Reading { sink, seq, produced_at: e.produced_at, bytes: e.bytes as u32, mac: e.mac, offset: 0 };
+            Handed { reading }
+        });
+        let (mut total, mut batch_bytes) = (0u64, 0u64);
+        for h in pending {
+            let b = h.reading.bytes as u64;
+            if total + b > max_bytes {
+                break;
+            }
+            let count = out.last().map_or(0, Vec::len);
+            if out.is_empty() || starts_new_message(count, batch_bytes, b, limits.readings, limits.bytes) {
+                if out.len() >= limits.batches {
                     break;
                 }
-                let count = out.last().map_or(0, Vec::len);
-                if out.is_empty() || starts_new_message(count, batch_bytes, b, limits.readings, limits.bytes) {
-                    if out.len() >= limits.batches {
-                        break;
-                    }
-                    out.push(Vec::new());
-                    batch_bytes = 0;
-                }
-                total += b;
-                batch_bytes += b;
-                out.last_mut().expect("a batch was just opened").push(h);
+                out.push(Vec::new());
+                batch_bytes = 0;
             }
+            total += b;
+            batch_bytes += b;
+            out.last_mut().expect("a batch was just opened").push(h);
+        }
+        out
+    }
+
+    /// Mark `handed` (of `sink`) handed to `uav` at `now`, `staged` of
+    /// them as staged samples, in one transaction: from now on the
+    /// watermark frees them, and they go out again only after the lease. A sink process marks a hand-over once
+    /// its answers are sent (the UAV does not wait for the commit); killed
+    /// in between, it hands them again after its restart (the ledger
+    /// counts the second delivery a duplicate), and nothing is freed that
+    /// was not marked.
+    pub fn mark_handed<'h>(
+        &mut self,
+        sink: u32,
+        uav: u32,
+        now: f64,
+        handed: impl Iterator<Item = &'h Handed> + Clone,
+        staged: usize,
+    ) -> Result<(), rusqlite::Error> {
+        let tx = self.db.unchecked_transaction()?;
+        {
             let mut upd = tx.prepare_cached("UPDATE buffer SET handed_at = ?3 WHERE sink = ?1 AND seq = ?2")?;
-            for h in out.iter().flatten() {
+            let mut n = 0i64;
+            for h in handed.clone() {
                 upd.execute(params![sink, h.reading.seq as i64, now])?;
+                n += 1;
             }
             tx.execute(
-                "UPDATE counters SET last_collected_at = ?2, last_collected_by = ?3 WHERE sink = ?1",
-                params![sink, now, uav],
+                "UPDATE counters SET last_collected_at = ?2, last_collected_by = ?3,
+                     handed = handed + ?4, handed_staged = handed_staged + ?5 WHERE sink = ?1",
+                params![sink, now, uav, n, staged as i64],
             )?;
         }
         tx.commit()?;
         if let Some(b) = self.buffered.get_mut(&sink) {
-            for h in out.iter().flatten() {
+            for h in handed {
                 if let Some(e) = b.get_mut(&h.reading.seq) {
                     e.handed_at = Some(now);
                 }
@@ -379,7 +427,7 @@ impl SinkStore {
         let c = self.counters.entry(sink).or_default();
         c.last_collected_at = now;
         c.last_collected_by = uav as i32;
-        Ok(out)
+        Ok(())
     }
 
     /// Read a handed reading's payload from the buffer straight into `out`
@@ -390,7 +438,11 @@ impl SinkStore {
         h: &Handed,
         out: &'o mut [MaybeUninit<u8>],
     ) -> Result<&'o mut [u8], rusqlite::Error> {
-        let blob = self.db.blob_open(MAIN_DB, c"payloads", c"payload", h.rowid, true)?;
+        let rowid: i64 = self
+            .db
+            .prepare_cached("SELECT rowid FROM payloads WHERE sink = ?1 AND seq = ?2")?
+            .query_row(params![h.reading.sink, h.reading.seq as i64], |r| r.get(0))?;
+        let blob = self.db.blob_open(MAIN_DB, c"payloads", c"payload", rowid, true)?;
         if blob.len() != out.len() {
             return Err(rusqlite::Error::InvalidColumnType(6, "payload".into(), rusqlite::types::Type::Blob));
         }
@@ -424,6 +476,10 @@ pub struct Held {
     pub produced_bytes: u64,
     pub buffered_bytes: HashMap<u64, u64>,
     pub dropped_bytes: HashMap<u64, u64>,
+    /// Readings handed over (each time: a reading handed again after its
+    /// lease counts again), and those of them handed as staged samples.
+    pub handed: u64,
+    pub handed_staged: u64,
 }
 
 /// Read a store without writing to it: every sink's counters and the
@@ -434,12 +490,15 @@ pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
     let tx = db.unchecked_transaction()?;
     let mut out: HashMap<u32, Held> = HashMap::new();
     {
-        let mut q = tx.prepare("SELECT sink, produced, produced_bytes FROM counters")?;
-        for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))? {
-            let (s, n, b) = row?;
+        let mut q = tx.prepare("SELECT sink, produced, produced_bytes, handed, handed_staged FROM counters")?;
+        let int = |r: &rusqlite::Row<'_>, i| r.get::<_, i64>(i).map(|v| v as u64);
+        for row in q.query_map([], |r| Ok([int(r, 0)?, int(r, 1)?, int(r, 2)?, int(r, 3)?, int(r, 4)?]))? {
+            let [s, n, b, handed, staged] = row?;
             let held = out.entry(s as u32).or_default();
-            held.produced = n as u64;
-            held.produced_bytes = b as u64;
+            held.produced = n;
+            held.produced_bytes = b;
+            held.handed = handed;
+            held.handed_staged = staged;
         }
         for table in ["buffer", "dropped"] {
             let mut q = tx.prepare(&format!("SELECT sink, seq, bytes FROM {table}"))?;

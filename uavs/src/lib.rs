@@ -28,6 +28,6 @@ pub mod link;
 pub mod process;
 pub mod saver;
 
-pub use agent::{Carried, MemoryPeak, UavSaved};
-pub use link::{take_answer, take_batch, Hold};
+pub use agent::{Carried, MemoryPeak, Payload, UavSaved};
+pub use link::{take_answer, take_batch, take_staged, Hold};
 pub use process::{run, UavRunError};

@@ -6,24 +6,30 @@
 //! Payloads move without serialization: a sink writes a hand-over's
 //! payloads in place in its loaned message; the UAV copies the message's
 //! header out, checks it, and copies each payload into its own memory
-//! (what it carries, what its memory limit counts); a delivery is loaned
-//! from the UAV's segment and written in place, and the ledger reads it
-//! there. The UAV keeps its copy until the ledger's ack, so a lost
-//! delivery is sent again.
+//! (what it carries, what its memory limit counts). A staged reading
+//! (large, [`datamule_wire::abi::uav_to_sink::Staged`]) comes as a sample
+//! of its own, written by the sink when it produced it; the UAV checks
+//! its header against the batch that lists it and keeps the sample
+//! itself, copying nothing. A delivery is loaned from the UAV's segment
+//! and written in place, and the ledger reads it there. The UAV keeps what
+//! it carries until the ledger's ack, so a lost delivery is sent again.
 
 use std::time::{Duration, Instant};
 
 use datamule_wire::abi::allocator_to_uav::Assignment;
 use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::abi::uav_to_ledger::Delivery;
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{starts_new_message, Reading, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged, STAGED};
+use datamule_wire::abi::{starts_new_message, Header, Reading, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Role;
 use datamule_wire::child::Child;
-use datamule_wire::ipc::{self, CollectClient, DeliverClient, IpcError, Notifier, Publisher, Subscriber};
+use datamule_wire::ipc::{
+    self, CollectClient, DeliverClient, IpcError, Notifier, PayloadSubscriber, Publisher, StagedSample, Subscriber,
+    MAX_HELD_STAGED,
+};
 use iceoryx2::prelude::PayloadHeader;
 
-use crate::agent::{Agent, Carried};
+use crate::agent::{Agent, Carried, Payload};
 
 /// How long to wait for a sink's or the ledger's answer before retrying.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
@@ -43,6 +49,8 @@ pub struct Link<'c> {
     /// so memory does not grow as the UAV meets new sinks.
     collect: Vec<CollectClient>,
     wake_sinks: Vec<Notifier>,
+    /// Each sink process's staged payloads.
+    staged: Vec<PayloadSubscriber>,
     /// Buffers of delivered payloads, reused by the next collections.
     pool: std::cell::RefCell<Pool>,
 }
@@ -53,9 +61,11 @@ impl<'c> Link<'c> {
         let node = child.node();
         let mut collect = Vec::new();
         let mut wake_sinks = Vec::new();
+        let mut staged = Vec::new();
         for k in 0..child.info.sink_procs {
             collect.push(ipc::collect_client(node, k)?);
             wake_sinks.push(ipc::notifier(node, &ipc::wake_sinks(k))?);
+            staged.push(ipc::payload_subscriber(node, k)?);
         }
         Ok(Link {
             child,
@@ -66,6 +76,7 @@ impl<'c> Link<'c> {
             wake_ledger: ipc::notifier(node, ipc::WAKE_LEDGER)?,
             collect,
             wake_sinks,
+            staged,
             pool: std::cell::RefCell::new(Pool::new(child.scenario.problem.uavs.get(u).and_then(|v| v.memory))),
         })
     }
@@ -124,16 +135,44 @@ impl<'c> Link<'c> {
         false
     }
 
+    /// Drop the staged samples waiting that no hand-over of this UAV's
+    /// is taking: other UAVs' (every UAV hears every sink process's), or
+    /// a timed-out one's. Called between hand-overs, so each sample's
+    /// slot goes back to its sink soon.
+    pub fn drop_stale_staged(&self) {
+        for sub in &self.staged {
+            while let Ok(Some(_)) = sub.receive() {}
+        }
+    }
+
     /// Collect `sink`'s pending readings (as many as the memory left
     /// allows); whether the sink answered.
     pub fn collect(&self, agent: &mut Agent<'_>, sink: usize) -> bool {
         let k = sink / agent.per_proc;
-        let (Some(client), Some(wake)) = (self.collect.get(k), self.wake_sinks.get(k)) else { return false };
+        let (Some(client), Some(wake), Some(staged)) =
+            (self.collect.get(k), self.wake_sinks.get(k), self.staged.get(k))
+        else {
+            return false;
+        };
+        while let Ok(Some(_)) = staged.receive() {}
         let room = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
-        let req = CollectRequest { header: agent.header(), uav: agent.u as u32, sink: sink as u32, max_bytes: room };
+        let held = agent
+            .carried
+            .iter()
+            .filter(|c| matches!(c.payload, Payload::Staged(_)) && c.reading.sink as usize / agent.per_proc == k)
+            .count();
+        let req = CollectRequest {
+            header: agent.header(),
+            uav: agent.u as u32,
+            sink: sink as u32,
+            max_bytes: room,
+            max_staged: MAX_HELD_STAGED.saturating_sub(held) as u32,
+            _reserved: 0,
+        };
         let Ok(pending) = client.send_copy(req) else { return false };
         let _ = wake.notify();
         let mut got: Vec<Carried> = Vec::new();
+        let mut expect: Vec<Reading> = Vec::new();
         let mut refused = 0u64;
         let mut hold = Hold { room, on_board: agent.carried_bytes() };
         let answered = self.await_answers(agent, || {
@@ -144,7 +183,8 @@ impl<'c> Link<'c> {
                 }
                 // The header is copied out of shared memory before it is
                 // checked; each payload is checked against the slice it is in.
-                let (b, bad) = take_answer(&answer, sink, &mut hold, &mut self.pool.borrow_mut(), &mut got);
+                let (b, bad) =
+                    take_answer(&answer, sink, &mut hold, &mut self.pool.borrow_mut(), &mut got, &mut expect);
                 refused += bad;
                 if b.more == 0 {
                     return true;
@@ -152,6 +192,13 @@ impl<'c> Link<'c> {
             }
             false
         });
+        if answered {
+            // Sent before the batches that list them: here by now, unless
+            // this UAV's buffer was full (the sink hands them again after
+            // the lease).
+            let from_sink = |s: &StagedSample| self.child.believe(&s.header().node_id(), Role::Sink(k), None);
+            refused += take_staged(staged, &req, &from_sink, &mut expect, &mut got);
+        }
         agent.saved.dropped_messages += refused;
         agent.carried.extend(got);
         answered
@@ -222,7 +269,14 @@ impl<'c> Link<'c> {
                     let on_board = agent.carried_bytes();
                     let mut pool = self.pool.borrow_mut();
                     for c in delivered {
-                        pool.give(c.payload, on_board);
+                        match c.payload {
+                            Payload::Own(b) => pool.give(b, on_board),
+                            // Read once, for the delivery: its pages go back
+                            // with it, and its slot to the sink.
+                            Payload::Staged(s) => {
+                                ipc::give_back_read_pages(&s);
+                            }
+                        }
                     }
                 }
                 None => {
@@ -330,9 +384,10 @@ pub fn take_answer(
     hold: &mut Hold,
     pool: &mut Pool,
     got: &mut Vec<Carried>,
+    expect: &mut Vec<Reading>,
 ) -> (CollectBatch, u64) {
     let b: CollectBatch = *answer.user_header();
-    let refused = take_batch(&b, answer.payload(), sink, hold, pool, got);
+    let refused = take_batch(&b, answer.payload(), sink, hold, pool, got, expect);
     ipc::give_back_read_pages(answer);
     (b, refused)
 }
@@ -349,9 +404,10 @@ pub struct Hold {
 
 /// Take the readings of one hand-over batch of `sink` (its header `b`,
 /// copied out; its payload slice `slice`) into `got`, copying each payload
-/// out, as far as `hold.room` allows. Returns how many readings were
-/// refused as malformed (not this sink's, seq 0, a time that is not
-/// finite, a payload outside the slice).
+/// out, as far as `hold.room` allows; a staged reading (at [`STAGED`])
+/// goes into `expect`, its room kept for its sample ([`take_staged`]).
+/// Returns how many readings were refused as malformed (not this sink's,
+/// seq 0, a time that is not finite, a payload outside the slice).
 pub fn take_batch(
     b: &CollectBatch,
     slice: &[u8],
@@ -359,6 +415,7 @@ pub fn take_batch(
     hold: &mut Hold,
     pool: &mut Pool,
     got: &mut Vec<Carried>,
+    expect: &mut Vec<Reading>,
 ) -> u64 {
     if b.status != 0 || b.sink as usize != sink {
         return u64::from(b.status == 0);
@@ -366,20 +423,72 @@ pub fn take_batch(
     let n = (b.count as usize).min(MAX_BATCH);
     let mut refused = (b.count as usize).saturating_sub(MAX_BATCH) as u64;
     for r in &b.readings[..n] {
-        let payload = r.payload_in(slice);
+        let staged = r.offset == STAGED;
+        let payload = if staged { None } else { r.payload_in(slice) };
         let ok = r.sink as usize == sink && r.seq > 0 && r.produced_at.is_finite();
-        let Some(payload) = payload.filter(|_| ok) else {
+        if !ok || !(staged || payload.is_some()) {
             refused += 1;
             continue;
-        };
-        let len = payload.len() as u64;
+        }
+        let len = r.bytes as u64;
         if len > hold.room {
             // More than asked for: left at the sink, which hands it again.
             continue;
         }
-        got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: pool.copy_of(payload, hold.on_board) });
+        match payload {
+            Some(p) => got.push(Carried {
+                reading: Reading { offset: 0, ..*r },
+                payload: Payload::Own(pool.copy_of(p, hold.on_board)),
+            }),
+            None => expect.push(*r),
+        }
         hold.room -= len;
         hold.on_board += len;
+    }
+    refused
+}
+
+/// Take the staged samples of request `req` waiting on `sub` into `got`:
+/// each must come from the sink process (`from_sink`, on its header), be
+/// addressed to this request, and match a reading its batches listed
+/// (`expect`: sink, seq, size, time and MAC), its payload that size.
+/// Samples addressed elsewhere are dropped (every UAV hears them); a
+/// listed reading whose sample is missing stays with the sink. Returns
+/// how many were refused as malformed.
+pub fn take_staged(
+    sub: &ipc::PayloadSubscriber,
+    req: &CollectRequest,
+    from_sink: &impl Fn(&StagedSample) -> bool,
+    expect: &mut Vec<Reading>,
+    got: &mut Vec<Carried>,
+) -> u64 {
+    let mut refused = 0;
+    while let Ok(Some(s)) = sub.receive() {
+        // Copied out of shared memory before it is checked.
+        let tag: Staged = *s.user_header();
+        let Header { incarnation, seq, .. } = req.header;
+        if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) {
+            continue;
+        }
+        if !from_sink(&s) {
+            refused += 1;
+            continue;
+        }
+        let r = Reading { offset: STAGED, ..tag.reading };
+        let Some(i) = expect.iter().position(|e| *e == r) else {
+            refused += 1;
+            continue;
+        };
+        if s.payload().len() != r.bytes as usize {
+            refused += 1;
+            continue;
+        }
+        expect.swap_remove(i);
+        got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
+    }
+    if !expect.is_empty() {
+        tracing::debug!("{} staged readings listed but not received (left to the lease)", expect.len());
+        expect.clear();
     }
     refused
 }
@@ -395,27 +504,33 @@ mod tests {
     #[test]
     fn a_batch_is_taken_only_where_it_is_well_formed_and_fits() {
         let slice: Vec<u8> = (0..100).collect();
-        let mut b = CollectBatch { sink: 3, count: 5, ..CollectBatch::default() };
+        let mut b = CollectBatch { sink: 3, count: 7, ..CollectBatch::default() };
         b.readings[0] = reading(1, 0, 10);
         b.readings[1] = reading(2, 95, 10); // past the slice's end
         b.readings[2] = Reading { sink: 4, ..reading(3, 10, 10) }; // another sink's
         b.readings[3] = reading(4, 10, 30);
-        b.readings[4] = reading(5, 40, 30); // does not fit the room left
+        b.readings[4] = reading(6, STAGED, 3); // staged: its sample follows
+        b.readings[5] = reading(5, 40, 30); // does not fit the room left
+        b.readings[6] = reading(7, STAGED, 30); // staged, does not fit either
         let mut got = Vec::new();
+        let mut expect = Vec::new();
         let mut pool = Pool::new(Some(45));
         let mut hold = Hold { room: 45, on_board: 0 };
-        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got), 2);
-        assert_eq!(hold, Hold { room: 5, on_board: 40 }, "the two taken moved from room to on board");
+        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got, &mut expect), 2);
+        assert_eq!(hold, Hold { room: 2, on_board: 43 }, "the three taken moved from room to on board");
         assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 4]);
+        assert_eq!(expect, vec![reading(6, STAGED, 3)], "the staged one is expected, its room kept");
         assert_eq!(&got[1].payload[..], &slice[10..40]);
         // A count beyond the batch's capacity: the excess is refused.
         b.count = u32::MAX;
         let free = || Hold { room: u64::MAX, on_board: 0 };
         assert!(
-            take_batch(&b, &slice, 3, &mut free(), &mut pool, &mut Vec::new()) >= u32::MAX as u64 - MAX_BATCH as u64
+            take_batch(&b, &slice, 3, &mut free(), &mut pool, &mut Vec::new(), &mut Vec::new())
+                >= u32::MAX as u64 - MAX_BATCH as u64
         );
         // Another sink's answer is not ours.
-        assert_eq!(take_batch(&CollectBatch { sink: 9, ..b }, &slice, 3, &mut free(), &mut pool, &mut got), 1);
+        let other = CollectBatch { sink: 9, ..b };
+        assert_eq!(take_batch(&other, &slice, 3, &mut free(), &mut pool, &mut got, &mut expect), 1);
     }
 
     #[test]
@@ -432,10 +547,11 @@ mod tests {
         let mut pool = Pool::new(None);
         let mut got = Vec::new();
         let mut hold = Hold { room: u64::MAX, on_board: 0 };
-        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got), 0);
+        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got, &mut Vec::new()), 0);
         assert_eq!(hold.on_board, 40);
         for c in got.drain(..) {
-            pool.give(c.payload, 0);
+            let Payload::Own(b) = c.payload else { panic!("a batch's payload is copied") };
+            pool.give(b, 0);
         }
         assert_eq!(pool.bytes(), 40);
     }
@@ -476,7 +592,7 @@ mod tests {
     #[test]
     fn deliveries_are_cut_by_count_and_bytes() {
         let c = |bytes: usize| Carried { reading: Reading::default(), payload: vec![0; bytes].into() };
-        assert_eq!(batch_len(&vec![c(1); 300]), MAX_BATCH);
+        assert_eq!(batch_len(&(0..300).map(|_| c(1)).collect::<Vec<_>>()), MAX_BATCH);
         assert_eq!(batch_len(&[c(MAX_BATCH_BYTES / 2), c(MAX_BATCH_BYTES / 2), c(1)]), 2);
         assert_eq!(batch_len(&[c(MAX_BATCH_BYTES + 5), c(1)]), 1, "one at least");
         assert_eq!(batch_len(&[]), 0);

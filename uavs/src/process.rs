@@ -67,6 +67,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
             link.send_telemetry(&mut agent);
         }
         step(&mut agent, &link);
+        link.drop_stale_staged();
         if agent.last_telemetry.elapsed() >= telemetry_period {
             link.send_telemetry(&mut agent);
         }

@@ -62,11 +62,15 @@ pub(crate) enum Load {
     /// A hand-over of `readings` readings' metadata and `bytes` of payload
     /// (zeros), or a delivery of the same.
     Synthetic { readings: usize, bytes: usize },
-    /// A hand-over from a real sink buffer (SQLite at this path, sink 0
-    /// hosted with readings produced, [`make_store`]), through the sink's
-    /// own answer ([`datamule_sinks::send_batch`]) and the UAV's own take
-    /// ([`datamule_uavs::take_batch`]): the run's path.
-    Store(std::path::PathBuf),
+    /// A hand-over from a real sink buffer (SQLite at `path`, sink 0
+    /// hosted with readings of `reading_bytes` produced, [`make_store`]),
+    /// through the sink's own answer ([`datamule_sinks::send_batches`],
+    /// staged first if `staged`: [`datamule_sinks::Stage`]) and the UAV's
+    /// own take ([`datamule_uavs::take_answer`],
+    /// [`datamule_uavs::take_staged`]): the run's path. Staged samples are
+    /// written again after each round trip, before the next request (as a
+    /// sink writes them when it produces, not in a hand-over).
+    Store { path: std::path::PathBuf, reading_bytes: u32, staged: bool },
 }
 
 /// Round trips on one of the runtime's request-response services
@@ -90,6 +94,10 @@ pub(crate) fn answer_pingpong(
     let services = ipc::create_all(&owner, &ipc::Limits { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
     let warm = iters / 10 + 5;
     let barrier = Arc::new(Barrier::new(2));
+    // A store's hand-over: the UAV says when it has dropped what it took,
+    // the sink when it has written its next staged samples.
+    let (done_tx, done_rx) = crossbeam_channel::unbounded::<()>();
+    let (ready_tx, ready_rx) = crossbeam_channel::unbounded::<()>();
     let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::new(action, service, e);
     let (c2, b2, l2) = (config.clone(), barrier.clone(), load.clone());
     let server = std::thread::spawn(move || -> Result<f64, IpcError> {
@@ -98,11 +106,21 @@ pub(crate) fn answer_pingpong(
         let listener = ipc::listener(&node, server_wake)?;
         let notifier = ipc::notifier(&node, &ipc::wake_uav(0))?;
         let mut store = match &l2 {
-            Load::Store(p) => Some(open_store(p).map_err(|e| fail("open the sink buffer")(&e))?),
+            Load::Store { path, .. } => Some(open_store(path).map_err(|e| fail("open the sink buffer")(&e))?),
             Load::Synthetic { .. } => None,
+        };
+        let mut stage = match &l2 {
+            Load::Store { reading_bytes, staged: true, .. } => {
+                let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: *reading_bytes }];
+                datamule_sinks::Stage::open(&node, 0, &hosted)?
+            }
+            _ => datamule_sinks::Stage::off(),
         };
         let collect = if path == "collect" { Some(ipc::collect_server(&node, 0)?) } else { None };
         let deliver = if path == "deliver" { Some(ipc::deliver_server(&node)?) } else { None };
+        if let Some(st) = store.as_mut() {
+            stage_all(st, &mut stage, -1.0).map_err(|e| fail("stage")(&e))?;
+        }
         b2.wait();
         let mut cpu = 0.0;
         for i in 0..iters + warm {
@@ -117,29 +135,34 @@ pub(crate) fn answer_pingpong(
                                 (Some(st), _) => {
                                     // The sink's hand-over: rows chosen and
                                     // marked (an infinitely negative lease
-                                    // hands them every time), payloads read
-                                    // into the message.
-                                    let batches = st
-                                        .hand_over(0, 0, i as f64, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS)
-                                        .map_err(|e| fail("hand over")(&e))?;
-                                    if batches.is_empty() {
+                                    // hands them every time), staged
+                                    // samples sent, payloads read into the
+                                    // batches.
+                                    let r: CollectRequest = *req.payload();
+                                    let now = i as f64;
+                                    let handed =
+                                        st.choose(0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS).concat();
+                                    if handed.is_empty() {
                                         return Err(fail("hand over")(&"nothing to hand over"));
                                     }
-                                    let last = batches.len().saturating_sub(1);
-                                    for (k, part) in batches.iter().enumerate() {
-                                        let b = CollectBatch {
-                                            count: part.len() as u32,
-                                            more: u32::from(k < last),
-                                            ..CollectBatch::default()
-                                        };
-                                        datamule_sinks::send_batch(st, &req, b, part)
-                                            .map_err(|e| fail("hand over")(&e))?;
+                                    let staged = stage.send(&handed, &r, Header::default());
+                                    datamule_sinks::send_batches(st, &req, 0, &handed, &staged, Header::default);
+                                    drop(req);
+                                    if wait != AnswerWait::BusyPoll {
+                                        let _ = notifier.notify();
                                     }
+                                    st.mark_handed(0, 0, now, handed.iter(), staged.len())
+                                        .map_err(|e| fail("mark")(&e))?;
+                                    // Once the UAV has dropped them, the
+                                    // next staged samples are written.
+                                    let _ = done_rx.recv();
+                                    stage_all(st, &mut stage, i as f64 + 0.5).map_err(|e| fail("stage")(&e))?;
+                                    let _ = ready_tx.send(());
                                 }
                                 (None, Load::Synthetic { readings, bytes }) => {
                                     synthetic_answer(&req, *readings, *bytes).map_err(|e| fail("answer")(&e))?
                                 }
-                                (None, Load::Store(_)) => unreachable!("a store load has a store"),
+                                (None, Load::Store { .. }) => unreachable!("a store load has a store"),
                             }
                             true
                         }
@@ -168,7 +191,8 @@ pub(crate) fn answer_pingpong(
                     let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
                 }
             }
-            if wait != AnswerWait::BusyPoll {
+            // (A store's answer has woken the UAV already.)
+            if wait != AnswerWait::BusyPoll && store.is_none() {
                 let _ = notifier.notify();
             }
         }
@@ -181,6 +205,7 @@ pub(crate) fn answer_pingpong(
         let notifier = ipc::notifier(&node, server_wake)?;
         let collect = if path == "collect" { Some(ipc::collect_client(&node, 0)?) } else { None };
         let deliver = if path == "deliver" { Some(ipc::deliver_client(&node)?) } else { None };
+        let staged_in = if path == "collect" { Some(ipc::payload_subscriber(&node, 0)?) } else { None };
         barrier.wait();
         std::thread::sleep(Duration::from_millis(10));
         let mut rtts = Vec::with_capacity(iters);
@@ -199,7 +224,9 @@ pub(crate) fn answer_pingpong(
                         uav: 0,
                         sink: 0,
                         max_bytes: u64::MAX,
+                        max_staged: ipc::MAX_HELD_STAGED as u32,
                         header: Header { seq: i as u64, ..Header::default() },
+                        _reserved: 0,
                     };
                     let pending = port.send_copy(req).map_err(|e| fail("send")(&e))?;
                     if wait != AnswerWait::BusyPoll {
@@ -208,9 +235,11 @@ pub(crate) fn answer_pingpong(
                     // As the UAV does: the header copied out, each payload
                     // checked and copied into its own memory.
                     let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
+                    let mut expect = Vec::new();
                     let mut poll = || {
                         while let Ok(Some(r)) = pending.receive() {
-                            let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, &mut pool, &mut carried);
+                            let (b, _) =
+                                datamule_uavs::take_answer(&r, 0, &mut hold, &mut pool, &mut carried, &mut expect);
                             if b.more == 0 {
                                 done = true;
                             }
@@ -218,11 +247,31 @@ pub(crate) fn answer_pingpong(
                         done
                     };
                     wait_for(wait, &mut poll, &listener);
-                    std::hint::black_box(&carried);
-                    // Delivered at once: the buffers go back to the pool.
-                    for c in carried.drain(..) {
-                        pool.give(c.payload, 0);
+                    // As the UAV does: staged samples taken once their
+                    // batches are in.
+                    let listed = carried.len() + expect.len();
+                    if let (Some(sub), false) = (&staged_in, expect.is_empty()) {
+                        datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, &mut carried);
                     }
+                    if carried.len() < listed {
+                        return Err(fail("take")(&"a reading listed was not taken"));
+                    }
+                    if i >= warm {
+                        rtts.push(start.elapsed().as_nanos() as f64);
+                    }
+                    std::hint::black_box(&carried);
+                    // Delivered at once: the buffers go back to the pool,
+                    // the staged samples to the sink.
+                    for c in carried.drain(..) {
+                        if let datamule_uavs::Payload::Own(b) = c.payload {
+                            pool.give(b, 0);
+                        }
+                    }
+                    if matches!(load, Load::Store { .. }) {
+                        let _ = done_tx.send(());
+                        let _ = ready_rx.recv();
+                    }
+                    continue;
                 }
                 (None, Some(port)) => {
                     let Load::Synthetic { readings, bytes } = load else { unreachable!("deliveries are synthetic") };
@@ -254,6 +303,30 @@ pub(crate) fn answer_pingpong(
     drop(owner);
     domain::remove_shm(&prefix);
     Ok((rtts, (client_cpu + server_cpu) / iters as f64))
+}
+
+/// Stage every reading of sink 0 in `st` (read from the buffer, as the
+/// sink writes them at production), if `stage` stages.
+fn stage_all(st: &mut SinkStore, stage: &mut datamule_sinks::Stage, now: f64) -> Result<(), String> {
+    if !stage.on() {
+        return Ok(());
+    }
+    let handed = st
+        .hand_over(0, 0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS)
+        .map_err(|e| e.to_string())?
+        .concat();
+    let mut buf = Vec::new();
+    let mut loans = Vec::new();
+    for h in &handed {
+        buf.resize(h.reading.bytes as usize, std::mem::MaybeUninit::new(0));
+        let payload = st.read_payload(h, &mut buf).map_err(|e| e.to_string())?;
+        loans.extend(stage.write(&h.reading, payload));
+    }
+    if loans.len() < handed.len() {
+        return Err(format!("{} of {} readings staged", loans.len(), handed.len()));
+    }
+    stage.keep(loans);
+    Ok(())
 }
 
 /// Wait for an answer as `wait` says.

@@ -1,11 +1,19 @@
 //! The run's own hand-over path with real payloads (`datamule bench --only
 //! handover`): a UAV's collect request answered from a real sink buffer
-//! (SQLite, four 1 MiB readings) by the sink's own code, the payloads read
-//! from the buffer straight into the loaned message, and taken by the
-//! UAV's own code into its memory; beside the same work through a Unix
-//! socket (payloads read from the same buffer into a buffer, written to
-//! the socket, read by the UAV into its memory), and the work both pay
-//! (the buffer read, the copy) timed alone.
+//! (SQLite, four 1 MiB readings) by the sink's own code and taken by the
+//! UAV's own code. Two ways, as the run does them:
+//! - `runtime`: the readings staged (each payload written into a sample
+//!   of the sink's payload service when produced, outside the hand-over),
+//!   the samples sent and kept by the UAV: no payload byte copied;
+//! - `runtime, batches`: the payloads read from the buffer straight into
+//!   the loaned batch, copied by the UAV into its memory (readings under
+//!   the staging size, and older ones than a sink keeps staged).
+//!
+//! Beside each, the same work through a Unix socket: `unix socket` writes
+//! the payloads from the sink's memory (where it produced them), `unix
+//! socket, from the buffer` reads them from the buffer first; the UAV reads
+//! them into its memory. And the work the batched ways pay, timed alone
+//! (the buffer read, the copy).
 
 use std::io::{Read, Write};
 use std::mem::MaybeUninit;
@@ -50,11 +58,15 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
         READING_BYTES >> 10
     ));
     let (mut rt, mut ux, mut read, mut copy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut rt_batches, mut ux_buffer) = (Vec::new(), Vec::new());
     for _ in 0..TRIALS {
-        let (rtts, _) =
-            answer_pingpong("collect", Load::Store(store.clone()), AnswerWait::Adaptive, CROSS_CORE, ITERS)?;
-        rt.push(spread_us(rtts, false));
-        ux.push(spread_us(unix_handover(&store).map_err(BenchError::Io)?, false));
+        for (staged, out) in [(true, &mut rt), (false, &mut rt_batches)] {
+            let load = Load::Store { path: store.clone(), reading_bytes: READING_BYTES, staged };
+            let (rtts, _) = answer_pingpong("collect", load, AnswerWait::Adaptive, CROSS_CORE, ITERS)?;
+            out.push(spread_us(rtts, false));
+        }
+        ux.push(spread_us(unix_handover(&store, true).map_err(BenchError::Io)?, false));
+        ux_buffer.push(spread_us(unix_handover(&store, false).map_err(BenchError::Io)?, false));
         let (r, c) = work_alone(&store).map_err(BenchError::Io)?;
         read.push(spread_us(r, false));
         copy.push(spread_us(c, false));
@@ -66,7 +78,14 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
         bytes_per_reading: READING_BYTES,
         round_trip_us: combine(trials),
     };
-    Ok(vec![case("runtime", rt), case("unix socket", ux), case("buffer read alone", read), case("copy alone", copy)])
+    Ok(vec![
+        case("runtime", rt),
+        case("unix socket", ux),
+        case("runtime, batches", rt_batches),
+        case("unix socket, from the buffer", ux_buffer),
+        case("buffer read alone", read),
+        case("copy alone", copy),
+    ])
 }
 
 /// What both transports do besides moving the bytes, in one thread on one
@@ -109,31 +128,52 @@ fn work_alone(store: &Path) -> std::io::Result<(Vec<f64>, Vec<f64>)> {
 }
 
 /// The same hand-over through a Unix socket: for each reading, its seq
-/// and length, then its payload, read from the buffer into a buffer and
-/// written to the socket; the UAV reads each payload into its memory.
-fn unix_handover(store: &Path) -> std::io::Result<Vec<f64>> {
+/// and length, then its payload, written to the socket from the sink's
+/// memory (`from_memory`: read from the buffer once, as if kept from its
+/// production) or read from the buffer into a buffer first; the UAV reads
+/// each payload into its memory. Readings are chosen and marked in the
+/// buffer as in the run.
+fn unix_handover(store: &Path, from_memory: bool) -> std::io::Result<Vec<f64>> {
     let (mut uav, mut sink) = UnixStream::pair()?;
     let warm = ITERS / 10 + 5;
     let path = store.to_owned();
+    // The sink says when it has marked the hand-over: the next request
+    // waits for it, as in the runtime's case (`Load::Store`).
+    let (ready_tx, ready_rx) = crossbeam_channel::unbounded::<()>();
     let server = std::thread::spawn(move || -> std::io::Result<()> {
         pin(CROSS_CORE.1);
         let mut st = open_store(&path).map_err(std::io::Error::other)?;
         let mut req = [0u8; 8];
         let mut buf: Vec<MaybeUninit<u8>> = Vec::new();
+        let mut produced = std::collections::HashMap::new();
+        if from_memory {
+            let all =
+                st.hand_over(0, 0, -1.0, f64::NEG_INFINITY, u64::MAX, LIMITS).map_err(std::io::Error::other)?.concat();
+            for h in &all {
+                buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
+                let p = st.read_payload(h, &mut buf).map_err(std::io::Error::other)?;
+                produced.insert(h.reading.seq, p.to_vec());
+            }
+        }
         for i in 0..ITERS + warm {
             sink.read_exact(&mut req)?;
-            let handed = st
-                .hand_over(0, 0, i as f64, f64::NEG_INFINITY, u64::MAX, LIMITS)
-                .map_err(std::io::Error::other)?
-                .concat();
+            let handed = st.choose(0, i as f64, f64::NEG_INFINITY, u64::MAX, LIMITS).concat();
             sink.write_all(&(handed.len() as u32).to_le_bytes())?;
             for h in &handed {
-                buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
-                let payload = st.read_payload(h, &mut buf).map_err(std::io::Error::other)?;
+                let payload = match produced.get(&h.reading.seq) {
+                    Some(p) => &p[..],
+                    None => {
+                        buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
+                        &*st.read_payload(h, &mut buf).map_err(std::io::Error::other)?
+                    }
+                };
                 sink.write_all(&h.reading.seq.to_le_bytes())?;
                 sink.write_all(&h.reading.bytes.to_le_bytes())?;
                 sink.write_all(payload)?;
             }
+            // Marked once the UAV has it, as the sink process does.
+            st.mark_handed(0, 0, i as f64, handed.iter(), 0).map_err(std::io::Error::other)?;
+            let _ = ready_tx.send(());
         }
         Ok(())
     });
@@ -165,6 +205,7 @@ fn unix_handover(store: &Path) -> std::io::Result<Vec<f64>> {
         if i >= warm {
             rtts.push(start.elapsed().as_nanos() as f64);
         }
+        let _ = ready_rx.recv();
     }
     server.join().map_err(|_| std::io::Error::other("sink thread panicked"))??;
     Ok(rtts)

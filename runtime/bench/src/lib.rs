@@ -220,6 +220,10 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     let handover = if has(Part::Handover) { handover::handover(&mut progress)? } else { Vec::new() };
     let find = |t: &str| handover.iter().find(|c| c.transport == t).map_or(f64::NAN, |c| c.round_trip_us.p50);
     ratios.insert("unix_socket_over_runtime_handover_4mib".into(), find("unix socket") / find("runtime"));
+    ratios.insert(
+        "unix_socket_from_buffer_over_runtime_batches_4mib".into(),
+        find("unix socket, from the buffer") / find("runtime, batches"),
+    );
     let payload = if has(Part::Payload) {
         progress("a run with 1 MiB readings (scenarios/payload-1mib.toml, 3 rounds)");
         Some(payload_run(3).map_err(io)?)

@@ -245,12 +245,24 @@ pub struct Summary {
     /// Payload bytes delivered per wall second of the run.
     #[serde(default)]
     pub throughput_bytes_per_s: f64,
+    /// Readings the sinks handed over (a reading handed again after its
+    /// lease counts again), and how many of them went as staged samples
+    /// (zero-copy: written at production, carried as they are).
+    #[serde(default)]
+    pub handed_over: HandedOver,
     pub rounds: u32,
     pub wall_seconds: f64,
     /// Whether every UAV was back at a base with nothing on board at the end.
     pub drained: bool,
     #[serde(default)]
     pub conformance: Conformance,
+}
+
+/// Hand-overs, in readings ([`Summary::handed_over`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HandedOver {
+    pub readings: u64,
+    pub staged: u64,
 }
 
 /// Every child's refusal counts (those that refused anything).
@@ -353,6 +365,8 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let mut holds = true;
     for (i, sink) in p.sinks.iter().enumerate() {
         let h = &held[i];
+        summary.handed_over.readings += h.handed;
+        summary.handed_over.staged += h.handed_staged;
         let mut c = Counts { produced: h.produced, ..Counts::default() };
         let mut b = Counts { produced: h.produced_bytes, ..Counts::default() };
         let size = |m: &HashMap<u64, u64>, seq| m.get(&seq).copied().unwrap_or(0);
@@ -536,6 +550,7 @@ pub fn render(s: &Summary) -> String {
          readings: {totals}\n\
          payload bytes: {bytes} ({throughput} delivered per wall second)\n\
          accounting produced = delivered + buffered + carried + dropped: {holds}\n\
+         hand-overs: {handed} readings, {staged} of them staged (zero-copy)\n\
          ledger: {rows} rows, {dup} repeated deliveries refused, {rej} malformed refused, {forged} with a bad MAC refused\n\
          age of information at delivery (min): mean {am:.2}, p95 {a95:.2}, max {amax:.2}\n\
          re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (scheduling: allocator {sched}; UAVs {uav_sched})\n\
@@ -556,6 +571,8 @@ pub fn render(s: &Summary) -> String {
         bytes = s.bytes,
         throughput = human_bytes(s.throughput_bytes_per_s),
         forged = s.ledger_forged_refused,
+        handed = s.handed_over.readings,
+        staged = s.handed_over.staged,
         holds = if s.accounting_holds { "holds" } else { "BROKEN" },
         rows = s.ledger_rows,
         dup = s.ledger_duplicates_refused,

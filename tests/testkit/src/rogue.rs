@@ -175,7 +175,8 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     let client = ipc::collect_client(node, 0)?;
     let wake_sink = ipc::notifier(node, &ipc::wake_sinks(0))?;
     let woken = ipc::listener(node, &ipc::wake_uav(0))?;
-    let req = CollectRequest { header: stamp(big, 0), uav: 0, sink: 0, max_bytes: u64::MAX };
+    let req =
+        CollectRequest { header: stamp(big, 0), uav: 0, sink: 0, max_bytes: u64::MAX, ..CollectRequest::default() };
     let verdict = match client.send_copy(req) {
         Ok(pending) => {
             let _ = wake_sink.notify();

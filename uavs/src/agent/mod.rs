@@ -17,6 +17,7 @@ use datamule_wire::abi::uav_to_allocator::{
 };
 use datamule_wire::abi::{Header, Reading, NO_NODE};
 use datamule_wire::clock::{SimClock, Stamper};
+use datamule_wire::ipc::StagedSample;
 use datamule_wire::nodes::node_to_wire;
 use datamule_wire::resident::Resident;
 use datamule_wire::rundir::RunDir;
@@ -58,11 +59,36 @@ impl Conformance {
 }
 
 /// A reading on board: its metadata (as the sink sealed it) and its
-/// payload, copied out of the sink's message into the UAV's own memory.
-#[derive(Debug, Clone, PartialEq)]
+/// payload.
+#[derive(Debug)]
 pub struct Carried {
     pub reading: Reading,
-    pub payload: Box<[u8]>,
+    pub payload: Payload,
+}
+
+/// A payload on board: copied out of the sink's batch into the UAV's own
+/// memory, or the sink's staged sample itself, held until it is delivered
+/// (its bytes stay in the sink process's segment).
+#[derive(Debug)]
+pub enum Payload {
+    Own(Box<[u8]>),
+    Staged(StagedSample),
+}
+
+impl std::ops::Deref for Payload {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Payload::Own(b) => b,
+            Payload::Staged(s) => s.payload(),
+        }
+    }
+}
+
+impl From<Vec<u8>> for Payload {
+    fn from(v: Vec<u8>) -> Self {
+        Payload::Own(v.into())
+    }
 }
 
 /// What a UAV leaves in the run directory.

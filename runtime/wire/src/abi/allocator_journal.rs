@@ -14,7 +14,7 @@ pub const JOURNAL_CHUNK: usize = 4096;
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.JournalChunk")]
+#[type_name("datamule.v8.JournalChunk")]
 pub struct JournalChunk {
     /// `seq` counts chunks of one sender incarnation from 1, without gaps.
     pub header: Header,

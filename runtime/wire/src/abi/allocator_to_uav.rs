@@ -38,7 +38,7 @@ impl StopAction {
 /// One node of the path, in order.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Stop")]
+#[type_name("datamule.v8.Stop")]
 pub struct Stop {
     pub node: WireNode,
     /// [`StopAction`] as u32.
@@ -95,7 +95,7 @@ impl Default for Stop {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Assignment")]
+#[type_name("datamule.v8.Assignment")]
 pub struct Assignment {
     pub header: Header,
     /// Plan epoch: strictly increasing across allocator restarts.

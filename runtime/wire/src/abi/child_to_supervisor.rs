@@ -11,7 +11,7 @@ use super::Header;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Heartbeat")]
+#[type_name("datamule.v8.Heartbeat")]
 pub struct Heartbeat {
     /// Sent from the child's loop between steps, so a beat says the loop
     /// goes round, not merely that the process exists.

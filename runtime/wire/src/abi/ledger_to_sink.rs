@@ -8,7 +8,7 @@ use super::{Header, WATERMARK_CHUNK};
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Watermarks")]
+#[type_name("datamule.v8.Watermarks")]
 pub struct Watermarks {
     pub header: Header,
     pub count: u32,

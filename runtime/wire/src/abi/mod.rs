@@ -23,7 +23,7 @@ pub mod uav_to_sink;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 6;
+pub const ABI_VERSION: u32 = 8;
 
 /// Nodes in one assignment's path: collections, the nodes flown over
 /// between them and on the delivery path, the landing. Sized for 10,000
@@ -62,7 +62,7 @@ pub const NO_NODE: WireNode = -1;
 /// receivers to drop replays and stale senders.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Header")]
+#[type_name("datamule.v8.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -82,7 +82,7 @@ pub struct Header {
 /// message's byte slice.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Reading")]
+#[type_name("datamule.v8.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

@@ -7,7 +7,7 @@ use super::Header;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Readiness")]
+#[type_name("datamule.v8.Readiness")]
 pub struct Readiness {
     pub header: Header,
     pub sink: u32,

@@ -28,7 +28,7 @@ impl Phase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Control")]
+#[type_name("datamule.v8.Control")]
 pub struct Control {
     pub header: Header,
     /// [`Phase`] as u32.

@@ -31,7 +31,7 @@ impl UavPhase {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Telemetry")]
+#[type_name("datamule.v8.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,

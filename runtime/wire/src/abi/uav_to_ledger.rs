@@ -12,7 +12,7 @@ use super::{Header, Reading, MAX_BATCH};
 /// The user header of one delivery.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.Delivery")]
+#[type_name("datamule.v8.Delivery")]
 pub struct Delivery {
     pub header: Header,
     pub uav: u32,
@@ -37,7 +37,7 @@ impl Default for Delivery {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.DeliveryAck")]
+#[type_name("datamule.v8.DeliveryAck")]
 pub struct DeliveryAck {
     pub header: Header,
     /// Rows newly committed.

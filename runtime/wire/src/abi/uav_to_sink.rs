@@ -6,6 +6,13 @@
 //! from its buffer: no serialization, no kernel copy) with a
 //! [`CollectBatch`] user header (the readings' metadata: where each
 //! payload is in the slice, and its MAC).
+//!
+//! A large reading can instead be *staged*: the sink writes its payload
+//! into a sample of its payload service when it produces it, and at the
+//! hand-over sends that sample, addressed by its [`Staged`] user header,
+//! before the batch that lists it (at [`STAGED`] instead of an offset).
+//! The UAV keeps the sample itself until it delivers it: the hand-over
+//! copies no payload byte.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -13,19 +20,42 @@ use super::{Header, Reading, MAX_BATCH};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.CollectRequest")]
+#[type_name("datamule.v8.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
     pub sink: u32,
     /// Payload bytes the UAV can still carry (u64::MAX: no limit).
     pub max_bytes: u64,
+    /// Staged samples of this sink process the UAV can still hold.
+    pub max_staged: u32,
+    pub _reserved: u32,
+}
+
+/// Where a batch lists a reading whose payload came as a staged sample.
+pub const STAGED: u64 = u64::MAX;
+
+/// The user header of a staged payload sample: the reading (offset 0),
+/// and, set at the hand-over, the request it answers. Every UAV subscribes
+/// to every sink process's payload service; a UAV keeps only the samples
+/// addressed to its own request and drops the rest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("datamule.v8.Staged")]
+pub struct Staged {
+    pub header: Header,
+    pub reading: Reading,
+    /// The UAV asking, and its request's incarnation and sequence number
+    /// ([`CollectRequest::header`]).
+    pub to_uav: u32,
+    pub to_incarnation: u32,
+    pub to_request: u64,
 }
 
 /// The user header of one hand-over batch.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("datamule.v7.CollectBatch")]
+#[type_name("datamule.v8.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,

@@ -4,7 +4,7 @@
 use iceoryx2::prelude::*;
 
 use super::names::*;
-use super::{err, service_name, CollectService, DeliverService, Event, Ipc, IpcError, PubSub};
+use super::{err, service_name, CollectService, DeliverService, Event, Ipc, IpcError, PayloadService, PubSub};
 use crate::abi::allocator_journal::JournalChunk;
 use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::child_to_supervisor::Heartbeat;
@@ -13,7 +13,7 @@ use crate::abi::sink_to_allocator::Readiness;
 use crate::abi::supervisor_to_all::Control;
 use crate::abi::uav_to_allocator::Telemetry;
 use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
+use crate::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 use crate::abi::WATERMARK_CHUNK;
 
 /// How many of each process a run has.
@@ -49,6 +49,8 @@ pub struct RunServices {
     pub heartbeat: PubSub<Heartbeat>,
     pub deliver: DeliverService,
     pub collect: Vec<CollectService>,
+    /// One per sink process ([`payload_service`]).
+    pub payload: Vec<PayloadService>,
     pub wakes: Vec<Event>,
 }
 
@@ -164,6 +166,27 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
                 .map_err(|e| err("create", &name, e))?,
         );
     }
+    // Staged payloads: every UAV subscribes; lossless into a buffer (a
+    // full one drops the sample for that UAV alone, which then leaves the
+    // reading to the lease); a UAV carries what it was handed.
+    let mut payload = Vec::new();
+    for k in 0..l.sink_procs {
+        let name = payload_service(k);
+        payload.push(
+            pubsub(&name)?
+                .publish_subscribe::<[u8]>()
+                .user_header::<Staged>()
+                .enable_safe_overflow(false)
+                .max_publishers(1)
+                .max_subscribers(l.uavs + RESTART_SLACK)
+                .history_size(0)
+                .subscriber_max_buffer_size(STAGED_QUEUE)
+                .subscriber_max_borrowed_samples(MAX_HELD_STAGED)
+                .max_nodes(nodes)
+                .create()
+                .map_err(|e| err("create", &name, e))?,
+        );
+    }
     let mut wakes = Vec::new();
     for name in &wake_services(l.sink_procs, l.uavs) {
         wakes.push(
@@ -186,6 +209,7 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         heartbeat,
         deliver,
         collect,
+        payload,
         wakes,
     })
 }

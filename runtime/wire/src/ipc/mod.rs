@@ -25,7 +25,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe, request_response
 use thiserror::Error;
 
 use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
+use crate::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 
 pub use create::{create_all, create_replay, Limits, RunServices};
 pub use names::*;
@@ -33,7 +33,7 @@ pub use pages::{give_back_read_pages, SharedPayload};
 pub use ports::{
     assignment_publisher, assignment_subscriber, assignment_subscribers, client, collect_client, collect_server,
     deliver_client, deliver_server, listener, lossless_publisher, notifier, open_event, open_pubsub, open_rr,
-    publisher, server, subscriber, UavWakes,
+    payload_publisher, payload_subscriber, publisher, server, subscriber, UavWakes,
 };
 pub use wait::{await_start, should_stop, spin_for, wait_error, ANSWER_SPIN};
 
@@ -54,6 +54,15 @@ pub type CollectServer = iceoryx2::port::server::Server<Ipc, CollectRequest, (),
 pub type CollectClient = iceoryx2::port::client::Client<Ipc, CollectRequest, (), [u8], CollectBatch>;
 /// One hand-over batch as the UAV receives it.
 pub type CollectAnswer = iceoryx2::response::Response<Ipc, [u8], CollectBatch>;
+/// Staged payloads of a sink process: one reading's payload a sample, its
+/// metadata and addressee the user header.
+pub type PayloadService = publish_subscribe::PortFactory<Ipc, [u8], Staged>;
+pub type PayloadPublisher = iceoryx2::port::publisher::Publisher<Ipc, [u8], Staged>;
+pub type PayloadSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, [u8], Staged>;
+/// A staged payload written and held by its sink until a hand-over.
+pub type StagedLoan = iceoryx2::sample_mut::SampleMut<Ipc, [u8], Staged>;
+/// A staged payload as a UAV receives and carries it.
+pub type StagedSample = iceoryx2::sample::Sample<Ipc, [u8], Staged>;
 /// Delivery: a byte slice of payloads with the readings' metadata as user
 /// header, answered by an ack.
 pub type DeliverService = request_response::PortFactory<Ipc, [u8], Delivery, DeliveryAck, ()>;

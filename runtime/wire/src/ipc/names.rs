@@ -23,6 +23,22 @@ pub const MAX_ONBOARD_BATCHES: usize = 64;
 pub const ASSIGNMENT_BUFFER: usize = 16;
 /// Payload room a port starts with; its segment grows by powers of two.
 pub const INITIAL_SLICE_BYTES: usize = 64 << 10;
+/// Readings of at least this many payload bytes are staged: written into a
+/// sample of their sink process's payload service when produced, and that
+/// sample handed over ([`crate::abi::uav_to_sink::Staged`]). Below it, a
+/// copy into the hand-over's batch costs less than a sample of its own.
+pub const STAGE_MIN_BYTES: usize = 64 << 10;
+/// Staged samples a sink process holds ready (its newest readings; older
+/// ones are read from its buffer at the hand-over, as small ones are).
+pub const STAGE_LOANS: usize = 32;
+/// Staged samples in one hand-over (the rest of it goes in batches).
+pub const STAGED_PER_HANDOVER: usize = 16;
+/// Staged samples a UAV's subscriber buffers unread: one hand-over's and
+/// another UAV's at the same time (which it drops).
+pub const STAGED_QUEUE: usize = 2 * STAGED_PER_HANDOVER;
+/// Staged samples of one sink process a UAV may carry at once; beyond it
+/// the UAV asks for batches only.
+pub const MAX_HELD_STAGED: usize = 64;
 
 pub const CONTROL: &str = "datamule/control";
 pub const READINESS: &str = "datamule/readiness";
@@ -46,6 +62,10 @@ pub const WAKE_REPLAYER: &str = "datamule/wake/replayer";
 
 pub fn collect_service(sink_proc: usize) -> String {
     format!("datamule/collect/{sink_proc}")
+}
+/// Sink process `sink_proc`'s staged payloads (pub-sub, to every UAV).
+pub fn payload_service(sink_proc: usize) -> String {
+    format!("datamule/payload/{sink_proc}")
 }
 pub fn wake_sinks(sink_proc: usize) -> String {
     format!("datamule/wake/sinks/{sink_proc}")

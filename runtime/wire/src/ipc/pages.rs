@@ -24,7 +24,7 @@ use std::sync::OnceLock;
 
 use nix::sys::mman::{madvise, MmapAdvise};
 
-use super::{CollectAnswer, DeliveryIn};
+use super::{CollectAnswer, DeliveryIn, StagedSample};
 
 /// A received sample whose payload lies in another process's shared
 /// memory (iceoryx2 maps data segments `MAP_SHARED`).
@@ -34,6 +34,13 @@ pub trait SharedPayload {
 
 /// A hand-over batch, as the UAV receives it.
 impl SharedPayload for CollectAnswer {
+    fn shared_bytes(&self) -> &[u8] {
+        self.payload()
+    }
+}
+
+/// A staged payload, as the UAV carries it.
+impl SharedPayload for StagedSample {
     fn shared_bytes(&self) -> &[u8] {
         self.payload()
     }

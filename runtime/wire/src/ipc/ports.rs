@@ -6,14 +6,15 @@ use std::fmt::Debug;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 
-use super::names::{assignment, collect_service, DELIVER, INITIAL_SLICE_BYTES};
+use super::names::{assignment, collect_service, payload_service, DELIVER, INITIAL_SLICE_BYTES, STAGE_LOANS};
 use super::{
     err, service_name, Client, CollectClient, CollectServer, CollectService, DeliverClient, DeliverServer,
-    DeliverService, Event, Ipc, IpcError, Listener, Notifier, PubSub, Publisher, ReqRes, Server, Subscriber,
+    DeliverService, Event, Ipc, IpcError, Listener, Notifier, PayloadPublisher, PayloadService, PayloadSubscriber,
+    PubSub, Publisher, ReqRes, Server, Subscriber,
 };
 use crate::abi::allocator_to_uav::Assignment;
 use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use crate::abi::uav_to_sink::{CollectBatch, CollectRequest};
+use crate::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 
 /// Open a pub-sub service created by the supervisor. A layout other than
 /// the run's (another ABI version) is refused here, at connect.
@@ -161,6 +162,35 @@ pub fn deliver_client(node: &Node<Ipc>) -> Result<DeliverClient, IpcError> {
         .allocation_strategy(AllocationStrategy::PowerOfTwo)
         .create()
         .map_err(|e| err("be a client of", DELIVER, e))
+}
+
+fn open_payload(node: &Node<Ipc>, name: &str) -> Result<PayloadService, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<Staged>()
+        .open()
+        .map_err(|e| err("open", name, e))
+}
+
+/// Sink process `k`'s publisher of staged payloads: [`STAGE_LOANS`]
+/// samples held at once, each of `slot` bytes (its largest reading). A
+/// UAV whose buffer is full misses the sample (the reading waits for the
+/// lease), the others still get it.
+pub fn payload_publisher(node: &Node<Ipc>, k: usize, slot: usize) -> Result<PayloadPublisher, IpcError> {
+    let name = payload_service(k);
+    open_payload(node, &name)?
+        .publisher_builder()
+        .max_loaned_samples(STAGE_LOANS)
+        .initial_max_slice_len(slot.max(1))
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| err("publish to", &name, e))
+}
+
+/// A UAV's subscriber to sink process `k`'s staged payloads.
+pub fn payload_subscriber(node: &Node<Ipc>, k: usize) -> Result<PayloadSubscriber, IpcError> {
+    let name = payload_service(k);
+    open_payload(node, &name)?.subscriber_builder().create().map_err(|e| err("subscribe to", &name, e))
 }
 
 /// Notifiers on the UAVs' wake-ups, each opened when first needed: a

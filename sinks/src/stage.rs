@@ -1,0 +1,139 @@
+//! Staged payloads: a large reading's payload written into a sample of
+//! the sink process's payload service when it is produced, held (loaned,
+//! not sent) until a UAV asks, then sent to that UAV, which carries the
+//! sample itself. A hand-over of staged readings copies no payload byte:
+//! the bytes were written once, at production, beside the buffer's copy
+//! (which stays the durable one: a restarted process stages only what it
+//! produces after, and hands the rest over from its buffer).
+//!
+//! Only readings of at least [`ipc::STAGE_MIN_BYTES`] are staged, and at
+//! most [`ipc::STAGE_LOANS`] at once (the first produced, which a hand-over
+//! takes first); the others go in the hand-over's batches, read from the
+//! buffer.
+
+use std::collections::{BTreeMap, HashSet};
+
+use datamule_wire::abi::uav_to_sink::{CollectRequest, Staged};
+use datamule_wire::abi::{Header, Reading};
+use datamule_wire::ipc::{self, IpcError, PayloadPublisher, StagedLoan, STAGED_PER_HANDOVER, STAGE_LOANS};
+use iceoryx2::prelude::Node;
+
+use crate::store::{Handed, Hosted, SinkStore};
+
+/// What staging has done.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StageCounts {
+    /// Readings staged at production.
+    pub staged: u64,
+    /// Staged samples sent in hand-overs.
+    pub sent: u64,
+    /// Readings not staged for want of a loan (the segment full).
+    pub no_loan: u64,
+}
+
+/// A sink process's staged payloads.
+#[derive(Debug)]
+pub struct Stage {
+    publisher: Option<PayloadPublisher>,
+    /// Keyed by (sink, seq).
+    loans: BTreeMap<(u32, u64), StagedLoan>,
+    pub counts: StageCounts,
+}
+
+impl Stage {
+    /// Staging for sink process `k`, if any sink it hosts has readings of
+    /// at least [`ipc::STAGE_MIN_BYTES`] (a sample is the largest of them).
+    pub fn open(node: &Node<ipc::Ipc>, k: usize, hosted: &[Hosted]) -> Result<Stage, IpcError> {
+        let slot = hosted.iter().map(|h| h.reading_bytes as usize).filter(|&b| stages(b)).max();
+        let publisher = slot.map(|slot| ipc::payload_publisher(node, k, slot)).transpose()?;
+        Ok(Stage { publisher, loans: BTreeMap::new(), counts: StageCounts::default() })
+    }
+
+    /// No staging (every hand-over in batches).
+    pub fn off() -> Stage {
+        Stage { publisher: None, loans: BTreeMap::new(), counts: StageCounts::default() }
+    }
+
+    /// Whether this process stages.
+    pub fn on(&self) -> bool {
+        self.publisher.is_some()
+    }
+
+    /// Readings held staged.
+    pub fn held(&self) -> usize {
+        self.loans.len()
+    }
+
+    /// A sample holding `payload`, reading `r`'s, if it is staged: loaned
+    /// and written now, kept once the caller has made the reading durable
+    /// ([`Stage::keep`]).
+    pub fn write(&mut self, r: &Reading, payload: &[u8]) -> Option<StagedLoan> {
+        let p = self.publisher.as_ref()?;
+        if !stages(payload.len()) || self.loans.len() >= STAGE_LOANS {
+            return None;
+        }
+        let loan = match p.loan_slice_uninit(payload.len()) {
+            Ok(l) => l,
+            Err(e) => {
+                self.counts.no_loan += 1;
+                tracing::debug!("no staged sample for reading {} of sink {}: {e:?}", r.seq, r.sink);
+                return None;
+            }
+        };
+        let mut loan = loan.write_from_slice(payload);
+        *loan.user_header_mut() = Staged { reading: Reading { offset: 0, ..*r }, ..Staged::default() };
+        Some(loan)
+    }
+
+    /// Keep samples written by [`Stage::write`] for readings now in the
+    /// buffer.
+    pub fn keep(&mut self, loans: Vec<StagedLoan>) {
+        for l in loans {
+            let r = l.user_header().reading;
+            self.counts.staged += 1;
+            self.loans.insert((r.sink, r.seq), l);
+        }
+    }
+
+    /// Drop the samples of readings no longer in the buffer (dropped when
+    /// it was full).
+    pub fn prune(&mut self, store: &SinkStore) {
+        self.loans.retain(|&(sink, seq), _| store.holds(sink, seq));
+    }
+
+    /// Send the staged samples of the readings in `handed` to the UAV of
+    /// request `req`, at most `req.max_staged` and [`STAGED_PER_HANDOVER`].
+    /// Returns the readings sent so: their batches list them at
+    /// [`datamule_wire::abi::uav_to_sink::STAGED`] and carry no payload
+    /// for them. A sample that cannot be sent is gone; its reading goes in
+    /// a batch.
+    pub fn send(&mut self, handed: &[Handed], req: &CollectRequest, header: Header) -> HashSet<(u32, u64)> {
+        let mut sent = HashSet::new();
+        let most = (req.max_staged as usize).min(STAGED_PER_HANDOVER);
+        for h in handed {
+            if sent.len() >= most {
+                break;
+            }
+            let key = (h.reading.sink, h.reading.seq);
+            let Some(mut loan) = self.loans.remove(&key) else { continue };
+            let s = loan.user_header_mut();
+            s.header = header;
+            s.to_uav = req.uav;
+            s.to_incarnation = req.header.incarnation;
+            s.to_request = req.header.seq;
+            match loan.send() {
+                Ok(_) => {
+                    self.counts.sent += 1;
+                    sent.insert(key);
+                }
+                Err(e) => tracing::warn!("staged reading {} of sink {} not sent: {e:?}", key.1, key.0),
+            }
+        }
+        sent
+    }
+}
+
+/// Whether a reading of `bytes` payload bytes is staged.
+pub fn stages(bytes: usize) -> bool {
+    bytes >= ipc::STAGE_MIN_BYTES
+}
