@@ -174,7 +174,8 @@ impl<'c> Link<'c> {
         let mut got: Vec<Carried> = Vec::new();
         let mut expect: Vec<Reading> = Vec::new();
         let mut refused = 0u64;
-        let mut hold = Hold { room, on_board: agent.carried_bytes() };
+        let own = agent.carried_bytes() - agent.carried_staged_bytes();
+        let mut hold = Hold { room, on_board: own };
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // Only the sink process's own answer counts.
@@ -266,7 +267,7 @@ impl<'c> Link<'c> {
                         tracing::warn!("the ledger refused {} readings (MAC) and {} (malformed)", a.forged, a.rejected);
                     }
                     let delivered: Vec<Carried> = agent.carried.drain(..n).collect();
-                    let on_board = agent.carried_bytes();
+                    let on_board = agent.carried_bytes() - agent.carried_staged_bytes();
                     let mut pool = self.pool.borrow_mut();
                     for c in delivered {
                         match c.payload {
@@ -398,7 +399,8 @@ pub fn take_answer(
 pub struct Hold {
     /// Bytes it can still carry (u64::MAX: no limit).
     pub room: u64,
-    /// Bytes on board: what the payload pool counts its peak from.
+    /// Bytes on board in its own memory (copies, not staged samples): what
+    /// the payload pool counts its peak from.
     pub on_board: u64,
 }
 
@@ -436,14 +438,14 @@ pub fn take_batch(
             continue;
         }
         match payload {
-            Some(p) => got.push(Carried {
-                reading: Reading { offset: 0, ..*r },
-                payload: Payload::Own(pool.copy_of(p, hold.on_board)),
-            }),
+            Some(p) => {
+                let own = Payload::Own(pool.copy_of(p, hold.on_board));
+                got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: own });
+                hold.on_board += len;
+            }
             None => expect.push(*r),
         }
         hold.room -= len;
-        hold.on_board += len;
     }
     refused
 }
@@ -517,7 +519,7 @@ mod tests {
         let mut pool = Pool::new(Some(45));
         let mut hold = Hold { room: 45, on_board: 0 };
         assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got, &mut expect), 2);
-        assert_eq!(hold, Hold { room: 2, on_board: 43 }, "the three taken moved from room to on board");
+        assert_eq!(hold, Hold { room: 2, on_board: 40 }, "the three taken left the room, the two copied are on board");
         assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 4]);
         assert_eq!(expect, vec![reading(6, STAGED, 3)], "the staged one is expected, its room kept");
         assert_eq!(&got[1].payload[..], &slice[10..40]);

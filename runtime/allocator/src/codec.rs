@@ -34,7 +34,7 @@ use crate::state::{Link, PictureState, Trigger, TriggerKind, UavView};
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 6;
+pub const FORMAT_VERSION: u32 = 7;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -195,6 +195,7 @@ fields!(Telemetry {
     carried_readings,
     stop_index,
     carried_bytes,
+    carried_staged_bytes,
     epoch,
     done,
     last_collected,
@@ -568,7 +569,8 @@ mod tests {
     /// records must encode to the same bytes in every build, or files
     /// recorded by one build no longer replay in another. These were
     /// checked against the encoding of the previous build (recordings made
-    /// by each replayed identically in the other).
+    /// by each replayed identically in the other); format 7 adds the
+    /// telemetry's `carried_staged_bytes` (the 0 after `carried_bytes`).
     #[test]
     fn the_encoding_is_the_recorded_format() {
         let step = encode_record(&Record::Step { now: 1.25, wall: 300 });
@@ -596,7 +598,7 @@ mod tests {
         let want = [
             3, 1, 2, 251, 44, 1, 0, 0, 0, 0, 0, 0, 248, 63, 7, 1, 1, 0, 0, 0, 0, 0, 0, 240, 63, 0, 0, 0, 0, 0, 0,
             0, 64, 0, 0, 0, 0, 0, 0, 8, 64, 1, 0, 10, 0, 0, 0, 0, 0, 0, 0, 4, 64, 0, 0, 0, 0, 0, 0, 36, 64, 3, 0,
-            251, 0, 3, 9, 1, 8, 11, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12,
+            251, 0, 3, 0, 9, 1, 8, 11, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12,
         ];
         assert_eq!(bytes, want);
     }

@@ -261,6 +261,7 @@ static TELEMETRY: SchemaDef = SchemaDef {
             ("energy_used", num()),
             ("carried_readings", int()),
             ("carried_bytes", int()),
+            ("carried_staged_bytes", int()),
             ("epoch", int()),
             ("done", int()),
             ("last_collected", int()),

@@ -83,7 +83,8 @@ fn decode_telemetry(t: &Telemetry) -> Value {
     let phase = phase_name(t.phase);
     json!({"header": header_json(&t.header), "uav": t.uav, "phase": phase, "pos": t.pos, "at": t.at,
            "leg": [t.leg_from, t.leg_to, t.leg_remaining_m], "energy_used": t.energy_used,
-           "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "epoch": t.epoch,
+           "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes,
+           "carried_staged_bytes": t.carried_staged_bytes, "epoch": t.epoch,
            "done": t.done, "last_collected": t.last_collected, "epoch_recv_ns": t.epoch_recv_ns,
            "path_index": t.path_index, "stop_index": t.stop_index, "at_time": t.at_time, "busy_until": t.busy_until,
            "violations": t.violations})

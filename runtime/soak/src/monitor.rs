@@ -86,7 +86,8 @@ pub(crate) struct Monitor {
     /// deadline is presumed dead (by the allocator too), and its route void.
     heard: HashMap<u32, Instant>,
     /// The most payload bytes each UAV incarnation has reported carrying
-    /// (telemetry, sent after each collection): what its RSS may grow by.
+    /// in its own memory (telemetry, sent after each collection: carried
+    /// less staged): what its RSS may grow by.
     payload_peak: HashMap<(u32, u32), u64>,
     silence: Duration,
     pub(crate) violations: Vec<String>,
@@ -225,7 +226,8 @@ impl Monitor {
             seen.push((Role::Uav, t.uav as usize, t.header.incarnation));
             self.heard.insert(t.uav, Instant::now());
             let peak = self.payload_peak.entry((t.uav, t.header.incarnation)).or_default();
-            *peak = (*peak).max(t.carried_bytes);
+            // Copies in its own memory: staged readings stay in their sinks'.
+            *peak = (*peak).max(t.carried_bytes.saturating_sub(t.carried_staged_bytes));
         }
         while let Ok(Some(r)) = ports.readiness.receive() {
             seen.push((Role::Sink, r.payload().header.sender as usize, r.payload().header.incarnation));

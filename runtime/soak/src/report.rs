@@ -63,7 +63,7 @@ fn largest_growth_line(pairs: &[crate::rss::RssPair]) -> String {
         .values()
         .map(|p| {
             format!(
-                "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0}, payload peak {:.0} -> {:.0})",
+                "{} pid {} {:.0} -> {:.0} (own {:.0} -> {:.0}, shared {:.0} -> {:.0}, own payload peak {:.0} -> {:.0})",
                 p.kind,
                 p.pid,
                 mib(p.warm.mem.total_kb),

@@ -8,8 +8,9 @@ use datamule_wire::resident::Resident;
 use serde::{Deserialize, Serialize};
 
 /// Resident memory of one process ([`Resident`], KiB); for a UAV also the
-/// most payload it had carried at once so far, KiB (from its telemetry):
-/// its payload buffers are kept up to that peak.
+/// most payload it had carried at once in its own memory so far, KiB
+/// (from its telemetry; a staged reading is carried as its sink's sample,
+/// not copied): its payload buffers are kept up to that peak.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rss {
     #[serde(flatten)]

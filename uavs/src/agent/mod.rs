@@ -303,6 +303,11 @@ impl<'a> Agent<'a> {
         self.carried.iter().map(|c| c.payload.len() as u64).sum()
     }
 
+    /// Of those, the bytes of staged readings (held as their samples).
+    pub fn carried_staged_bytes(&self) -> u64 {
+        self.carried.iter().filter(|c| matches!(c.payload, Payload::Staged(_))).map(|c| c.payload.len() as u64).sum()
+    }
+
     fn violate(&mut self, kind: usize) {
         self.violations[kind] = self.violations[kind].saturating_add(1);
         self.saved.conformance.violations[kind] += 1;
@@ -352,6 +357,7 @@ impl<'a> Agent<'a> {
             carried_readings: self.carried.len() as u32,
             stop_index: self.stop_index().map_or(-1, |i| i as i32),
             carried_bytes: self.carried_bytes(),
+            carried_staged_bytes: self.carried_staged_bytes(),
             epoch: self.epoch,
             done: self.done,
             last_collected: self.last_collected,

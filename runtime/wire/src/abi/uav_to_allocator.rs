@@ -60,6 +60,9 @@ pub struct Telemetry {
     /// here.
     pub stop_index: i32,
     pub carried_bytes: u64,
+    /// Of those, the bytes of staged readings: samples in their sinks'
+    /// segments, not copies in the UAV's own memory.
+    pub carried_staged_bytes: u64,
     /// Assignment epoch being flown (0: none yet).
     pub epoch: u64,
     /// Stops of that assignment already collected.
