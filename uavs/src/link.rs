@@ -141,7 +141,7 @@ impl<'c> Link<'c> {
     /// slot goes back to its sink soon.
     pub fn drop_stale_staged(&self) {
         for sub in &self.staged {
-            while let Ok(Some(_)) = sub.receive() {}
+            drop_all(sub);
         }
     }
 
@@ -154,7 +154,7 @@ impl<'c> Link<'c> {
         else {
             return false;
         };
-        while let Ok(Some(_)) = staged.receive() {}
+        drop_all(staged);
         let room = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
         let held = agent
             .carried
@@ -450,6 +450,14 @@ pub fn take_batch(
     refused
 }
 
+/// Drop every staged sample waiting on `sub`, and the pages reading it
+/// mapped ([`ipc::give_back_read_pages`]).
+fn drop_all(sub: &ipc::PayloadSubscriber) {
+    while let Ok(Some(s)) = sub.receive() {
+        ipc::give_back_read_pages(&s);
+    }
+}
+
 /// Take the staged samples of request `req` waiting on `sub` into `got`:
 /// each must come from the sink process (`from_sink`, on its header), be
 /// addressed to this request, and match a reading its batches listed
@@ -470,21 +478,21 @@ pub fn take_staged(
         let tag: Staged = *s.user_header();
         let Header { incarnation, seq, .. } = req.header;
         if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) {
+            ipc::give_back_read_pages(&s);
             continue;
         }
         if !from_sink(&s) {
+            ipc::give_back_read_pages(&s);
             refused += 1;
             continue;
         }
         let r = Reading { offset: STAGED, ..tag.reading };
-        let Some(i) = expect.iter().position(|e| *e == r) else {
+        let i = expect.iter().position(|e| *e == r);
+        let Some(i) = i.filter(|_| s.payload().len() == r.bytes as usize) else {
+            ipc::give_back_read_pages(&s);
             refused += 1;
             continue;
         };
-        if s.payload().len() != r.bytes as usize {
-            refused += 1;
-            continue;
-        }
         expect.swap_remove(i);
         got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
     }

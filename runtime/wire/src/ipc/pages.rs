@@ -26,30 +26,39 @@ use nix::sys::mman::{madvise, MmapAdvise};
 
 use super::{CollectAnswer, DeliveryIn, StagedSample};
 
-/// A received sample whose payload lies in another process's shared
-/// memory (iceoryx2 maps data segments `MAP_SHARED`).
+/// A received sample whose bytes lie in another process's shared memory
+/// (iceoryx2 maps data segments `MAP_SHARED`).
 pub trait SharedPayload {
-    fn shared_bytes(&self) -> &[u8];
+    /// The addresses from its user header (which precedes the payload in
+    /// its chunk) to its payload's end: what reading it mapped.
+    fn span(&self) -> (usize, usize);
+}
+
+/// From a user header to the end of a payload after it.
+fn span_of<H>(user_header: &H, payload: &[u8]) -> (usize, usize) {
+    let from = (user_header as *const H as usize).min(payload.as_ptr() as usize);
+    (from, payload.as_ptr() as usize + payload.len())
 }
 
 /// A hand-over batch, as the UAV receives it.
 impl SharedPayload for CollectAnswer {
-    fn shared_bytes(&self) -> &[u8] {
-        self.payload()
+    fn span(&self) -> (usize, usize) {
+        span_of(self.user_header(), self.payload())
     }
 }
 
-/// A staged payload, as the UAV carries it.
+/// A staged payload, as the UAV carries it (every UAV reads the header of
+/// every sink's staged samples, to know whether one is its own).
 impl SharedPayload for StagedSample {
-    fn shared_bytes(&self) -> &[u8] {
-        self.payload()
+    fn span(&self) -> (usize, usize) {
+        span_of(self.user_header(), self.payload())
     }
 }
 
 /// A delivery, as the ledger receives it.
 impl SharedPayload for DeliveryIn {
-    fn shared_bytes(&self) -> &[u8] {
-        self.payload()
+    fn span(&self) -> (usize, usize) {
+        span_of(self.user_header(), self.payload())
     }
 }
 
@@ -60,30 +69,35 @@ fn page_size() -> usize {
     })
 }
 
-/// The whole pages inside `[addr, addr + len)`: start and length.
-fn whole_pages(addr: usize, len: usize, page: usize) -> Option<(usize, usize)> {
-    let start = addr.checked_add(page - 1)? & !(page - 1);
-    let end = addr.checked_add(len)? & !(page - 1);
+/// The pages that hold a byte of `[from, to)`: start and length.
+fn pages_of(from: usize, to: usize, page: usize) -> Option<(usize, usize)> {
+    let start = from & !(page - 1);
+    let end = to.checked_add(page - 1)? & !(page - 1);
     (end > start).then(|| (start, end - start))
 }
 
-/// Unmap, from this process only, the whole pages of `msg`'s payload: it
-/// has been read (copied out). The pages at either end, shared with
-/// other samples' bytes, stay. Returns the bytes given back; 0 when the
-/// kernel refused (the pages then simply stay mapped).
+/// Unmap, from this process only, every page holding a byte of `msg`
+/// (its user header and payload): it has been read (copied out, or
+/// checked and dropped). The pages at either end hold neighbouring
+/// samples' bytes too; unmapping them is as harmless (see the safety
+/// note). Returns the bytes given back; 0 when the kernel refused (the
+/// pages then simply stay mapped).
 pub fn give_back_read_pages(msg: &impl SharedPayload) -> usize {
-    give_back(msg.shared_bytes())
+    let (from, to) = msg.span();
+    give_back(from, to)
 }
 
-/// [`give_back_read_pages`] of a slice known to lie in a shared mapping.
-fn give_back(bytes: &[u8]) -> usize {
-    let Some((start, len)) = whole_pages(bytes.as_ptr() as usize, bytes.len(), page_size()) else { return 0 };
+/// [`give_back_read_pages`] of `[from, to)`, known to lie in one shared
+/// mapping.
+fn give_back(from: usize, to: usize) -> usize {
+    let Some((start, len)) = pages_of(from, to, page_size()) else { return 0 };
     let Some(ptr) = NonNull::new(start as *mut c_void) else { return 0 };
-    // SAFETY: the range lies inside the payload, which iceoryx2 has mapped
-    // `MAP_SHARED` from a shared-memory object (never private or anonymous
-    // memory, where `MADV_DONTNEED` would zero it): the advice drops this
-    // process's page table entries only, the contents stay in the object,
-    // and any later read of the payload maps the same bytes again.
+    // SAFETY: every page in the range holds a byte of the sample, so it
+    // lies in the data segment that iceoryx2 has mapped `MAP_SHARED` from
+    // a shared-memory object (a mapping is whole pages; never private or
+    // anonymous memory, where `MADV_DONTNEED` would zero it): the advice
+    // drops this process's page table entries only, the contents stay in
+    // the object, and any later read maps the same bytes again.
     #[allow(unsafe_code)]
     let done = unsafe { madvise(ptr, len, MmapAdvise::MADV_DONTNEED) };
     done.map_or(0, |()| len)
@@ -94,13 +108,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn only_the_whole_pages_inside_a_range_are_given_back() {
-        assert_eq!(whole_pages(4096, 8192, 4096), Some((4096, 8192)));
-        assert_eq!(whole_pages(4095, 8192, 4096), Some((4096, 4096)), "the ends are partial pages");
-        assert_eq!(whole_pages(4095, 8193, 4096), Some((4096, 8192)), "an end on a page boundary");
-        assert_eq!(whole_pages(4097, 8190, 4096), None, "no whole page");
-        assert_eq!(whole_pages(0, 100, 4096), None);
-        assert_eq!(whole_pages(usize::MAX - 10, 5, 4096), None, "no overflow");
+    fn every_page_holding_a_byte_of_a_range_is_given_back() {
+        assert_eq!(pages_of(4096, 12288, 4096), Some((4096, 8192)));
+        assert_eq!(pages_of(4095, 12287, 4096), Some((0, 12288)), "the partial end pages too");
+        assert_eq!(pages_of(4097, 4098, 4096), Some((4096, 4096)), "one byte, one page");
+        assert_eq!(pages_of(100, 100, 4096), None, "nothing");
+        assert_eq!(pages_of(usize::MAX - 10, usize::MAX - 5, 4096), None, "no overflow");
     }
 
     /// Resident KiB of the mapping that starts at `addr` (`/proc/self/smaps`).
@@ -149,11 +162,12 @@ mod tests {
         }
         let before = rss_kb_of_mapping(ptr.as_ptr() as usize);
         assert!(before >= (len / 1024) as u64, "every page was touched: {before} KiB");
-        // A payload that starts inside the first page and ends inside the last.
-        let given = give_back(&bytes[10..len - 10]);
-        assert_eq!(given, len - 2 * page_size());
+        // A sample that starts inside the first page and ends inside the last.
+        let addr = bytes.as_ptr() as usize;
+        let given = give_back(addr + 10, addr + len - 10);
+        assert_eq!(given, len);
         let after = rss_kb_of_mapping(ptr.as_ptr() as usize);
-        assert!(after <= (2 * page_size() / 1024) as u64, "only the two end pages stay: {after} KiB");
+        assert_eq!(after, 0, "no page stays mapped: {after} KiB");
         assert!(bytes.iter().enumerate().all(|(i, &b)| b == (i % 251) as u8), "the bytes are unchanged");
         // SAFETY: nothing refers to the mapping any more.
         #[allow(unsafe_code)]
