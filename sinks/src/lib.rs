@@ -16,5 +16,5 @@ pub mod stage;
 pub mod store;
 
 pub use process::{run, send_batches, CollectRequestIn, SinkRunError, LIMITS};
-pub use stage::{Stage, StageCounts};
+pub use stage::Stage;
 pub use store::{BatchLimits, Counters, Handed, Hosted, SinkStore};

@@ -20,24 +20,12 @@ use iceoryx2::prelude::Node;
 
 use crate::store::{Handed, Hosted, SinkStore};
 
-/// What staging has done.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct StageCounts {
-    /// Readings staged at production.
-    pub staged: u64,
-    /// Staged samples sent in hand-overs.
-    pub sent: u64,
-    /// Readings not staged for want of a loan (the segment full).
-    pub no_loan: u64,
-}
-
 /// A sink process's staged payloads.
 #[derive(Debug)]
 pub struct Stage {
     publisher: Option<PayloadPublisher>,
     /// Keyed by (sink, seq).
     loans: BTreeMap<(u32, u64), StagedLoan>,
-    pub counts: StageCounts,
 }
 
 impl Stage {
@@ -46,12 +34,12 @@ impl Stage {
     pub fn open(node: &Node<ipc::Ipc>, k: usize, hosted: &[Hosted]) -> Result<Stage, IpcError> {
         let slot = hosted.iter().map(|h| h.reading_bytes as usize).filter(|&b| stages(b)).max();
         let publisher = slot.map(|slot| ipc::payload_publisher(node, k, slot)).transpose()?;
-        Ok(Stage { publisher, loans: BTreeMap::new(), counts: StageCounts::default() })
+        Ok(Stage { publisher, loans: BTreeMap::new() })
     }
 
     /// No staging (every hand-over in batches).
     pub fn off() -> Stage {
-        Stage { publisher: None, loans: BTreeMap::new(), counts: StageCounts::default() }
+        Stage { publisher: None, loans: BTreeMap::new() }
     }
 
     /// Whether this process stages.
@@ -75,7 +63,6 @@ impl Stage {
         let loan = match p.loan_slice_uninit(payload.len()) {
             Ok(l) => l,
             Err(e) => {
-                self.counts.no_loan += 1;
                 tracing::debug!("no staged sample for reading {} of sink {}: {e:?}", r.seq, r.sink);
                 return None;
             }
@@ -90,7 +77,6 @@ impl Stage {
     pub fn keep(&mut self, loans: Vec<StagedLoan>) {
         for l in loans {
             let r = l.user_header().reading;
-            self.counts.staged += 1;
             self.loans.insert((r.sink, r.seq), l);
         }
     }
@@ -123,7 +109,6 @@ impl Stage {
             s.to_request = req.header.seq;
             match loan.send() {
                 Ok(_) => {
-                    self.counts.sent += 1;
                     sent.insert(key);
                 }
                 Err(e) => tracing::warn!("staged reading {} of sink {} not sent: {e:?}", key.1, key.0),

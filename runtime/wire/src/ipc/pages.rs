@@ -73,7 +73,7 @@ fn page_size() -> usize {
 fn pages_of(from: usize, to: usize, page: usize) -> Option<(usize, usize)> {
     let start = from & !(page - 1);
     let end = to.checked_add(page - 1)? & !(page - 1);
-    (end > start).then(|| (start, end - start))
+    (to > from).then(|| (start, end - start))
 }
 
 /// Unmap, from this process only, every page holding a byte of `msg`
