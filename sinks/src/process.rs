@@ -150,6 +150,15 @@ impl Proc {
                 self.produce(&[r.sink], now)?;
             }
             let handed = self.store.choose(r.sink, now, self.lease, r.max_bytes, LIMITS).concat();
+            // The readings leave the pending count before the UAV has them,
+            // and the allocator hears it first: a staged hand-over is done
+            // within about 50 us, and a plan made from the UAV's telemetry
+            // (the readings on board) beside the sink's old readiness (the
+            // same readings still pending) counted them twice.
+            self.store.note_handed(r.sink, r.uav, now, handed.iter());
+            self.publish(r.sink);
+            // A hand-over re-plans: wake the allocator at once.
+            let _ = self.wake_allocator.notify();
             // Staged samples go first: the UAV has them once it has the
             // batches that list them.
             let staged = self.stage.send(&handed, &r, self.stamp.stamp());
@@ -161,9 +170,6 @@ impl Proc {
             }
             // Marked once the UAV has its answer ([`SinkStore::mark_handed`]).
             self.store.mark_handed(r.sink, r.uav, now, handed.iter(), staged.len())?;
-            self.publish(r.sink);
-            // A hand-over re-plans: wake the allocator at once.
-            let _ = self.wake_allocator.notify();
         }
         Ok(())
     }

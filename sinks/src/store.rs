@@ -338,7 +338,7 @@ impl SinkStore {
     }
 
     /// Hand readings to a UAV: [`SinkStore::choose`], then
-    /// [`SinkStore::mark_handed`].
+    /// [`SinkStore::mark_handed`] (which notes them too).
     pub fn hand_over(
         &mut self,
         sink: u32,
@@ -387,13 +387,31 @@ impl SinkStore {
         out
     }
 
+    /// Note `handed` (of `sink`) handed to `uav` at `now` in memory: they
+    /// are no longer pending ([`SinkStore::pending`], what readiness says)
+    /// and go out again only after the lease. [`SinkStore::mark_handed`]
+    /// makes it durable.
+    pub fn note_handed<'h>(&mut self, sink: u32, uav: u32, now: f64, handed: impl Iterator<Item = &'h Handed>) {
+        if let Some(b) = self.buffered.get_mut(&sink) {
+            for h in handed {
+                if let Some(e) = b.get_mut(&h.reading.seq) {
+                    e.handed_at = Some(now);
+                }
+            }
+        }
+        let c = self.counters.entry(sink).or_default();
+        c.last_collected_at = now;
+        c.last_collected_by = uav as i32;
+    }
+
     /// Mark `handed` (of `sink`) handed to `uav` at `now`, `staged` of
-    /// them as staged samples, in one transaction: from now on the
-    /// watermark frees them, and they go out again only after the lease. A sink process marks a hand-over once
-    /// its answers are sent (the UAV does not wait for the commit); killed
-    /// in between, it hands them again after its restart (the ledger
-    /// counts the second delivery a duplicate), and nothing is freed that
-    /// was not marked.
+    /// them as staged samples, in the buffer, in one transaction: from now
+    /// on the watermark frees them. A sink process notes a hand-over
+    /// ([`SinkStore::note_handed`]) before it answers and marks it once its
+    /// answers are sent (the UAV does not wait for the commit); killed in
+    /// between, it hands them again after its restart (the ledger counts
+    /// the second delivery a duplicate), and nothing is freed that was not
+    /// marked.
     pub fn mark_handed<'h>(
         &mut self,
         sink: u32,
@@ -417,16 +435,7 @@ impl SinkStore {
             )?;
         }
         tx.commit()?;
-        if let Some(b) = self.buffered.get_mut(&sink) {
-            for h in handed {
-                if let Some(e) = b.get_mut(&h.reading.seq) {
-                    e.handed_at = Some(now);
-                }
-            }
-        }
-        let c = self.counters.entry(sink).or_default();
-        c.last_collected_at = now;
-        c.last_collected_by = uav as i32;
+        self.note_handed(sink, uav, now, handed);
         Ok(())
     }
 

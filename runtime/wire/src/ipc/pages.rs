@@ -34,10 +34,13 @@ pub trait SharedPayload {
     fn span(&self) -> (usize, usize);
 }
 
-/// From a user header to the end of a payload after it.
+/// From a user header to the end of the payload after it in its chunk;
+/// the payload alone if the header is not just before it (iceoryx2 lays a
+/// chunk out as header, user header, payload).
 fn span_of<H>(user_header: &H, payload: &[u8]) -> (usize, usize) {
-    let from = (user_header as *const H as usize).min(payload.as_ptr() as usize);
-    (from, payload.as_ptr() as usize + payload.len())
+    let (h, p) = (user_header as *const H as usize, payload.as_ptr() as usize);
+    let near = h <= p && p - h <= std::mem::size_of::<H>() + 4096;
+    (if near { h } else { p }, p + payload.len())
 }
 
 /// A hand-over batch, as the UAV receives it.
