@@ -150,21 +150,22 @@ impl Proc {
                 self.produce(&[r.sink], now)?;
             }
             let handed = self.store.choose(r.sink, now, self.lease, r.max_bytes, LIMITS).concat();
-            // The readings leave the pending count before the UAV has them,
-            // and the allocator hears it first: a staged hand-over is done
-            // within about 50 us, and a plan made from the UAV's telemetry
-            // (the readings on board) beside the sink's old readiness (the
-            // same readings still pending) counted them twice.
             self.store.note_handed(r.sink, r.uav, now, handed.iter());
-            self.publish(r.sink);
-            // A hand-over re-plans: wake the allocator at once.
-            let _ = self.wake_allocator.notify();
             // Staged samples go first: the UAV has them once it has the
             // batches that list them.
             let staged = self.stage.send(&handed, &r, self.stamp.stamp());
             let stamp = &mut self.stamp;
             send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp());
             drop(req);
+            // The readiness (the readings no longer pending) goes at once,
+            // before the durable mark: a staged hand-over is done within
+            // about 50 us, and with the readiness after the mark the
+            // allocator planned from the UAV's telemetry (the readings on
+            // board) beside the sink's old readiness (the same readings
+            // still pending), counting them twice. A hand-over re-plans:
+            // the allocator is woken at once.
+            self.publish(r.sink);
+            let _ = self.wake_allocator.notify();
             if let Err(e) = self.uav_wakes.notify(child.node(), r.uav as usize) {
                 tracing::warn!("{e}");
             }
