@@ -6,7 +6,7 @@
 //! (which stays the durable one: a restarted process stages only what it
 //! produces after, and hands the rest over from its buffer).
 //!
-//! Only readings of at least [`ipc::STAGE_MIN_BYTES`] are staged, and at
+//! Only readings of at least [`ipc::STAGE_MIN_BYTES`] (256 KiB) are staged, and at
 //! most [`ipc::STAGE_LOANS`] at once (the first produced, which a hand-over
 //! takes first); the others go in the hand-over's batches, read from the
 //! buffer.

@@ -10,7 +10,7 @@ use datamule_wire::abi::uav_to_sink::{CollectRequest, STAGED};
 use datamule_wire::abi::{Header, Reading};
 use datamule_wire::ipc;
 
-const BYTES: usize = 64 << 10;
+const BYTES: usize = ipc::STAGE_MIN_BYTES;
 
 fn reading(seq: u64) -> Reading {
     Reading { sink: 0, seq, produced_at: seq as f64, bytes: BYTES as u32, mac: [seq as u8; 32], offset: 0 }

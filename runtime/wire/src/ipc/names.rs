@@ -25,9 +25,12 @@ pub const ASSIGNMENT_BUFFER: usize = 16;
 pub const INITIAL_SLICE_BYTES: usize = 64 << 10;
 /// Readings of at least this many payload bytes are staged: written into a
 /// sample of their sink process's payload service when produced, and that
-/// sample handed over ([`crate::abi::uav_to_sink::Staged`]). Below it, a
-/// copy into the hand-over's batch costs less than a sample of its own.
-pub const STAGE_MIN_BYTES: usize = 64 << 10;
+/// sample handed over ([`crate::abi::uav_to_sink::Staged`]). Below it they
+/// go in batches (several to one of [`crate::abi::MAX_BATCH_BYTES`]). At
+/// 64 KiB, staged, the soak's UAVs grew 1.04x to 1.25x beyond their own
+/// payload (their shared memory by up to 31 MiB, three runs; batched:
+/// 1.00x to 1.06x), a growth not yet explained.
+pub const STAGE_MIN_BYTES: usize = 256 << 10;
 /// Staged samples a sink process holds ready (its newest readings; older
 /// ones are read from its buffer at the hand-over, as small ones are).
 pub const STAGE_LOANS: usize = 32;

@@ -34,19 +34,21 @@ pub trait SharedPayload {
     fn span(&self) -> (usize, usize);
 }
 
-/// From a user header to the end of the payload after it in its chunk;
-/// the payload alone if the header is not just before it (iceoryx2 lays a
-/// chunk out as header, user header, payload).
-fn span_of<H>(user_header: &H, payload: &[u8]) -> (usize, usize) {
-    let (h, p) = (user_header as *const H as usize, payload.as_ptr() as usize);
-    let near = h <= p && p - h <= std::mem::size_of::<H>() + 4096;
-    (if near { h } else { p }, p + payload.len())
+/// From a chunk's headers (iceoryx2's, then the user header) to the end of
+/// the payload after them; a header that is not just before the payload
+/// is left out (iceoryx2 lays a chunk out as header, user header,
+/// payload: a sample's receipt reads the first, a UAV the second).
+fn span_of<A, H>(header: &A, user_header: &H, payload: &[u8]) -> (usize, usize) {
+    let p = payload.as_ptr() as usize;
+    let near = |at: usize| at <= p && p - at <= std::mem::size_of::<A>() + std::mem::size_of::<H>() + 4096;
+    let from = [header as *const A as usize, user_header as *const H as usize].into_iter().filter(|&a| near(a)).min();
+    (from.unwrap_or(p), p + payload.len())
 }
 
 /// A hand-over batch, as the UAV receives it.
 impl SharedPayload for CollectAnswer {
     fn span(&self) -> (usize, usize) {
-        span_of(self.user_header(), self.payload())
+        span_of(self.header(), self.user_header(), self.payload())
     }
 }
 
@@ -54,14 +56,14 @@ impl SharedPayload for CollectAnswer {
 /// every sink's staged samples, to know whether one is its own).
 impl SharedPayload for StagedSample {
     fn span(&self) -> (usize, usize) {
-        span_of(self.user_header(), self.payload())
+        span_of(self.header(), self.user_header(), self.payload())
     }
 }
 
 /// A delivery, as the ledger receives it.
 impl SharedPayload for DeliveryIn {
     fn span(&self) -> (usize, usize) {
-        span_of(self.user_header(), self.payload())
+        span_of(self.header(), self.user_header(), self.payload())
     }
 }
 
