@@ -1,13 +1,12 @@
 //! The sink process's loop: production and watermarks at its tick,
 //! readiness published, hand-overs answered.
 
+use std::collections::HashSet;
 use std::time::Duration;
 
 use datamule_wire::abi::ledger_to_sink::Watermarks;
 use datamule_wire::abi::sink_to_allocator::Readiness;
 use datamule_wire::abi::supervisor_to_all::Phase;
-use std::collections::HashSet;
-
 use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest, STAGED};
 use datamule_wire::abi::{starts_new_message, Header, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Role;
