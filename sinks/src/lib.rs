@@ -15,6 +15,6 @@ pub mod process;
 pub mod stage;
 pub mod store;
 
-pub use process::{run, send_batches, CollectRequestIn, SinkRunError, LIMITS};
+pub use process::{run, send_batches, SinkRunError, LIMITS};
 pub use stage::Stage;
 pub use store::{BatchLimits, Counters, Handed, Hosted, SinkStore};

@@ -185,7 +185,7 @@ impl Proc {
 /// buffered and go out again after the lease.
 pub fn send_batches(
     store: &SinkStore,
-    req: &CollectRequestIn,
+    req: &ipc::CollectIn,
     sink: u32,
     handed: &[Handed],
     staged: &HashSet<(u32, u64)>,
@@ -218,13 +218,10 @@ pub fn send_batches(
     }
 }
 
-/// The request of a hand-over, as the sink process serves it.
-pub type CollectRequestIn = iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>;
-
 /// Answer with one batch of `part` (see [`send_batches`]).
 fn send_batch(
     store: &SinkStore,
-    req: &CollectRequestIn,
+    req: &ipc::CollectIn,
     mut b: CollectBatch,
     part: &[Handed],
     is_staged: &impl Fn(&Handed) -> bool,
@@ -265,8 +262,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let child = Child::open(dir, Role::Sink(index), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
-    let per = cfg.sinks_per_process;
-    let sinks: Vec<u32> = (index * per..((index + 1) * per).min(p.sinks.len())).map(|s| s as u32).collect();
+    let sinks: Vec<u32> = cfg.sinks_of_process(index, p.sinks.len()).map(|s| s as u32).collect();
     let hosted: Vec<Hosted> = sinks
         .iter()
         .map(|&s| {

@@ -32,7 +32,7 @@ impl Stage {
     /// Staging for sink process `k`, if any sink it hosts has readings of
     /// at least [`ipc::STAGE_MIN_BYTES`] (a sample is the largest of them).
     pub fn open(node: &Node<ipc::Ipc>, k: usize, hosted: &[Hosted]) -> Result<Stage, IpcError> {
-        let slot = hosted.iter().map(|h| h.reading_bytes as usize).filter(|&b| stages(b)).max();
+        let slot = hosted.iter().map(|h| h.reading_bytes as usize).filter(|&b| ipc::stages(b)).max();
         let publisher = slot.map(|slot| ipc::payload_publisher(node, k, slot)).transpose()?;
         Ok(Stage { publisher, loans: BTreeMap::new() })
     }
@@ -57,7 +57,7 @@ impl Stage {
     /// ([`Stage::keep`]).
     pub fn write(&mut self, r: &Reading, payload: &[u8]) -> Option<StagedLoan> {
         let p = self.publisher.as_ref()?;
-        if !stages(payload.len()) || self.loans.len() >= STAGE_LOANS {
+        if !ipc::stages(payload.len()) || self.loans.len() >= STAGE_LOANS {
             return None;
         }
         let loan = match p.loan_slice_uninit(payload.len()) {
@@ -116,9 +116,4 @@ impl Stage {
         }
         sent
     }
-}
-
-/// Whether a reading of `bytes` payload bytes is staged.
-pub fn stages(bytes: usize) -> bool {
-    bytes >= ipc::STAGE_MIN_BYTES
 }

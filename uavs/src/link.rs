@@ -49,8 +49,10 @@ pub struct Link<'c> {
     /// so memory does not grow as the UAV meets new sinks.
     collect: Vec<CollectClient>,
     wake_sinks: Vec<Notifier>,
-    /// Each sink process's staged payloads.
-    staged: Vec<PayloadSubscriber>,
+    /// Each sink process's staged payloads, where it stages (it hosts a
+    /// sink whose readings are staged, [`ipc::stages`]): elsewhere no
+    /// subscriber, and nothing to poll between hand-overs.
+    staged: Vec<Option<PayloadSubscriber>>,
     /// Buffers of delivered payloads, reused by the next collections.
     pool: std::cell::RefCell<Pool>,
 }
@@ -62,10 +64,13 @@ impl<'c> Link<'c> {
         let mut collect = Vec::new();
         let mut wake_sinks = Vec::new();
         let mut staged = Vec::new();
+        let (p, cfg) = (&child.scenario.problem, &child.cfg);
         for k in 0..child.info.sink_procs {
             collect.push(ipc::collect_client(node, k)?);
             wake_sinks.push(ipc::notifier(node, &ipc::wake_sinks(k))?);
-            staged.push(ipc::payload_subscriber(node, k)?);
+            let mut hosted = cfg.sinks_of_process(k, p.sinks.len());
+            let stages = hosted.any(|s| ipc::stages(cfg.reading_bytes_of(&p.sinks[s].id) as usize));
+            staged.push(if stages { Some(ipc::payload_subscriber(node, k)?) } else { None });
         }
         Ok(Link {
             child,
@@ -140,7 +145,7 @@ impl<'c> Link<'c> {
     /// a timed-out one's. Called between hand-overs, so each sample's
     /// slot goes back to its sink soon.
     pub fn drop_stale_staged(&self) {
-        for sub in &self.staged {
+        for sub in self.staged.iter().flatten() {
             drop_all(sub);
         }
     }
@@ -149,24 +154,29 @@ impl<'c> Link<'c> {
     /// allows); whether the sink answered.
     pub fn collect(&self, agent: &mut Agent<'_>, sink: usize) -> bool {
         let k = sink / agent.per_proc;
-        let (Some(client), Some(wake), Some(staged)) =
-            (self.collect.get(k), self.wake_sinks.get(k), self.staged.get(k))
-        else {
-            return false;
+        let (Some(client), Some(wake)) = (self.collect.get(k), self.wake_sinks.get(k)) else { return false };
+        let staged = self.staged.get(k).and_then(Option::as_ref);
+        let max_staged = match staged {
+            Some(sub) => {
+                drop_all(sub);
+                let held = agent
+                    .carried
+                    .iter()
+                    .filter(|c| {
+                        matches!(c.payload, Payload::Staged(_)) && c.reading.sink as usize / agent.per_proc == k
+                    })
+                    .count();
+                MAX_HELD_STAGED.saturating_sub(held) as u32
+            }
+            None => 0,
         };
-        drop_all(staged);
         let room = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
-        let held = agent
-            .carried
-            .iter()
-            .filter(|c| matches!(c.payload, Payload::Staged(_)) && c.reading.sink as usize / agent.per_proc == k)
-            .count();
         let req = CollectRequest {
             header: agent.header(),
             uav: agent.u as u32,
             sink: sink as u32,
             max_bytes: room,
-            max_staged: MAX_HELD_STAGED.saturating_sub(held) as u32,
+            max_staged,
             _reserved: 0,
         };
         let Ok(pending) = client.send_copy(req) else { return false };
@@ -174,8 +184,7 @@ impl<'c> Link<'c> {
         let mut got: Vec<Carried> = Vec::new();
         let mut expect: Vec<Reading> = Vec::new();
         let mut refused = 0u64;
-        let own = agent.carried_bytes() - agent.carried_staged_bytes();
-        let mut hold = Hold { room, on_board: own };
+        let mut hold = Hold { room, on_board: agent.own_carried_bytes() };
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // Only the sink process's own answer counts.
@@ -193,7 +202,7 @@ impl<'c> Link<'c> {
             }
             false
         });
-        if answered {
+        if let (true, Some(staged)) = (answered, staged) {
             // Sent before the batches that list them: here by now, unless
             // this UAV's buffer was full (the sink hands them again after
             // the lease).
@@ -267,7 +276,7 @@ impl<'c> Link<'c> {
                         tracing::warn!("the ledger refused {} readings (MAC) and {} (malformed)", a.forged, a.rejected);
                     }
                     let delivered: Vec<Carried> = agent.carried.drain(..n).collect();
-                    let on_board = agent.carried_bytes() - agent.carried_staged_bytes();
+                    let on_board = agent.own_carried_bytes();
                     let mut pool = self.pool.borrow_mut();
                     for c in delivered {
                         match c.payload {
@@ -473,28 +482,23 @@ pub fn take_staged(
     got: &mut Vec<Carried>,
 ) -> u64 {
     let mut refused = 0;
+    let Header { incarnation, seq, .. } = req.header;
     while let Ok(Some(s)) = sub.receive() {
         // Copied out of shared memory before it is checked.
         let tag: Staged = *s.user_header();
-        let Header { incarnation, seq, .. } = req.header;
-        if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) {
-            ipc::give_back_read_pages(&s);
-            continue;
-        }
-        if !from_sink(&s) {
-            ipc::give_back_read_pages(&s);
-            refused += 1;
-            continue;
-        }
         let r = Reading { offset: STAGED, ..tag.reading };
-        let i = expect.iter().position(|e| *e == r);
-        let Some(i) = i.filter(|_| s.payload().len() == r.bytes as usize) else {
-            ipc::give_back_read_pages(&s);
-            refused += 1;
-            continue;
-        };
-        expect.swap_remove(i);
-        got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
+        let listed = expect.iter().position(|e| *e == r).filter(|_| s.payload().len() == r.bytes as usize);
+        match listed {
+            _ if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) => {}
+            Some(i) if from_sink(&s) => {
+                expect.swap_remove(i);
+                got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
+                continue;
+            }
+            _ => refused += 1,
+        }
+        // Not kept: another's, or malformed.
+        ipc::give_back_read_pages(&s);
     }
     if !expect.is_empty() {
         tracing::debug!("{} staged readings listed but not received (left to the lease)", expect.len());

@@ -311,10 +311,7 @@ fn stage_all(st: &mut SinkStore, stage: &mut datamule_sinks::Stage, now: f64) ->
     if !stage.on() {
         return Ok(());
     }
-    let handed = st
-        .hand_over(0, 0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS)
-        .map_err(|e| e.to_string())?
-        .concat();
+    let handed = st.choose(0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS).concat();
     let mut buf = Vec::new();
     let mut loans = Vec::new();
     for h in &handed {
@@ -354,11 +351,7 @@ fn synthetic_readings(readings: usize, bytes: usize) -> [Reading; MAX_BATCH] {
     out
 }
 
-fn synthetic_answer(
-    req: &iceoryx2::active_request::ActiveRequest<ipc::Ipc, CollectRequest, (), [u8], CollectBatch>,
-    readings: usize,
-    bytes: usize,
-) -> Result<(), String> {
+fn synthetic_answer(req: &ipc::CollectIn, readings: usize, bytes: usize) -> Result<(), String> {
     let msg = req.loan_slice_uninit(bytes.max(1)).map_err(|e| format!("{e:?}"))?;
     let mut msg = msg.write_from_fn(|_| 0u8);
     *msg.user_header_mut() = CollectBatch {

@@ -147,8 +147,7 @@ fn unix_handover(store: &Path, from_memory: bool) -> std::io::Result<Vec<f64>> {
         let mut buf: Vec<MaybeUninit<u8>> = Vec::new();
         let mut produced = std::collections::HashMap::new();
         if from_memory {
-            let all =
-                st.hand_over(0, 0, -1.0, f64::NEG_INFINITY, u64::MAX, LIMITS).map_err(std::io::Error::other)?.concat();
+            let all = st.choose(0, -1.0, f64::NEG_INFINITY, u64::MAX, LIMITS).concat();
             for h in &all {
                 buf.resize(h.reading.bytes as usize, MaybeUninit::new(0));
                 let p = st.read_payload(h, &mut buf).map_err(std::io::Error::other)?;

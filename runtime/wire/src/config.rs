@@ -260,6 +260,12 @@ impl RuntimeConfig {
         Ok(())
     }
 
+    /// The sinks (planner indices) sink process `k` hosts, of `n`.
+    pub fn sinks_of_process(&self, k: usize, n: usize) -> std::ops::Range<usize> {
+        let per = self.sinks_per_process;
+        (k * per).min(n)..((k + 1) * per).min(n)
+    }
+
     /// The payload size of each reading of sink `sink_id`.
     pub fn reading_bytes_of(&self, sink_id: &str) -> u32 {
         self.sink_reading_bytes.get(sink_id).copied().unwrap_or(self.reading_bytes)

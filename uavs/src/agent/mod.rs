@@ -308,6 +308,12 @@ impl<'a> Agent<'a> {
         self.carried.iter().filter(|c| matches!(c.payload, Payload::Staged(_))).map(|c| c.payload.len() as u64).sum()
     }
 
+    /// The rest: copies in the UAV's own memory (what its payload pool
+    /// counts).
+    pub fn own_carried_bytes(&self) -> u64 {
+        self.carried_bytes() - self.carried_staged_bytes()
+    }
+
     fn violate(&mut self, kind: usize) {
         self.violations[kind] = self.violations[kind].saturating_add(1);
         self.saved.conformance.violations[kind] += 1;

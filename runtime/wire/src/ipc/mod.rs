@@ -52,6 +52,8 @@ pub type Notifier = iceoryx2::port::notifier::Notifier<Ipc>;
 pub type CollectService = request_response::PortFactory<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectServer = iceoryx2::port::server::Server<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectClient = iceoryx2::port::client::Client<Ipc, CollectRequest, (), [u8], CollectBatch>;
+/// A hand-over request as the sink process serves it.
+pub type CollectIn = iceoryx2::active_request::ActiveRequest<Ipc, CollectRequest, (), [u8], CollectBatch>;
 /// One hand-over batch as the UAV receives it.
 pub type CollectAnswer = iceoryx2::response::Response<Ipc, [u8], CollectBatch>;
 /// Staged payloads of a sink process: one reading's payload a sample, its

@@ -31,6 +31,11 @@ pub const INITIAL_SLICE_BYTES: usize = 64 << 10;
 /// payload (their shared memory by up to 31 MiB, three runs; batched:
 /// 1.00x to 1.06x), a growth not yet explained.
 pub const STAGE_MIN_BYTES: usize = 256 << 10;
+
+/// Whether a reading of `bytes` payload bytes is staged.
+pub fn stages(bytes: usize) -> bool {
+    bytes >= STAGE_MIN_BYTES
+}
 /// Staged samples a sink process holds ready (its newest readings; older
 /// ones are read from its buffer at the hand-over, as small ones are).
 pub const STAGE_LOANS: usize = 32;
