@@ -5,6 +5,8 @@
 //!
 //! [`export`] writes QGroundControl missions and GeoJSON maps of a round.
 //! [`model`] writes the resolved problem for solvers outside datamule.
+//! [`palette`] is the one set of colours a run is shown in (live map,
+//! GeoJSON, MCAP).
 //!
 //! Everything here is computed from the planner's [`RoundPlan`]s; no
 //! figure is recomputed or adjusted for display. Files are written by the
@@ -18,6 +20,7 @@ pub mod experiments;
 pub mod export;
 pub mod map;
 pub mod model;
+pub mod palette;
 pub mod plot;
 pub mod png;
 pub mod svg;

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 pub mod cdp;
+pub mod qgc;
 
 /// A test's run directory under the system's temp directory
 /// (`datamule-NAME-PID`), emptied when made and removed when the test
