@@ -9,7 +9,8 @@ use clap::Subcommand;
 pub struct ProbeArgs {
     #[command(subcommand)]
     pub what: ProbeCommand,
-    /// The run to attach to (default: the only one running under ./runs).
+    /// The run to attach to (default: the only one running under ./runs). echo, hz, latency,
+    /// status, web and record wait for the run to start (and for DIR to appear), saying so.
     #[arg(long, global = true)]
     pub run_dir: Option<PathBuf>,
 }
@@ -55,9 +56,10 @@ pub enum ProbeCommand {
         #[arg(long, default_value = "127.0.0.1")]
         bind: std::net::IpAddr,
     },
-    /// Record the allocator's inputs and decisions to FILE, until the run ends (or Ctrl-C).
-    /// FILE.mcap: as MCAP for Foxglove (recorded natively beside it, then exported); any other
-    /// name: datamule's own format, which `probe replay` reads.
+    /// Record the allocator's inputs and decisions to FILE, from the run's start until it ends
+    /// (or Ctrl-C). FILE.mcap: as MCAP for Foxglove (recorded natively beside it, then
+    /// exported); any other name: datamule's own format, which `probe replay` reads. Nothing
+    /// recorded: exit 1, no file.
     Record {
         file: PathBuf,
         /// Stop after this many seconds.
@@ -133,7 +135,16 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let dir = probe::find_run(args.run_dir.as_deref())?;
+    let dir = match &args.what {
+        ProbeCommand::List => probe::find_run(args.run_dir.as_deref())?,
+        // The others follow a run: they wait for one to start.
+        _ => probe::find_or_await_run(args.run_dir.as_deref(), || {
+            eprintln!("waiting for a run to appear under ./runs (Ctrl-C to stop; --run-dir DIR names one)")
+        })?,
+    };
+    if !matches!(args.what, ProbeCommand::List | ProbeCommand::Web { .. }) {
+        await_start(&dir)?;
+    }
     match args.what {
         ProbeCommand::List => print!("{}", probe::list(&dir)?),
         ProbeCommand::Echo { topic, count, json } => probe::echo(&dir, &topic, count, json, |l| println!("{l}"))?,
@@ -166,9 +177,12 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
         },
         ProbeCommand::Web { port, bind } => {
             let root = dir.root.display().to_string();
-            probe::web::serve(&dir, std::net::SocketAddr::new(bind, port), |addr| {
-                println!("live map of {root} at http://{addr}/ (Ctrl-C to stop)");
-            })?;
+            probe::web::serve(
+                &dir,
+                std::net::SocketAddr::new(bind, port),
+                || eprintln!("{root}: waiting for the run to be set up (Ctrl-C to stop)"),
+                |addr| println!("live map of {root} at http://{addr}/ (Ctrl-C to stop)"),
+            )?;
         }
         ProbeCommand::Record { file, seconds, force } => {
             refuse_existing(&file, force)?;
@@ -181,8 +195,10 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
                     s.seconds, s.records, s.steps, s.decisions, s.lost_chunks
                 ));
                 bar.tick();
-            })?;
+            });
             bar.finish_and_clear();
+            // Nothing recorded: the error says why, and no file is left.
+            let stats = stats?;
             println!(
                 "recorded {} records in {:.1} s to {}: {} snapshots, {} inputs, {} steps, {} decisions, {} bytes",
                 stats.records,
@@ -197,9 +213,6 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
             if stats.lost_chunks > 0 {
                 println!("warning: {} chunks lost (the recorder fell behind); replay stops there", stats.lost_chunks);
             }
-            if stats.records == 0 {
-                anyhow::bail!("nothing recorded: the allocator never sent a snapshot (is it running?)");
-            }
             if mcap {
                 let exported = export::export(&native, &file)?;
                 std::fs::remove_file(&native)?;
@@ -207,6 +220,29 @@ pub fn probe(args: ProbeArgs) -> Result<()> {
             }
         }
         ProbeCommand::Replay { .. } | ProbeCommand::Export { .. } => unreachable!("handled above"),
+    }
+    Ok(())
+}
+
+/// Wait for the run at `dir` to start, saying so on standard error while
+/// it does (one line per change: the run set up, its processes ready).
+fn await_start(dir: &datamule_wire::rundir::RunDir) -> Result<()> {
+    let root = dir.root.display().to_string();
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let mut waited = false;
+    let r = datamule_probe::wait_for_start(dir, |w| {
+        // A line once (the spinner shows only on a terminal), then updates.
+        if !waited {
+            bar.suspend(|| eprintln!("{root}: {w} (Ctrl-C to stop)"));
+        }
+        waited = true;
+        bar.set_message(format!("{root}: {w}"));
+    });
+    bar.finish_and_clear();
+    let (info, _) = r?;
+    if waited {
+        eprintln!("{root}: the run has started ({} scenario minutes per second)", info.time_scale);
     }
     Ok(())
 }

@@ -271,3 +271,24 @@ fn evaluate_costs_routes_from_elsewhere_and_search_starts_from_them() {
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).expect("model is JSON");
     assert_eq!(m["sinks"].as_array().map(Vec::len), Some(30), "{m}");
 }
+
+#[test]
+fn a_recorder_of_a_run_that_never_starts_says_so_and_leaves_no_file() {
+    // A run set up (run.json with no start yet) whose supervisor is gone:
+    // a recorder waiting for its start must stop, say why, and write
+    // nothing (it used to leave an empty file and blame the allocator).
+    let dir = scratch("record-never");
+    let run = dir.join("run");
+    let rd = datamule_wire::rundir::RunDir::new(&run);
+    rd.create().unwrap();
+    let mut gone = Command::new("true").spawn().unwrap();
+    let pid = gone.id();
+    gone.wait().unwrap();
+    let info = datamule_wire::rundir::RunInfo::example(pid);
+    datamule_wire::rundir::write_json(&rd.info_path(), &info).unwrap();
+    let out = dir.join("x.mcap");
+    let o = datamule(&["probe", "record", out.to_str().unwrap(), "--run-dir", run.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("ended before it started"), "{}", stderr(&o));
+    assert!(!out.exists() && !out.with_extension("mcap.native").exists(), "no file left");
+}

@@ -174,6 +174,61 @@ impl Browser {
     }
 }
 
+/// A decoded screenshot: its pixels, to compare with what the page says
+/// it drew.
+#[derive(Debug)]
+pub struct Picture {
+    pub width: u32,
+    pub height: u32,
+    rgba: Vec<u8>,
+}
+
+impl Picture {
+    /// Decode a PNG screenshot.
+    pub fn of(png: &[u8]) -> Picture {
+        let mut d = png::Decoder::new(std::io::Cursor::new(png));
+        d.set_transformations(png::Transformations::EXPAND);
+        let mut reader = d.read_info().expect("a PNG");
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).expect("a frame");
+        let channels = info.color_type.samples();
+        let rgba = buf[..info.buffer_size()]
+            .chunks(channels)
+            .flat_map(|c| match channels {
+                4 => [c[0], c[1], c[2], c[3]],
+                3 => [c[0], c[1], c[2], 255],
+                _ => [c[0], c[0], c[0], 255],
+            })
+            .collect();
+        Picture { width: info.width, height: info.height, rgba }
+    }
+
+    /// The colour at CSS pixel (x, y) (the browser runs at device scale 1).
+    pub fn at(&self, x: f64, y: f64) -> [u8; 3] {
+        let (x, y) = (x.floor() as u32, y.floor() as u32);
+        assert!(
+            x < self.width && y < self.height,
+            "({x}, {y}) is outside the {}x{} screenshot",
+            self.width,
+            self.height
+        );
+        let i = 4 * (y * self.width + x) as usize;
+        [self.rgba[i], self.rgba[i + 1], self.rgba[i + 2]]
+    }
+}
+
+/// `#rrggbb` as bytes.
+pub fn hex(c: &str) -> [u8; 3] {
+    let c = c.trim_start_matches('#');
+    let b = |i: usize| u8::from_str_radix(&c[i..i + 2], 16).unwrap_or_else(|_| panic!("a colour: {c}"));
+    [b(0), b(2), b(4)]
+}
+
+/// Whether two colours are the same to rounding (2 a channel).
+pub fn same_colour(a: [u8; 3], b: [u8; 3]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.abs_diff(y) <= 2)
+}
+
 impl Drop for Browser {
     fn drop(&mut self) {
         let _ = self.child.kill();

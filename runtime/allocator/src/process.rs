@@ -3,7 +3,7 @@
 //! Or, in replay mode (`probe replay`), fed from a replayer's journal.
 
 use std::io::Write;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use datamule_wire::abi::allocator_journal::JournalChunk;
 use datamule_wire::abi::allocator_to_uav::Assignment;
@@ -16,6 +16,7 @@ use datamule_wire::clock::{epoch_possible, mono_ns, SimClock};
 use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
 use datamule_wire::refusals::{Follow, MALFORMED};
 use datamule_wire::rundir::{RunDir, RunDirError};
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
@@ -45,7 +46,18 @@ struct Outbox {
     wakes: Vec<Notifier>,
     incarnation: u32,
     seq: u64,
+    /// When the publishers last looked for new subscribers.
+    connected: Instant,
 }
+
+/// How often the assignment publishers look for new subscribers: a
+/// service's history (each UAV's current assignment) reaches a late
+/// subscriber, a probe or the live map attached after the plan was sent,
+/// only when its publisher does (iceoryx2 runs no background thread), and
+/// an idle UAV's assignment may not be sent again for a round. A second
+/// is about as soon as a person looking at the map notices; the look is a
+/// scan of each service's subscriber list, once a second.
+const CONNECT_EVERY: Duration = Duration::from_secs(1);
 
 impl Outbox {
     fn send(&mut self, a: &Assignment, sim_time: f64) {
@@ -56,6 +68,17 @@ impl Outbox {
         if let (Some(p), Some(w)) = (self.publishers.get(u), self.wakes.get(u)) {
             let _ = p.send_copy(a);
             let _ = w.notify();
+        }
+    }
+
+    /// Let late subscribers have each UAV's current assignment (the
+    /// history), at most every [`CONNECT_EVERY`].
+    fn reach_late_subscribers(&mut self) {
+        if self.connected.elapsed() >= CONNECT_EVERY {
+            self.connected = Instant::now();
+            for p in &self.publishers {
+                let _ = p.update_connections();
+            }
         }
     }
 }
@@ -73,6 +96,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         wakes: (0..p.uavs.len()).map(|u| ipc::notifier(node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?,
         incarnation,
         seq: 0,
+        connected: Instant::now(),
     };
     let mut journal = JournalWriter::open(node, ipc::JOURNAL, incarnation, false)?;
     let mut picture = Picture::new(p, child.info.round_minutes, &child.cfg);
@@ -173,6 +197,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
                 planned.round, planned.z, planned.unvisited, planned.background, planned.changed
             );
         }
+        outbox.reach_late_subscribers();
         malformed.sync(&mut child.refusals(), picture.dropped());
         // Wake for the clock's next event (a round's start, a silence
         // deadline) on time, not at the next tick.

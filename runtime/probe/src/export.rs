@@ -13,12 +13,21 @@
 //!   `/allocator/end`: the journal's own records.
 //!
 //! Log time is the record's own monotonic time (a message's receipt, a
-//! step's time) mapped to wall time through the run's epoch pair in
-//! `run.json`; a record without a time of its own (control, decision,
-//! snapshot, gap) takes the last time before it. For a geographic scenario
-//! each telemetry also goes to `/uav/<id>/fix` as `foxglove.LocationFix`,
-//! and the network is on `/network` as `foxglove.GeoJSON`, once, so
-//! Foxglove's Map panel shows the fleet over its sinks and bases.
+//! step's time) mapped to wall time through the run's start
+//! ([`datamule_wire::start::RunTime`], the epoch pair in the recording's
+//! `run.json`), never before the start; a record without a time of its
+//! own (control, decision, snapshot, gap) takes the last time before it,
+//! and those first in the file (the snapshot a recording opens with) the
+//! first time after them. A recording whose `run.json` has no start is
+//! refused: its times cannot be placed. For a geographic scenario each
+//! telemetry also goes to `/uav/<id>/fix` as `foxglove.LocationFix` (at
+//! the flight altitude while airborne, in the UAV's colour), and the
+//! network is on `/network` as `foxglove.GeoJSON`, once, at the first log
+//! time, so Foxglove's Map panel shows the fleet over its sinks and bases.
+//!
+//! Chunks are zstd-compressed, as Foxglove and the `mcap` readers read
+//! them (the zstd crate builds libzstd with the C compiler every Rust
+//! toolchain here has).
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -28,8 +37,9 @@ use datamule_allocator::record::Record;
 use datamule_planner::scenario::{Format, GeoFrame};
 use datamule_planner::{Scenario, ScenarioLoadError};
 use datamule_report::export::geojson;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::rundir::RunInfo;
+use datamule_report::palette;
+use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_wire::start::RunTime;
 use mcap::records::MessageHeader;
 use serde::Serialize;
 use serde_json::{json, Value};
@@ -50,6 +60,9 @@ pub struct ExportStats {
 /// Export the recording at `rec` to `out` (MCAP).
 pub fn export(rec: &Path, out: &Path) -> Result<ExportStats, RecordingError> {
     let r = read(rec)?;
+    if RunTime::of(&r.info).is_none() {
+        return Err(RecordingError::NotStarted { path: rec.to_owned() });
+    }
     let scenario = scenario_of(&r).map_err(|source| RecordingError::Scenario { path: rec.to_owned(), source })?;
     write(&r, &scenario, out)
 }
@@ -67,60 +80,73 @@ pub fn scenario_of(r: &Recording) -> Result<Scenario, ScenarioLoadError> {
 
 /// Write `r`, made on `scenario`, to `out` as MCAP.
 pub fn write(r: &Recording, scenario: &Scenario, out: &Path) -> Result<ExportStats, RecordingError> {
+    let mut clock = LogClock::new(r).ok_or_else(|| RecordingError::NotStarted { path: out.to_owned() })?;
     let file = std::fs::File::create(out).map_err(io(out))?;
-    let opts = mcap::WriteOptions::new().compression(None).profile("").library("datamule");
+    let opts = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").library("datamule");
     let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err(out))?;
     let mut channels = Channels::default();
     let mut stats = ExportStats { geo: scenario.geo.is_some(), ..ExportStats::default() };
-    let mut clock = LogClock::new(&r.info);
     let problem = &scenario.problem;
-    // The network once, at the first record's time.
-    if let (Some(frame), Some(first)) = (&scenario.geo, r.records.first()) {
+    // The network once, at the first log time.
+    if let Some(frame) = &scenario.geo {
         let fc = geojson::network(problem, frame);
         let msg = json!({ "geojson": serde_json::to_string(&fc).expect("GeoJSON serialises") });
-        let t = LogClock::new(&r.info).at(first);
-        channels.put(&mut w, "/network", &FOXGLOVE_GEOJSON, &msg, t, &mut stats).map_err(mcap_err(out))?;
+        channels.put(&mut w, "/network", &FOXGLOVE_GEOJSON, &msg, clock.first, &mut stats).map_err(mcap_err(out))?;
     }
     for rec in &r.records {
         let t = clock.at(rec);
         let (topic, schema, msg) = topic_of(rec);
         channels.put(&mut w, topic, schema, &msg, t, &mut stats).map_err(mcap_err(out))?;
         if let (Record::Telemetry { msg, .. }, Some(frame)) = (rec, &scenario.geo) {
-            if let Some(uav) = problem.uavs.get(msg.uav as usize) {
-                let fix = location_fix(frame, msg, t, &uav.id);
-                channels
-                    .put(&mut w, &format!("/uav/{}/fix", uav.id), &FOXGLOVE_LOCATION_FIX, &fix, t, &mut stats)
-                    .map_err(mcap_err(out))?;
+            let Some(uav) = problem.uavs.get(msg.uav as usize) else { continue };
+            // A position that is not one (the allocator journals what it
+            // received) has no fix: Foxglove's schema wants numbers.
+            if !msg.pos.iter().all(|x| x.is_finite()) {
+                continue;
             }
+            let air = Airborne { altitude_m: scenario.export.altitude_m, colour: palette::uav(msg.uav as usize) };
+            let fix = location_fix(frame, msg, t, &uav.id, &air);
+            channels
+                .put(&mut w, &format!("/uav/{}/fix", uav.id), &FOXGLOVE_LOCATION_FIX, &fix, t, &mut stats)
+                .map_err(mcap_err(out))?;
         }
     }
     w.finish().map_err(mcap_err(out))?;
     Ok(stats)
 }
 
-/// Log times: monotonic record times mapped to wall time, never going back.
+/// Log times: monotonic record times mapped to wall time through the
+/// run's start, never before it and never going back.
 struct LogClock {
-    offset: i128,
+    time: RunTime,
+    /// The first record's time of its own (the start if none has one):
+    /// what the records before it take.
+    first: u64,
     last: u64,
 }
 
 impl LogClock {
-    fn new(info: &RunInfo) -> Self {
-        let offset = if info.epoch_wall_ns > 0 { info.epoch_wall_ns as i128 - info.epoch_ns as i128 } else { 0 };
-        LogClock { offset, last: 0 }
+    /// None for a recording of a run that had not started.
+    fn new(r: &Recording) -> Option<Self> {
+        let time = RunTime::of(&r.info)?;
+        let first = r.records.iter().find_map(own_time).map_or(time.epoch_wall_ns, |m| time.wall_ns_at(m));
+        Some(LogClock { time, first, last: first })
     }
 
     fn at(&mut self, r: &Record) -> u64 {
-        let own = match r {
-            Record::Readiness { recv_wall, .. } | Record::Telemetry { recv_wall, .. } => Some(*recv_wall),
-            Record::Step { wall, .. } => Some(*wall),
-            _ => None,
-        };
-        if let Some(mono) = own {
-            let wall = (mono as i128 + self.offset).clamp(0, u64::MAX as i128) as u64;
-            self.last = self.last.max(wall);
+        if let Some(mono) = own_time(r) {
+            self.last = self.last.max(self.time.wall_ns_at(mono));
         }
         self.last
+    }
+}
+
+/// A record's own monotonic time, if it has one.
+fn own_time(r: &Record) -> Option<u64> {
+    match r {
+        Record::Readiness { recv_wall, .. } | Record::Telemetry { recv_wall, .. } => Some(*recv_wall),
+        Record::Step { wall, .. } => Some(*wall),
+        _ => None,
     }
 }
 
@@ -160,14 +186,27 @@ fn topic_of(r: &Record) -> (&'static str, &'static SchemaDef, Value) {
     }
 }
 
-fn location_fix(frame: &GeoFrame, t: &Telemetry, log_time: u64, id: &str) -> Value {
+/// How a fix is drawn: the flight altitude above the ground while
+/// airborne, and the UAV's colour (the live map's and the GeoJSON's).
+struct Airborne {
+    altitude_m: f64,
+    colour: palette::Rgb,
+}
+
+fn location_fix(frame: &GeoFrame, t: &Telemetry, log_time: u64, id: &str, air: &Airborne) -> Value {
     let g = frame.to_geo(datamule_planner::node::Pos::new(t.pos[0], t.pos[1], t.pos[2]));
+    // Flying, or holding over a sink (as the QGroundControl mission does,
+    // at [export] altitude_m above home); standing at a base, on the ground.
+    let airborne = matches!(UavPhase::from_wire(t.phase), Some(UavPhase::Flying | UavPhase::Waiting));
+    let altitude = g[2] + if airborne { air.altitude_m } else { 0.0 };
+    let [r, g_, b] = air.colour.unit();
     json!({
         "timestamp": { "sec": log_time / 1_000_000_000, "nsec": log_time % 1_000_000_000 },
         "frame_id": id,
-        "latitude": g[0], "longitude": g[1], "altitude": g[2],
+        "latitude": g[0], "longitude": g[1], "altitude": (altitude * 100.0).round() / 100.0,
         "position_covariance": ([0.0f64; 9]),
         "position_covariance_type": 0,
+        "color": { "r": r, "g": g_, "b": b, "a": 1.0 },
     })
 }
 
@@ -363,18 +402,25 @@ static GAP: SchemaDef = SchemaDef { name: "datamule.JournalGap", fields: || vec!
 
 static END: SchemaDef = SchemaDef { name: "datamule.JournalEnd", fields: || vec![] };
 
-/// Foxglove's well-known schemas, as Foxglove publishes them for JSON.
+/// Foxglove's well-known schemas for JSON, with the fields datamule
+/// writes, each as Foxglove's published schema types it (numbers, never
+/// null: `@foxglove/schemas`' JSON Schema; `scripts/check_mcap.py`
+/// validates every message against that published text too).
 static FOXGLOVE_LOCATION_FIX: SchemaDef = SchemaDef {
     name: "foxglove.LocationFix",
     fields: || {
+        let number = || json!({ "type": "number" });
+        let colour = object("foxglove.Color", &[("r", number()), ("g", number()), ("b", number()), ("a", number())]);
+        let nsec = json!({ "type": "integer", "minimum": 0, "maximum": 999_999_999 });
         vec![
-            ("timestamp", object("time", &[("sec", int()), ("nsec", int())])),
+            ("timestamp", object("time", &[("sec", json!({ "type": "integer", "minimum": 0 })), ("nsec", nsec)])),
             ("frame_id", string()),
-            ("latitude", num()),
-            ("longitude", num()),
-            ("altitude", num()),
-            ("position_covariance", array(num(), Some(9))),
+            ("latitude", number()),
+            ("longitude", number()),
+            ("altitude", number()),
+            ("position_covariance", array(number(), Some(9))),
             ("position_covariance_type", json!({ "type": "integer", "enum": [0, 1, 2, 3] })),
+            ("color", colour),
         ]
     },
 };
@@ -398,4 +444,62 @@ pub fn schemas() -> Vec<(&'static str, Value)> {
     .iter()
     .map(|s| (s.name, s.schema()))
     .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use datamule_allocator::record::RecordingHeader;
+    use datamule_wire::abi::uav_to_allocator::Telemetry;
+
+    use super::*;
+
+    fn recording(epoch_ns: u64, epoch_wall_ns: u64, records: Vec<Record>) -> Recording {
+        let info =
+            datamule_wire::rundir::RunInfo { epoch_ns, epoch_wall_ns, ..datamule_wire::rundir::RunInfo::example(1) };
+        let header = RecordingHeader {
+            format: 0,
+            abi: 0,
+            info_json: String::new(),
+            scenario_text: String::new(),
+            source: String::new(),
+            started_wall_ns: 0,
+        };
+        Recording { header, info, records }
+    }
+
+    const EPOCH: u64 = 5_000_000_000;
+    const WALL: u64 = 1_800_000_000_000_000_000;
+
+    #[test]
+    fn records_without_a_time_of_their_own_take_the_first_one_not_zero() {
+        // The snapshot a recording opens with has no time: it takes the
+        // first step's, never 0 (Foxglove showed 1970 for it).
+        let r = recording(
+            EPOCH,
+            WALL,
+            vec![
+                Record::Gap { lost_chunks: 0 },
+                Record::Step { now: 1.0, wall: EPOCH + 2_000 },
+                Record::Control(Default::default()),
+            ],
+        );
+        let mut c = LogClock::new(&r).expect("started");
+        assert_eq!(c.first, WALL + 2_000);
+        let times: Vec<u64> = r.records.iter().map(|rec| c.at(rec)).collect();
+        assert_eq!(times, vec![WALL + 2_000, WALL + 2_000, WALL + 2_000]);
+    }
+
+    #[test]
+    fn a_record_before_the_start_is_placed_at_the_start_and_times_never_go_back() {
+        let t = |recv: u64| Record::Telemetry { msg: Telemetry::default(), recv_wall: recv };
+        let r = recording(EPOCH, WALL, vec![t(EPOCH - 1_000_000), t(EPOCH + 10), t(EPOCH + 5)]);
+        let mut c = LogClock::new(&r).unwrap();
+        let times: Vec<u64> = r.records.iter().map(|rec| c.at(rec)).collect();
+        assert_eq!(times, vec![WALL, WALL + 10, WALL + 10]);
+    }
+
+    #[test]
+    fn a_recording_of_a_run_not_started_has_no_clock() {
+        assert!(LogClock::new(&recording(0, 0, vec![])).is_none());
+    }
 }

@@ -28,6 +28,7 @@ use std::path::{Path, PathBuf};
 
 use datamule_wire::ipc::{self, Ipc, IpcError};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
+use datamule_wire::start::{self, RunStartError, RunTime, Waiting};
 use iceoryx2::prelude::Node;
 use thiserror::Error;
 
@@ -59,11 +60,52 @@ pub enum ProbeError {
         "the run's info.json names no UAVs (a run started by an older datamule): its assignments cannot be tapped"
     )]
     NoUavs,
+    #[error(transparent)]
+    Start(#[from] RunStartError),
+    #[error("the run in {0} has not started yet (wait for it with `datamule probe`, which waits by itself)")]
+    NotStarted(PathBuf),
 }
 
 /// Whether a run is still going: its supervisor lives and no summary yet.
 pub fn is_live(dir: &RunDir, info: &RunInfo) -> bool {
-    Path::new(&format!("/proc/{}", info.supervisor_pid)).exists() && !dir.summary().exists()
+    start::run_alive(dir, info)
+}
+
+/// Wait for the run at `dir` to start ([`start::wait_for_start`]): every
+/// probe that reads the run's time maps it through the start, so it waits
+/// for it, calling `waiting` on every change of what it waits for.
+pub fn wait_for_start(dir: &RunDir, waiting: impl FnMut(Waiting)) -> Result<(RunInfo, RunTime), ProbeError> {
+    Ok(start::wait_for_start(dir, waiting)?)
+}
+
+/// The run's info and time, which must have started (the caller waited
+/// with [`wait_for_start`]).
+pub(crate) fn started(dir: &RunDir) -> Result<(RunInfo, RunTime), ProbeError> {
+    let info = dir.read_info()?;
+    let time = RunTime::of(&info).ok_or_else(|| ProbeError::NotStarted(dir.root.clone()))?;
+    Ok((info, time))
+}
+
+/// The run to follow: the given directory (which may not exist yet: the
+/// follower waits for it), or the only live run under `./runs`, waiting
+/// for one to appear there if there is none yet (`waiting` is told).
+pub fn find_or_await_run(run_dir: Option<&Path>, mut waiting: impl FnMut()) -> Result<RunDir, ProbeError> {
+    if run_dir.is_some() {
+        return find_run(run_dir);
+    }
+    let root = PathBuf::from("runs");
+    let mut told = false;
+    start::watch_until(&root, || match find_run(None) {
+        Ok(d) => Ok(Some(d)),
+        Err(ProbeError::NoRun(_)) => {
+            if !told {
+                told = true;
+                waiting();
+            }
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    })
 }
 
 /// The run to attach to: the given directory, or the only live run under
@@ -92,7 +134,12 @@ pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
 /// A node of the run's domain for a probe.
 pub(crate) fn attach(dir: &RunDir) -> Result<(RunInfo, Node<Ipc>), ProbeError> {
     let info = dir.read_info()?;
-    let config = ipc::run_config(&info.prefix)?;
-    let node = ipc::node(&config, &format!("probe-{}", std::process::id()))?;
+    let node = node_of(&info)?;
     Ok((info, node))
+}
+
+/// A probe's node in the domain of the run of `info`.
+pub(crate) fn node_of(info: &RunInfo) -> Result<Node<Ipc>, ProbeError> {
+    let config = ipc::run_config(&info.prefix)?;
+    Ok(ipc::node(&config, &format!("probe-{}", std::process::id()))?)
 }

@@ -1,9 +1,12 @@
 //! `probe record FILE`: the allocator's journal (see
 //! `datamule_allocator::journal`) written to a file (format in
 //! `datamule_allocator::codec`), headed by the run's `run.json` and
-//! scenario. It starts at the allocator's next snapshot, follows allocator
-//! restarts (each new incarnation snapshots again) and ends when the run
-//! ends, at `--seconds`, or on Ctrl-C. And reading such a file back.
+//! scenario. It records a run that has started (the caller waits for the
+//! start: the header's `run.json` then holds the epoch pair every time in
+//! the file is mapped through), starts at the allocator's next snapshot,
+//! follows allocator restarts (each new incarnation snapshots again) and
+//! ends when the run ends, at `--seconds`, or on Ctrl-C. A recording that
+//! got nothing leaves no file. And reading such a file back.
 
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -20,7 +23,7 @@ use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::{attach, is_live, ProbeError};
+use crate::{is_live, node_of, started, ProbeError};
 
 #[derive(Debug, Error)]
 pub enum RecordingError {
@@ -44,6 +47,26 @@ pub enum RecordingError {
     Allocator(String),
     #[error("{path}: the recording's scenario: {source}")]
     Scenario { path: PathBuf, source: datamule_planner::ScenarioLoadError },
+    #[error(
+        "{path}: recorded before its run started (its run.json has no start), by a datamule older than this one: \
+         its times cannot be placed on the run's clock; record the run again"
+    )]
+    NotStarted { path: PathBuf },
+    #[error("nothing recorded ({why}), so no {path} was written")]
+    Nothing { path: PathBuf, why: String },
+}
+
+/// Why a recording ended.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordEnd {
+    /// The run ended (its summary is written, or its supervisor is gone).
+    #[default]
+    RunEnded,
+    /// `--seconds` passed.
+    Seconds,
+    /// The recorder was asked to stop (SIGINT, SIGTERM).
+    Stopped,
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {
@@ -65,6 +88,7 @@ pub struct RecordStats {
     pub allocator_restarts: u64,
     pub bytes: u64,
     pub seconds: f64,
+    pub ended: RecordEnd,
 }
 
 impl RecordStats {
@@ -81,15 +105,45 @@ impl RecordStats {
     }
 }
 
-/// `probe record FILE`: record the allocator's journal until the run ends,
-/// `seconds` pass, or SIGINT. `progress` is called about once a second.
+/// `probe record FILE`: record the allocator's journal of the started run
+/// at `dir` until the run ends, `seconds` pass, or SIGINT. `progress` is
+/// called about once a second. Nothing recorded is an error, and leaves
+/// no file.
 pub fn record(
+    dir: &RunDir,
+    out: &Path,
+    seconds: Option<f64>,
+    progress: impl FnMut(&RecordStats),
+) -> Result<RecordStats, RecordingError> {
+    let stats = record_into(dir, out, seconds, progress);
+    if let Ok(s) = &stats {
+        if s.records > 0 {
+            return stats;
+        }
+    }
+    // Nothing (or a failure before anything): no file that looks like a
+    // recording and holds none.
+    let wrote = std::fs::metadata(out).is_ok_and(|m| m.is_file());
+    let s = stats?;
+    if wrote {
+        std::fs::remove_file(out).map_err(io(out))?;
+    }
+    let why = match s.ended {
+        RecordEnd::RunEnded => format!("the run ended after {:.1} s before the allocator sent a snapshot", s.seconds),
+        RecordEnd::Seconds => format!("no allocator snapshot came in the {:.1} s given", s.seconds),
+        RecordEnd::Stopped => format!("stopped after {:.1} s, before the allocator sent a snapshot", s.seconds),
+    };
+    Err(RecordingError::Nothing { path: out.to_owned(), why })
+}
+
+fn record_into(
     dir: &RunDir,
     out: &Path,
     seconds: Option<f64>,
     mut progress: impl FnMut(&RecordStats),
 ) -> Result<RecordStats, RecordingError> {
-    let (info, node) = attach(dir)?;
+    let (info, _) = started(dir)?;
+    let node = node_of(&info)?;
     let header = RecordingHeader {
         format: codec::FORMAT_VERSION,
         abi: ABI_VERSION,
@@ -150,10 +204,15 @@ pub fn record(
             stats.seconds = start.elapsed().as_secs_f64();
             progress(&stats);
             // One more pass after the run ends, for what is in flight.
-            ended = !is_live(dir, &info);
+            if !is_live(dir, &info) {
+                (ended, stats.ended) = (true, RecordEnd::RunEnded);
+            }
         }
-        if seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s) || node.wait(Duration::from_millis(2)).is_err() {
-            ended = true;
+        if seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s) {
+            (ended, stats.ended) = (true, RecordEnd::Seconds);
+        }
+        if node.wait(Duration::from_millis(2)).is_err() {
+            (ended, stats.ended) = (true, RecordEnd::Stopped);
         }
     }
     file.flush().map_err(io(out))?;

@@ -9,11 +9,12 @@ use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::rundir::RunDir;
 
 use crate::message::{collect, phase_name, Message, Tap};
-use crate::{attach, ProbeError};
+use crate::{node_of, started, ProbeError};
 
 /// `probe status`: a table of UAVs and sinks from their latest messages.
 pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
-    let (info, node) = attach(dir)?;
+    let (info, time) = started(dir)?;
+    let node = node_of(&info)?;
     let (scenario, _) = dir.scenario(&info)?;
     let p = &scenario.problem;
     let taps = [Tap::open(&node, &info, "telemetry")?, Tap::open(&node, &info, "readiness")?];
@@ -31,7 +32,7 @@ pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
             _ => {}
         }
     }
-    let now = info.clock().now();
+    let now = time.now();
     let mut out = format!("run {} at t = {now:.1} min\n", dir.root.display());
     let _ = writeln!(
         out,

@@ -2,7 +2,8 @@
 //! ([`abi`], the only `#[repr(C)]` + `ZeroCopySend` types), the services
 //! of a run with their names and limits ([`ipc`]), scenario time and
 //! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
-//! run directory every child reads its setup from ([`rundir`]) and the
+//! run directory every child reads its setup from ([`rundir`]), the run's
+//! start and time as readers outside it map them ([`start`]), the
 //! `[runtime]` table ([`config`]), the skeleton of a child process's
 //! loop ([`child`]), real-time scheduling for the re-plan path
 //! ([`sched`]), and a process's resident memory ([`resident`]).
@@ -23,6 +24,7 @@ pub mod resident;
 pub mod rundir;
 pub mod sched;
 pub mod seal;
+pub mod start;
 
 /// The line a child prints on stdout once it is ready; the supervisor
 /// counts a child as started only when it has seen it.

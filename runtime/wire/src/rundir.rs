@@ -51,6 +51,25 @@ impl RunInfo {
     pub fn clock(&self) -> SimClock {
         SimClock { epoch_ns: self.epoch_ns, scale: self.time_scale }
     }
+
+    /// A run of one sink process and one UAV at time scale 10, set up by
+    /// `supervisor_pid` and not started (`epoch_ns` 0): what a reader
+    /// finds before the start, for tests of readers.
+    pub fn example(supervisor_pid: u32) -> RunInfo {
+        RunInfo {
+            prefix: "example".into(),
+            epoch_ns: 0,
+            epoch_wall_ns: 0,
+            time_scale: 10.0,
+            scenario_file: "scenario.toml".into(),
+            round_minutes: 1.0,
+            handover_lease_min: 2.0,
+            sink_procs: 1,
+            uavs: 1,
+            supervisor_pid,
+            runtime: RuntimeConfig::default(),
+        }
+    }
 }
 
 /// `RUN_DIR/children.json`: the children and their pids, written by the

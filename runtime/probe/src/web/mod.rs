@@ -5,6 +5,11 @@
 //! state as it changes as server-sent events on `/events`. The state comes
 //! from [`live::follow`]: read-only probes on the run's topics, on a thread
 //! of its own (iceoryx2 nodes stay on the thread that made them).
+//!
+//! Started before the run, it waits for the run to be set up (its
+//! `run.json`: the scenario to draw), then serves at once; the page says
+//! "starting" until the run's start, and its clock is the run's from then
+//! on.
 
 pub mod live;
 
@@ -18,6 +23,7 @@ use axum::response::IntoResponse;
 use axum::routing::get;
 use axum::Router;
 use datamule_wire::rundir::RunDir;
+use datamule_wire::start;
 use tokio_stream::wrappers::WatchStream;
 use tokio_stream::StreamExt;
 
@@ -35,17 +41,33 @@ struct Shared {
 }
 
 /// Serve the live map of the run at `dir` on `addr` until the process is
-/// stopped (SIGINT, SIGTERM); `ready` is told the bound address (port 0
-/// picks a free one). After the run ends the page keeps its last state,
-/// marked ended.
-pub fn serve(dir: &RunDir, addr: SocketAddr, ready: impl FnOnce(SocketAddr)) -> Result<(), ProbeError> {
-    let info = dir.read_info()?;
+/// stopped (SIGINT, SIGTERM); `waiting` is told once if the run is not set
+/// up yet, and `ready` the bound address (port 0 picks a free one). After
+/// the run ends the page keeps its last state, marked ended, with the
+/// summary's counts.
+pub fn serve(
+    dir: &RunDir,
+    addr: SocketAddr,
+    waiting: impl FnOnce(),
+    ready: impl FnOnce(SocketAddr),
+) -> Result<(), ProbeError> {
+    let mut waiting = Some(waiting);
+    let info = start::watch_until(&dir.root, || match dir.read_info() {
+        Ok(info) => Ok::<_, ProbeError>(Some(info)),
+        Err(_) => {
+            if let Some(w) = waiting.take() {
+                w();
+            }
+            Ok(None)
+        }
+    })?;
     if !is_live(dir, &info) {
         return Err(ProbeError::Web(format!("the run in {} is not running: nothing to follow", dir.root.display())));
     }
     let (scenario, _) = dir.scenario(&info)?;
-    let network = live::network(&scenario.problem, scenario.geo.is_some()).to_string();
-    let (tx, rx) = tokio::sync::watch::channel(Arc::new(String::from("{}")));
+    let network = live::network(&scenario.problem, scenario.geo.as_ref(), info.round_minutes).to_string();
+    let first = live::starting(datamule_wire::start::Waiting::Starting { ready: 0, children: 0 }).to_string();
+    let (tx, rx) = tokio::sync::watch::channel(Arc::new(first));
     // The follower ends when the process is asked to stop; so does the server.
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<Result<(), ProbeError>>();
     let follower = {

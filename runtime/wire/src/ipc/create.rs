@@ -87,7 +87,9 @@ pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError>
         .create()
         .map_err(|e| err("create", READINESS, e))?;
     // One service per UAV: its assignments must not be overwritten unread,
-    // and its history holds its latest for a restarted UAV or a late probe.
+    // and its history holds its latest for a restarted UAV or a late probe
+    // (delivered when the allocator's publisher next looks for new
+    // subscribers: at a send, and once a second).
     let assignment = (0..l.uavs)
         .map(|u| {
             let name = assignment(u);
