@@ -313,7 +313,7 @@ fn uav_status(p: &Problem, t: &Telemetry, a: Option<&Assignment>, now: f64, roun
             let next_round = (f64::from(a.round) + 1.0) * round_minutes;
             if a.n_collect == 0 {
                 return format!(
-                    "idle: not in round {}'s plan (cheaper without it); next round at t = {next_round:.1} min",
+                    "idle: round {}'s plan gives it no sinks; next round at t = {next_round:.1} min",
                     a.round
                 );
             }
@@ -432,7 +432,7 @@ speed = 300.0
         // A plan without sinks for it: the model's choice, said as such.
         let mut a = Assignment { epoch: 7, round: 2, ..Assignment::default() };
         let s = uav_status(&p, &idle(7, 0, -1.0), Some(&a), 9.0, 4.0);
-        assert_eq!(s, "idle: not in round 2's plan (cheaper without it); next round at t = 12.0 min");
+        assert_eq!(s, "idle: round 2's plan gives it no sinks; next round at t = 12.0 min");
         // A plan that leaves later: when, and for which sink.
         a.n_stops = 2;
         a.n_collect = 1;
