@@ -231,7 +231,7 @@ fn await_start(dir: &datamule_wire::rundir::RunDir) -> Result<()> {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let mut waited = false;
-    let r = datamule_probe::wait_for_start(dir, |w| {
+    let r = datamule_wire::start::wait_for_start(dir, |w| {
         // A line once (the spinner shows only on a terminal), then updates.
         if !waited {
             bar.suspend(|| eprintln!("{root}: {w} (Ctrl-C to stop)"));

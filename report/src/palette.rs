@@ -61,6 +61,17 @@ pub const SINK_IDLE: Rgb = Rgb(0xbb, 0xbb, 0xbb);
 /// to [`SINK_OLD`] (at two revisit periods).
 pub const SINK_FRESH: Rgb = Rgb(0x2a, 0x9d, 0x8f);
 pub const SINK_OLD: Rgb = Rgb(0xd6, 0x28, 0x28);
+/// A sink's colour: [`SINK_IDLE`] with nothing pending, else from
+/// [`SINK_FRESH`] to [`SINK_OLD`] as its oldest pending reading ages
+/// (`age` minutes) to two revisit periods (or 5 minutes, for a sink that
+/// is always ready).
+pub fn sink(pending: u64, age: Option<f64>, revisit: f64) -> Rgb {
+    match age {
+        Some(age) if pending > 0 => SINK_FRESH.towards(SINK_OLD, age / (2.0 * revisit).max(5.0)),
+        _ => SINK_IDLE,
+    }
+}
+
 /// Bases (squares) and links of P.
 pub const BASE: Rgb = Rgb(0x33, 0x33, 0x33);
 pub const LINK: Rgb = Rgb(0xd0, 0xd0, 0xd0);
@@ -120,5 +131,11 @@ mod tests {
         assert!((delta_e(Rgb(0, 0, 0), Rgb(255, 255, 255)) - 100.0).abs() < 0.5);
         assert_eq!(Rgb(0x2a, 0x9d, 0x8f).hex(), "#2a9d8f");
         assert_eq!(Rgb(0, 0, 0).towards(Rgb(200, 100, 0), 0.5), Rgb(100, 50, 0));
+        // A sink's colour: idle with nothing pending, old at two revisits.
+        assert_eq!(sink(0, Some(9.0), 1.0), SINK_IDLE);
+        assert_eq!(sink(3, None, 1.0), SINK_IDLE);
+        assert_eq!(sink(3, Some(0.0), 4.0), SINK_FRESH);
+        assert_eq!(sink(3, Some(8.0), 4.0), SINK_OLD);
+        assert_eq!(sink(3, Some(20.0), 1.0), SINK_OLD, "5 minutes for a sink always ready");
     }
 }

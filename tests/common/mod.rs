@@ -58,42 +58,24 @@ pub fn testkit_bin(name: &str) -> PathBuf {
 }
 
 /// Wait until `ready` gives a value, looking again each time a file in
-/// `dir` is created, written or renamed into it (inotify; the run's files
-/// are written there: `run.json`, `children.json`, the ledger and its
+/// `dir` is created, written or renamed into it (the product's own
+/// inotify watch, `datamule_wire::start::watch_until`; the run's files are
+/// written there: `run.json`, `children.json`, the ledger and its
 /// write-ahead log). No sleeps: a busy machine only makes it wait longer,
 /// up to `deadline`, where it fails naming `what`. `dir` may not exist
-/// yet: its parent is watched until it does.
+/// yet: its nearest existing ancestor is watched until it does.
 pub fn wait_on_files<T>(
     dir: &std::path::Path,
     deadline: std::time::Instant,
     what: &str,
     mut ready: impl FnMut() -> Option<T>,
 ) -> T {
-    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-    use nix::sys::inotify::{AddWatchFlags, InitFlags, Inotify};
-    use std::os::fd::AsFd;
-    let ino = Inotify::init(InitFlags::IN_NONBLOCK | InitFlags::IN_CLOEXEC).expect("inotify");
-    let mask = AddWatchFlags::IN_CREATE
-        | AddWatchFlags::IN_MODIFY
-        | AddWatchFlags::IN_CLOSE_WRITE
-        | AddWatchFlags::IN_MOVED_TO;
-    if let Some(parent) = dir.parent() {
-        ino.add_watch(parent, mask).expect("watch the run directory's parent");
-    }
-    let mut watching = false;
-    loop {
-        // Watch before looking, so a change after the look wakes the poll.
-        if !watching && dir.exists() {
-            watching = ino.add_watch(dir, mask).is_ok();
-        }
+    datamule_wire::start::watch_until(dir, || {
         if let Some(v) = ready() {
-            return v;
+            return Ok(Some(v));
         }
-        let left = deadline.saturating_duration_since(std::time::Instant::now());
-        assert!(!left.is_zero(), "{what}: not within the deadline");
-        let timeout = PollTimeout::try_from(left.min(std::time::Duration::from_secs(1))).expect("a short timeout");
-        let mut fds = [PollFd::new(ino.as_fd(), PollFlags::POLLIN)];
-        let _ = poll(&mut fds, timeout);
-        let _ = ino.read_events();
-    }
+        assert!(std::time::Instant::now() < deadline, "{what}: not within the deadline");
+        Ok::<_, datamule_wire::start::RunStartError>(None)
+    })
+    .unwrap_or_else(|e| panic!("{what}: {e}"))
 }

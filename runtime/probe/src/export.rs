@@ -25,9 +25,9 @@
 //! network is on `/network` as `foxglove.GeoJSON`, once, at the first log
 //! time, so Foxglove's Map panel shows the fleet over its sinks and bases.
 //!
-//! Chunks are zstd-compressed, as Foxglove and the `mcap` readers read
-//! them (the zstd crate builds libzstd with the C compiler every Rust
-//! toolchain here has).
+//! Chunks are zstd-compressed, a compression the MCAP format defines (the
+//! zstd crate builds libzstd with the C compiler); the tests read them back
+//! with the Rust and the Python `mcap` readers.
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -60,11 +60,9 @@ pub struct ExportStats {
 /// Export the recording at `rec` to `out` (MCAP).
 pub fn export(rec: &Path, out: &Path) -> Result<ExportStats, RecordingError> {
     let r = read(rec)?;
-    if RunTime::of(&r.info).is_none() {
-        return Err(RecordingError::NotStarted { path: rec.to_owned() });
-    }
+    let clock = LogClock::new(&r).ok_or_else(|| RecordingError::NotStarted { path: rec.to_owned() })?;
     let scenario = scenario_of(&r).map_err(|source| RecordingError::Scenario { path: rec.to_owned(), source })?;
-    write(&r, &scenario, out)
+    write(&r, &scenario, clock, out)
 }
 
 fn mcap_err(out: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
@@ -78,9 +76,9 @@ pub fn scenario_of(r: &Recording) -> Result<Scenario, ScenarioLoadError> {
     Scenario::parse(&r.header.scenario_text, &r.info.scenario_file, format)
 }
 
-/// Write `r`, made on `scenario`, to `out` as MCAP.
-pub fn write(r: &Recording, scenario: &Scenario, out: &Path) -> Result<ExportStats, RecordingError> {
-    let mut clock = LogClock::new(r).ok_or_else(|| RecordingError::NotStarted { path: out.to_owned() })?;
+/// Write `r`, made on `scenario`, to `out` as MCAP, its log times from
+/// `clock`.
+fn write(r: &Recording, scenario: &Scenario, mut clock: LogClock, out: &Path) -> Result<ExportStats, RecordingError> {
     let file = std::fs::File::create(out).map_err(io(out))?;
     let opts = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").library("datamule");
     let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err(out))?;

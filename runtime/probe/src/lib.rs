@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 
 use datamule_wire::ipc::{self, Ipc, IpcError};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
-use datamule_wire::start::{self, RunStartError, RunTime, Waiting};
+use datamule_wire::start::{self, run_alive, RunStartError, RunTime};
 use iceoryx2::prelude::Node;
 use thiserror::Error;
 
@@ -62,24 +62,12 @@ pub enum ProbeError {
     NoUavs,
     #[error(transparent)]
     Start(#[from] RunStartError),
-    #[error("the run in {0} has not started yet (wait for it with `datamule probe`, which waits by itself)")]
+    #[error("the run in {0} has not started yet (wait for its start first: wire::start::wait_for_start)")]
     NotStarted(PathBuf),
 }
 
-/// Whether a run is still going: its supervisor lives and no summary yet.
-pub fn is_live(dir: &RunDir, info: &RunInfo) -> bool {
-    start::run_alive(dir, info)
-}
-
-/// Wait for the run at `dir` to start ([`start::wait_for_start`]): every
-/// probe that reads the run's time maps it through the start, so it waits
-/// for it, calling `waiting` on every change of what it waits for.
-pub fn wait_for_start(dir: &RunDir, waiting: impl FnMut(Waiting)) -> Result<(RunInfo, RunTime), ProbeError> {
-    Ok(start::wait_for_start(dir, waiting)?)
-}
-
 /// The run's info and time, which must have started (the caller waited
-/// with [`wait_for_start`]).
+/// with [`start::wait_for_start`]).
 pub(crate) fn started(dir: &RunDir) -> Result<(RunInfo, RunTime), ProbeError> {
     let info = dir.read_info()?;
     let time = RunTime::of(&info).ok_or_else(|| ProbeError::NotStarted(dir.root.clone()))?;
@@ -118,7 +106,7 @@ pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
     let mut live = Vec::new();
     for e in std::fs::read_dir(&root).into_iter().flatten().flatten() {
         let dir = RunDir::new(e.path());
-        if dir.read_info().is_ok_and(|info| is_live(&dir, &info)) {
+        if dir.read_info().is_ok_and(|info| run_alive(&dir, &info)) {
             live.push(dir);
         }
     }

@@ -20,10 +20,11 @@ use datamule_wire::abi::ABI_VERSION;
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
+use datamule_wire::start;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::{is_live, node_of, started, ProbeError};
+use crate::{node_of, started, ProbeError};
 
 #[derive(Debug, Error)]
 pub enum RecordingError {
@@ -115,19 +116,13 @@ pub fn record(
     seconds: Option<f64>,
     progress: impl FnMut(&RecordStats),
 ) -> Result<RecordStats, RecordingError> {
-    let stats = record_into(dir, out, seconds, progress);
-    if let Ok(s) = &stats {
-        if s.records > 0 {
-            return stats;
-        }
+    // A failure keeps what was written (`probe export` reads it later).
+    let s = record_into(dir, out, seconds, progress)?;
+    if s.records > 0 {
+        return Ok(s);
     }
-    // Nothing (or a failure before anything): no file that looks like a
-    // recording and holds none.
-    let wrote = std::fs::metadata(out).is_ok_and(|m| m.is_file());
-    let s = stats?;
-    if wrote {
-        std::fs::remove_file(out).map_err(io(out))?;
-    }
+    // Nothing: no file that looks like a recording and holds none.
+    std::fs::remove_file(out).map_err(io(out))?;
     let why = match s.ended {
         RecordEnd::RunEnded => format!("the run ended after {:.1} s before the allocator sent a snapshot", s.seconds),
         RecordEnd::Seconds => format!("no allocator snapshot came in the {:.1} s given", s.seconds),
@@ -204,7 +199,7 @@ fn record_into(
             stats.seconds = start.elapsed().as_secs_f64();
             progress(&stats);
             // One more pass after the run ends, for what is in flight.
-            if !is_live(dir, &info) {
+            if !start::run_alive(dir, &info) {
                 (ended, stats.ended) = (true, RecordEnd::RunEnded);
             }
         }

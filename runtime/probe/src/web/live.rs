@@ -35,7 +35,7 @@ use rusqlite::Connection;
 use serde_json::{json, Value};
 
 use crate::message::{phase_name, Message, Received, Tap};
-use crate::{is_live, node_of, ProbeError};
+use crate::{node_of, ProbeError};
 
 /// How often the page's state is rebuilt and sent.
 pub const PUBLISH_EVERY: Duration = Duration::from_millis(200);
@@ -57,7 +57,6 @@ pub fn network(p: &Problem, geo: Option<&GeoFrame>, round_minutes: f64) -> Value
         })
         .collect();
     let latlon = |n: Node| geo.map(|f| f.to_geo(p.pos(n))).map(|g| [g[0], g[1]]);
-    let nodes: Vec<Node> = (0..p.bases.len()).map(Node::Base).chain((0..p.sinks.len()).map(Node::Sink)).collect();
     json!({
         "name": p.name,
         "geo": geo.is_some(),
@@ -70,17 +69,16 @@ pub fn network(p: &Problem, geo: Option<&GeoFrame>, round_minutes: f64) -> Value
             "base": palette::BASE.hex(), "link": palette::LINK.hex(), "sink_idle": palette::SINK_IDLE.hex(),
             "sink_fresh": palette::SINK_FRESH.hex(), "sink_old": palette::SINK_OLD.hex(),
         },
-        "degrees": geo.map(|f| degrees_per_metre(p, f, &nodes)),
+        "degrees": geo.map(|f| degrees_per_metre(p, f)),
     })
 }
 
 /// Latitude and longitude about the centre of the network's bounding box,
 /// as `lat = lat0 + a x + b y` (and the same for the longitude): the
 /// derivatives of the exact projection, taken over 1 km.
-fn degrees_per_metre(p: &Problem, f: &GeoFrame, nodes: &[Node]) -> Value {
+fn degrees_per_metre(p: &Problem, f: &GeoFrame) -> Value {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for &n in nodes {
-        let q = p.pos(n);
+    for q in p.bases.iter().map(|b| b.pos).chain(p.sinks.iter().map(|s| s.pos)) {
         lo = [lo[0].min(q.x), lo[1].min(q.y)];
         hi = [hi[0].max(q.x), hi[1].max(q.y)];
     }
@@ -137,10 +135,12 @@ pub struct Live {
     /// Messages not believed (not from the process the supervisor started
     /// for the sender they name, or out of shape), dropped.
     refused: u64,
+    /// The run's round length, minutes (when an idle UAV's next round is).
+    round_minutes: f64,
 }
 
 impl Live {
-    pub fn new(p: &Problem) -> Self {
+    pub fn new(p: &Problem, round_minutes: f64) -> Self {
         Live {
             telemetry: vec![None; p.uavs.len()],
             readiness: vec![None; p.sinks.len()],
@@ -151,6 +151,7 @@ impl Live {
             summary: None,
             restarts: 0,
             refused: 0,
+            round_minutes,
         }
     }
 
@@ -198,14 +199,14 @@ impl Live {
     /// The page's state at scenario time `now`, the run's clock at
     /// monotonic instant `mono_ns`. Once the run has ended and its summary
     /// is read, the counters are the summary's (`final`).
-    pub fn state(&self, p: &Problem, now: f64, mono_ns: u64, round_minutes: f64, live: bool) -> Value {
+    pub fn state(&self, p: &Problem, now: f64, mono_ns: u64, live: bool) -> Value {
         let uavs: Vec<Value> = heard(&self.telemetry)
             .map(|(u, t)| {
                 let uav = &p.uavs[u];
                 let a = self.assignment[u].as_deref();
                 json!({
                     "uav": u, "id": uav.id, "x": t.pos[0], "y": t.pos[1], "phase": phase_name(t.phase),
-                    "status": uav_status(p, t, a, now, round_minutes),
+                    "status": uav_status(p, t, a, now, self.round_minutes),
                     "battery_left": uav.battery.map(|b| b - t.energy_used), "battery": uav.battery,
                     "carried_readings": t.carried_readings, "carried_bytes": t.carried_bytes, "memory": uav.memory,
                     "seq": t.header.seq, "incarnation": t.header.incarnation, "epoch": t.epoch,
@@ -216,7 +217,8 @@ impl Live {
         let sinks: Vec<Value> = heard(&self.readiness)
             .map(|(s, r)| {
                 let age = r.oldest_pending_at.is_finite().then(|| (now - r.oldest_pending_at).max(0.0));
-                json!({"sink": s, "pending": r.pending, "pending_bytes": r.pending_bytes, "age": age})
+                let colour = palette::sink(u64::from(r.pending), age, p.sinks[s].revisit).hex();
+                json!({"sink": s, "pending": r.pending, "pending_bytes": r.pending_bytes, "age": age, "colour": colour})
             })
             .collect();
         let counters = match &self.summary {
@@ -350,7 +352,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
         .iter()
         .map(|t| Tap::open(&node, &info, t))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut live = Live::new(p);
+    let mut live = Live::new(p, info.round_minutes);
     let mut belief = Belief {
         roster: Roster::new(dir, info.supervisor_pid),
         per_proc: info.runtime.sinks_per_process,
@@ -371,7 +373,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
         for (_, m) in got.drain(..) {
             live.take(m);
         }
-        let running = is_live(dir, &info);
+        let running = start::run_alive(dir, &info);
         if files_at.elapsed() >= FILES_EVERY || !running {
             files_at = Instant::now();
             live.read_files(dir, !running);
@@ -379,7 +381,7 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
         if published.elapsed() >= PUBLISH_EVERY || !running {
             published = Instant::now();
             let m = mono_ns();
-            publish(live.state(p, time.minutes_at(m), m, info.round_minutes, running));
+            publish(live.state(p, time.minutes_at(m), m, running));
         }
         if !running {
             break;

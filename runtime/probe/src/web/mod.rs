@@ -27,7 +27,7 @@ use datamule_wire::start;
 use tokio_stream::wrappers::WatchStream;
 use tokio_stream::StreamExt;
 
-use crate::{is_live, ProbeError};
+use crate::ProbeError;
 
 const INDEX_HTML: &str = include_str!("assets/index.html");
 const APP_JS: &str = include_str!("assets/app.js");
@@ -61,7 +61,7 @@ pub fn serve(
             Ok(None)
         }
     })?;
-    if !is_live(dir, &info) {
+    if !start::run_alive(dir, &info) {
         return Err(ProbeError::Web(format!("the run in {} is not running: nothing to follow", dir.root.display())));
     }
     let (scenario, _) = dir.scenario(&info)?;

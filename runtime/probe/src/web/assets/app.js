@@ -54,10 +54,10 @@ function human(bytes) {
 }
 
 // A UAV's marker: a triangle (sinks are circles, bases squares).
-function uavShape(p, fill, parent, attrs) {
+function uavShape(p, fill, parent) {
   const [x, y] = p;
   const pts = [[x, y - 11], [x + 10, y + 7], [x - 10, y + 7]].map(q => q.join(",")).join(" ");
-  return el("polygon", Object.assign({ class: "uav", points: pts, fill }, attrs || {}), parent);
+  return el("polygon", { class: "uav", points: pts, fill }, parent);
 }
 
 // A round length for the scale bar: about a sixth of the map, 1, 2 or 5
@@ -65,7 +65,8 @@ function uavShape(p, fill, parent, attrs) {
 function scaleLength(k) {
   const want = frame.size / 6 / k;
   const p = Math.pow(10, Math.floor(Math.log10(want)));
-  return [5, 2, 1].map(m => m * p).find(m => m <= want) || p;
+  // 1 * p <= want always: p is the power of ten at or below it.
+  return [5, 2, 1].map(m => m * p).find(m => m <= want);
 }
 
 function drawScaleBar() {
@@ -167,19 +168,6 @@ function drawLegend() {
   }
 }
 
-function mix(a, b, f) {
-  const h = (s, i) => parseInt(s.slice(1 + 2 * i, 3 + 2 * i), 16);
-  const ch = i => Math.round(h(a, i) + f * (h(b, i) - h(a, i)));
-  return `rgb(${ch(0)},${ch(1)},${ch(2)})`;
-}
-
-function sinkColour(s, revisit) {
-  if (!s || s.pending === 0 || s.age == null) return net.colours.sink_idle;
-  // Fresh, to old once the oldest pending reading is two revisit periods
-  // old (or 5 minutes, for sinks that are always ready).
-  return mix(net.colours.sink_fresh, net.colours.sink_old, Math.min(1, s.age / Math.max(2 * revisit, 5)));
-}
-
 // Markers of UAVs at one place (at a base, say) spread on a small circle
 // around it, so each shows; the others stay where they are.
 function fanOut(points) {
@@ -187,7 +175,7 @@ function fanOut(points) {
   const done = new Set();
   points.forEach((p, i) => {
     if (done.has(i)) return;
-    const group = points.map((q, j) => j).filter(j => !done.has(j) && Math.hypot(points[j][0] - p[0], points[j][1] - p[1]) < 12);
+    const group = points.map((_, j) => j).filter(j => !done.has(j) && Math.hypot(points[j][0] - p[0], points[j][1] - p[1]) < 12);
     group.forEach(j => done.add(j));
     if (group.length < 2) return;
     const r = 10 + 2 * group.length;
@@ -247,7 +235,9 @@ function render(state) {
   const bySink = new Map(state.sinks.map(s => [s.sink, s]));
   document.querySelectorAll("#sinks .sink").forEach(g => {
     const i = Number(g.dataset.sink), s = bySink.get(i), c = g.querySelector("circle");
-    c.setAttribute("fill", sinkColour(s, net.sinks[i].revisit));
+    // The server colours it (datamule_report::palette::sink), by the age of
+    // its oldest pending reading.
+    c.setAttribute("fill", s ? s.colour : net.colours.sink_idle);
     c.setAttribute("r", 6 + Math.min(8, Math.sqrt(s ? s.pending : 0) * 2));
     g.dataset.pending = s ? s.pending : 0;
   });
