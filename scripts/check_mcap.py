@@ -5,7 +5,7 @@ Usage: check_mcap.py FILE.mcap [--expect-geo] [--counts COUNTS.json]
                      [--foxglove-schemas SCHEMAS.json] [--within START_NS END_NS]
 
 Checks: the file reads to the end (summary, chunk and message CRCs as the
-reader verifies them; chunks may be zstd-compressed); every channel has a
+reader verifies them; chunks may be LZ4- or zstd-compressed); every channel has a
 JSON Schema that is itself a valid JSON Schema (draft 2020-12), and every
 message is JSON that the schema of its channel accepts; log times never go
 back within a channel and sequences count 1, 2, 3 ...; with --counts, the

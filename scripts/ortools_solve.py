@@ -2,7 +2,7 @@
 """Solve a datamule model (`datamule model SCENARIO`) with Google OR-Tools'
 routing solver and write the routes for `datamule evaluate`.
 
-The model is datamule's (MODEL.md) expressed in OR-Tools' terms:
+The model is datamule's (docs/model.md) expressed in OR-Tools' terms:
 - one vehicle per UAV, starting at its base, ending at a dummy end node;
   the arc into the end costs the UAV's delivery from the last sink
   (k * the shortest delivery path to any base), 0 from the start (a UAV

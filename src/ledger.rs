@@ -7,8 +7,8 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use datamule_abi::MAC_LEN;
 use datamule_ledger::db;
-use datamule_wire::abi::MAC_LEN;
 use datamule_wire::rundir::RunDir;
 use datamule_wire::seal::Key;
 

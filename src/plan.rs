@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use datamule_planner::plan_json::PlanJson;
 use datamule_planner::rounds::{run_rounds, Rounds};
 use datamule_planner::scenario::GeoFrame;
-use datamule_planner::{PlanState, Scenario, Search, Solver, SolverKind};
+use datamule_planner::{PlanState, Scenario, Search, Solver, SolverName};
 use datamule_report::export::{self, geojson, qgc};
 use datamule_report::{map, table};
 
@@ -20,7 +20,7 @@ pub struct PlanArgs {
     /// Solver: cooperative (the paper's heuristic), local (local search from it), search
     /// (ruin-and-recreate with annealing; anytime) or exact (small instances).
     #[arg(long, default_value = "cooperative")]
-    pub solver: SolverKind,
+    pub solver: SolverName,
     /// (search) Wall time per round, milliseconds (default 1000; with --iterations alone: none).
     #[arg(long, value_name = "MS")]
     pub budget_ms: Option<u64>,
@@ -37,7 +37,7 @@ pub struct PlanArgs {
     /// Persistent rounds to chain (each starts where the last ended).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub rounds: u32,
-    /// Print the plan JSON (SCENARIO.md) instead of the table.
+    /// Print the plan JSON (docs/scenario.md) instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Write a map of the network and the first round's routes as SVG.
@@ -74,11 +74,11 @@ fn search_of(args: &PlanArgs) -> Search {
 
 /// The solver the arguments ask for.
 fn solver(args: &PlanArgs) -> Result<Box<dyn Solver + Send + Sync>> {
-    if args.solver != SolverKind::Search && (args.budget_ms.is_some() || args.iterations.is_some()) {
+    if args.solver != SolverName::Search && (args.budget_ms.is_some() || args.iterations.is_some()) {
         anyhow::bail!("--budget-ms and --iterations are options of --solver search");
     }
     Ok(match args.solver {
-        SolverKind::Search => Box::new(search_of(args)),
+        SolverName::Search => Box::new(search_of(args)),
         other => other.solver(),
     })
 }
@@ -93,7 +93,7 @@ pub fn plan(args: PlanArgs) -> Result<()> {
         None => run_rounds(problem, solver.as_ref(), args.rounds as usize)?,
         Some(path) => {
             anyhow::ensure!(
-                args.solver == SolverKind::Search && args.rounds == 1,
+                args.solver == SolverName::Search && args.rounds == 1,
                 "--start is an option of --solver search, for one round"
             );
             let start = crate::model::start_plan(problem, path)?;

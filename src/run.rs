@@ -1,6 +1,6 @@
 //! `datamule run` and `datamule soak`: the full process set, supervised.
 
-use datamule_wire::config::RuntimeSolver;
+use datamule_planner::SolverName;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -32,8 +32,8 @@ pub struct RunArgs {
     /// The allocator's solver: search (warm-started from the plan being flown)
     /// or cooperative (the paper's greedy, re-solved on every event); default:
     /// the scenario's [runtime] solver, else search.
-    #[arg(long, value_enum)]
-    pub solver: Option<RunSolver>,
+    #[arg(long, value_parser = parse_live_solver)]
+    pub solver: Option<SolverName>,
     /// Payload bytes of every reading, 0 to 16 MiB (default: the scenario's
     /// [runtime] reading_bytes, else 256).
     #[arg(long)]
@@ -49,20 +49,13 @@ pub struct RunArgs {
     pub launch_prefix: Vec<(String, Vec<String>)>,
 }
 
-/// `run --solver`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum RunSolver {
-    Search,
-    Cooperative,
-}
-
-impl RunSolver {
-    fn runtime(self) -> RuntimeSolver {
-        match self {
-            RunSolver::Search => RuntimeSolver::Search,
-            RunSolver::Cooperative => RuntimeSolver::Cooperative,
-        }
+/// `run --solver` and `soak --solver`: a solver the allocator can fly.
+fn parse_live_solver(s: &str) -> Result<SolverName, String> {
+    let name: SolverName = s.parse()?;
+    if !name.replans() {
+        return Err(format!("the allocator re-plans with cooperative or search, not {name}"));
     }
+    Ok(name)
 }
 
 fn parse_launch_prefix(s: &str) -> Result<(String, Vec<String>), String> {
@@ -96,8 +89,8 @@ pub struct SoakArgs {
     #[arg(long)]
     pub time_scale: Option<f64>,
     /// The allocator's solver (default: the scenario's [runtime] solver, else search).
-    #[arg(long, value_enum)]
-    pub solver: Option<RunSolver>,
+    #[arg(long, value_parser = parse_live_solver)]
+    pub solver: Option<SolverName>,
     /// Payload bytes of every reading (default: the scenario's).
     #[arg(long)]
     pub reading_bytes: Option<u32>,
@@ -141,7 +134,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         run_dir: args.run_dir,
         time_scale: args.time_scale,
         sinks_per_process: args.sinks_per_process,
-        solver: args.solver.map(RunSolver::runtime),
+        solver: args.solver,
         reading_bytes: args.reading_bytes,
         console: Some(Arc::new(Terminal { echo: !args.quiet })),
         launch_prefix: args.launch_prefix,
@@ -164,7 +157,7 @@ pub fn soak(args: SoakArgs) -> Result<()> {
         seed: args.seed,
         run_dir: args.run_dir,
         time_scale: args.time_scale,
-        solver: args.solver.map(RunSolver::runtime),
+        solver: args.solver,
         reading_bytes: args.reading_bytes,
         console: Some(Arc::new(Terminal { echo: false })),
     };

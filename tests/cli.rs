@@ -2,7 +2,7 @@
 
 use std::process::{Command, Output};
 
-mod common;
+use crate::common;
 
 fn datamule(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_datamule")).args(args).output().expect("runs the binary")

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::process::{Command, Output};
 
-mod common;
+use crate::common;
 
 use datamule_planner::flight::{flown_path, Action};
 use datamule_planner::model::Node;

@@ -3,7 +3,7 @@
 //! and a recording (taken across an allocator SIGKILL) replays into a fresh
 //! allocator process that decides exactly what the live one decided.
 
-mod common;
+use crate::common;
 
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};

@@ -1,7 +1,7 @@
 //! The runtime end to end: the real supervisor, real child processes over
 //! iceoryx2, real SIGKILLs, the ledger on disk.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
@@ -156,7 +156,7 @@ fn a_run_flies_rounds_and_accounts_for_every_reading() {
 }
 
 /// Check every ledger row's MAC as an independent script would, from the
-/// documented layout alone (SCENARIO.md, `seal`): BLAKE3 keyed with the 32
+/// documented layout alone (docs/scenario.md, `seal`): BLAKE3 keyed with the 32
 /// bytes of RUN_DIR/key over sink id, a zero byte, seq and produced_at
 /// little-endian, then the payload. Returns how many rows verify; panics on
 /// one that does not.

@@ -3,7 +3,7 @@
 //! `--launch-prefix`): one that crashes at once, one that ignores SIGTERM,
 //! one that never reports ready.
 
-mod common;
+use crate::common;
 
 use std::process::{Command, Output};
 

@@ -16,7 +16,7 @@
 //! within the run's wall interval, with no null in a LocationFix and the
 //! flight altitude while airborne.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -474,7 +474,7 @@ fn the_live_map_shows_the_fleet_as_it_flies_and_mcap_reads_back() {
 /// while after its start, taken the way the test above takes its own
 /// (every UAV drawn, no page error). Not run by default (a picture is
 /// looked at); run it with
-/// `DATAMULE_SCREENSHOTS=docs/exports cargo test --test web -- --ignored`
+/// `DATAMULE_SCREENSHOTS=docs/exports cargo test --test e2e web:: -- --ignored`
 /// (it writes `live-map.png` there).
 #[test]
 #[ignore = "makes the README's picture"]

@@ -1,6 +1,6 @@
 //! The cooperative heuristic's optimality gap against the exact solver on
 //! random small networks (8 sinks, 3 UAVs, 3 bases, paper density and
-//! weights, heterogeneous speeds), in both regimes of MODEL.md §4 "Units
+//! weights, heterogeneous speeds), in both regimes of docs/model.md §4 "Units
 //! matter": the paper's weights (alpha = beta = 0.5) and fresh-data weights
 //! (alpha = beta = 100).
 //!

@@ -1,4 +1,4 @@
-//! The one cost model (MODEL.md §3-5). Every solver, the JSON output and
+//! The one cost model (docs/model.md §3-5). Every solver, the JSON output and
 //! every test compute a route's terms here: [`visit`] is one step of Eq. 1
 //! and Eq. 2 (arrival, wait, lateness, node cost, feasibility), and
 //! [`evaluate_route`] folds those steps over a whole route and adds the

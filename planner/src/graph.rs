@@ -1,4 +1,4 @@
-//! The move graph P and its metric closure (MODEL.md §1).
+//! The move graph P and its metric closure (docs/model.md §1).
 //!
 //! Distances are Euclidean along a link of P and the shortest path over P
 //! otherwise. The common case, complete sink-sink links, is never stored as
@@ -8,7 +8,7 @@
 //! |b - j| + |j - i|`, computed once per base. Only a sparse sink-sink graph
 //! needs a closure matrix, and that is refused above [`MAX_SPARSE_SINKS`].
 //!
-//! Delivery paths (MODEL.md §4) are real paths: they list the sinks flown
+//! Delivery paths (docs/model.md §4) are real paths: they list the sinks flown
 //! over, may only pass through sinks (never another base), and avoid a
 //! caller-given set of blocked sinks (other UAVs' delivery paths).
 

@@ -1,5 +1,5 @@
 //! The datamule planner: the data muling model of Tuyishimire et al.
-//! (MODEL.md), scenario files, the one cost model, the paper's cooperative
+//! (docs/model.md), scenario files, the one cost model, the paper's cooperative
 //! heuristic, local search, an exact solver for small instances,
 //! persistent rounds, planning from a live state, and the plan JSON.
 //!
@@ -27,5 +27,8 @@ pub mod state;
 pub use model::{Node, Problem};
 pub use plan::{RoundPlan, Route};
 pub use scenario::{Scenario, ScenarioLoadError};
-pub use solver::{plan_of, Cooperative, Exact, Local, Search, SearchCache, Session, SolveError, Solver, SolverKind};
+pub use solver::{
+    plan_of, Cooperative, Effort, Exact, LiveSearch, Local, Repaired, Replanner, Search, SearchCache, Session,
+    SolveError, Solver, SolverName,
+};
 pub use state::{Location, PlanState, SinkState, UavState};

@@ -1,4 +1,4 @@
-//! The validated network of MODEL.md §1-2: bases, sinks, UAVs, weights and
+//! The validated network of docs/model.md §1-2: bases, sinks, UAVs, weights and
 //! bounds, with every id resolved to an index.
 //!
 //! A [`Problem`] is only ever built by the scenario loader after validation
@@ -12,7 +12,7 @@ use std::cmp::Ordering;
 use crate::graph::Metric;
 pub use crate::node::{Node, Pos};
 
-/// Eq. 1 weights (MODEL.md §3).
+/// Eq. 1 weights (docs/model.md §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Weights {
     /// Per minute of early waiting.
@@ -79,7 +79,7 @@ pub struct Problem {
     pub uavs: Vec<Uav>,
     pub metric: Metric,
     /// `sink_rank[s]`: position of sink s in the tie-breaking order of
-    /// MODEL.md §6 (lower id first).
+    /// docs/model.md §6 (lower id first).
     sink_rank: Vec<usize>,
     /// `base_rank[b]`: the same order over base ids.
     base_rank: Vec<usize>,
@@ -127,7 +127,7 @@ impl Problem {
         }
     }
 
-    /// Shortest flying distance over P between two nodes (MODEL.md §1).
+    /// Shortest flying distance over P between two nodes (docs/model.md §1).
     pub fn dist(&self, a: Node, b: Node) -> f64 {
         self.metric.dist(a, b)
     }
@@ -148,7 +148,7 @@ impl Problem {
     }
 }
 
-/// Order ids as MODEL.md §6 asks: numerically where both are numbers, else
+/// Order ids as docs/model.md §6 asks: numerically where both are numbers, else
 /// as text. To be a total order (a sort needs one), every numeric id comes
 /// before every non-numeric one; equal numbers fall back to the text.
 pub fn compare_ids(a: &str, b: &str) -> Ordering {

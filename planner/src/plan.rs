@@ -66,7 +66,7 @@ impl RoundPlan {
         RoundPlan { routes, unvisited, undeliverable: Vec::new(), cost }
     }
 
-    /// How solutions compare (MODEL.md §5): fewer unvisited, then lower Z.
+    /// How solutions compare (docs/model.md §5): fewer unvisited, then lower Z.
     pub fn key(&self) -> (usize, f64) {
         (self.unvisited.len(), self.cost.total)
     }

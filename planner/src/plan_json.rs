@@ -1,4 +1,4 @@
-//! The plan JSON of SCENARIO.md: the other half of the contract with
+//! The plan JSON of docs/scenario.md: the other half of the contract with
 //! users' scripts (scenario files go in, this comes out), read and written
 //! with serde. Built from [`RoundPlan`]s only; no figure is computed here.
 //! Human-readable tables and maps are the `datamule-report` crate's.

@@ -1,4 +1,4 @@
-//! Persistent visitation (MODEL.md §7): round n+1 starts with every UAV at
+//! Persistent visitation (docs/model.md §7): round n+1 starts with every UAV at
 //! the base where it ended round n, revisit times relative to the round
 //! start. A round's plan depends only on where the UAVs start (solvers are
 //! deterministic), so the paths are periodic from the first start that

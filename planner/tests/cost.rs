@@ -1,4 +1,4 @@
-//! The cost model on small cases computed by hand (MODEL.md §3-5).
+//! The cost model on small cases computed by hand (docs/model.md §3-5).
 
 mod common;
 

@@ -4,12 +4,13 @@
 use std::collections::HashSet;
 use std::time::Duration;
 
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Phase;
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest, STAGED};
-use datamule_wire::abi::{starts_new_message, Header, MAX_BATCH, MAX_BATCH_BYTES};
-use datamule_wire::authority::Role;
+use datamule_abi::ledger_to_sink::Watermarks;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::Phase;
+use datamule_abi::topic;
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, CollectStatus, STAGED};
+use datamule_abi::{starts_new_message, Header, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, CollectServer, IpcError, Notifier, Publisher, UavWakes, MAX_COLLECT_BATCHES};
@@ -127,16 +128,18 @@ impl Proc {
             // Only the UAV it names may take a sink's readings: anyone else
             // would have them marked handed over for the whole lease.
             let uav = r.uav as usize;
-            if !child.believe(&req.header().node_id(), Role::Uav(uav), Some(r.header.incarnation)) {
-                let no = CollectBatch { header, sink: r.sink, status: 2, ..CollectBatch::default() };
+            if !child.believe(&req.header().node_id(), Member::uav(uav), Some(r.header.incarnation)) {
+                let no = CollectBatch::answer(header, r.sink, CollectStatus::Refused);
                 if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
                     tracing::warn!("{e}");
                 }
                 continue;
             }
             if !self.sinks.contains(&r.sink) {
-                child.refuse(MALFORMED, 1);
-                let no = CollectBatch { header, sink: r.sink, status: 1, ..CollectBatch::default() };
+                child.refuse_because(MALFORMED, || {
+                    format!("a hand-over request of UAV {uav} for sink {}, not hosted here", r.sink)
+                });
+                let no = CollectBatch::answer(header, r.sink, CollectStatus::NotHosted);
                 if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
                     tracing::warn!("{e}");
                 }
@@ -235,14 +238,14 @@ fn send_batch(
     let mut at = 0usize;
     for (k, h) in part.iter().enumerate() {
         if is_staged(h) {
-            b.readings[k] = datamule_wire::abi::Reading { offset: STAGED, ..h.reading };
+            b.readings[k] = datamule_abi::Reading { offset: STAGED, ..h.reading };
             continue;
         }
         let n = h.reading.bytes as usize;
         store.read_payload(h, &mut buf[at..at + n]).map_err(|e| {
             format!("hand-over of sink {}: payload of reading {} unreadable: {e}", b.sink, h.reading.seq)
         })?;
-        b.readings[k] = datamule_wire::abi::Reading { offset: at as u64, ..h.reading };
+        b.readings[k] = datamule_abi::Reading { offset: at as u64, ..h.reading };
         at += n;
     }
     for byte in &mut buf[at..] {
@@ -259,7 +262,7 @@ fn send_batch(
 
 /// Run sink process `index` until SIGTERM.
 pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunError> {
-    let child = Child::open(dir, Role::Sink(index), incarnation)?;
+    let child = Child::open(dir, Member::sink(index), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let sinks: Vec<u32> = cfg.sinks_of_process(index, p.sinks.len()).map(|s| s as u32).collect();
@@ -277,9 +280,9 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let node = child.node();
     let server = ipc::collect_server(node, index)?;
     let stage = Stage::open(node, index, &hosted)?;
-    let watermarks = ipc::subscriber(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
-    let readiness = ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?;
-    let wake_allocator = ipc::notifier(node, ipc::WAKE_ALLOCATOR)?;
+    let watermarks = ipc::subscriber(node, &topic::WATERMARK, 0)?;
+    let readiness = ipc::publisher(node, &topic::READINESS, 0)?;
+    let wake_allocator = ipc::notifier(node, &topic::WAKE_ALLOCATOR, 0)?;
     let Some(start) = child.start() else { return Ok(()) };
     let mut proc = Proc {
         sinks,
@@ -307,7 +310,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                 // Copied out before it is checked: what is checked is what
                 // is used. Only the ledger frees readings.
                 let w: Watermarks = *sample.payload();
-                if !child.believe(&sample.header().node_id(), Role::Ledger, Some(w.header.incarnation)) {
+                if !child.believe(&sample.header().node_id(), Member::LEDGER, Some(w.header.incarnation)) {
                     continue;
                 }
                 let n = (w.count as usize).min(w.sink.len());
@@ -315,9 +318,12 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                     let produced = proc.store.counters.get(&w.sink[k]).map(|c| c.produced);
                     match produced {
                         // A watermark past what was ever produced is a lie.
-                        Some(p) if w.upto[k] > p => child.refuse(MALFORMED, 1),
+                        Some(p) if w.upto[k] > p => child.refuse_because(MALFORMED, || {
+                            format!("a watermark of sink {} at {}, past the {p} produced", w.sink[k], w.upto[k])
+                        }),
                         Some(_) => marks.push((w.sink[k], w.upto[k])),
-                        None if w.sink[k] as usize >= p.sinks.len() => child.refuse(MALFORMED, 1),
+                        None if w.sink[k] as usize >= p.sinks.len() => child
+                            .refuse_because(MALFORMED, || format!("a watermark of sink {}, no such sink", w.sink[k])),
                         None => {}
                     }
                 }

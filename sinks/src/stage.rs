@@ -13,8 +13,8 @@
 
 use std::collections::{BTreeMap, HashSet};
 
-use datamule_wire::abi::uav_to_sink::{CollectRequest, Staged};
-use datamule_wire::abi::{Header, Reading};
+use datamule_abi::uav_to_sink::{CollectRequest, Staged};
+use datamule_abi::{Header, Reading};
 use datamule_wire::ipc::{self, IpcError, PayloadPublisher, StagedLoan, STAGED_PER_HANDOVER, STAGE_LOANS};
 use iceoryx2::prelude::Node;
 
@@ -90,7 +90,7 @@ impl Stage {
     /// Send the staged samples of the readings in `handed` to the UAV of
     /// request `req`, at most `req.max_staged` and [`STAGED_PER_HANDOVER`].
     /// Returns the readings sent so: their batches list them at
-    /// [`datamule_wire::abi::uav_to_sink::STAGED`] and carry no payload
+    /// [`datamule_abi::uav_to_sink::STAGED`] and carry no payload
     /// for them. A sample that cannot be sent is gone; its reading goes in
     /// a batch.
     pub fn send(&mut self, handed: &[Handed], req: &CollectRequest, header: Header) -> HashSet<(u32, u64)> {

@@ -12,7 +12,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::mem::MaybeUninit;
 use std::path::Path;
 
-use datamule_wire::abi::{starts_new_message, Reading, MAC_LEN};
+use datamule_abi::{starts_new_message, Reading, MAC_LEN};
 use datamule_wire::seal::{self, Key};
 
 use crate::checkpoint::{self, Checkpointer};

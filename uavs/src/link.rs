@@ -7,7 +7,7 @@
 //! payloads in place in its loaned message; the UAV copies the message's
 //! header out, checks it, and copies each payload into its own memory
 //! (what it carries, what its memory limit counts). A staged reading
-//! (large, [`datamule_wire::abi::uav_to_sink::Staged`]) comes as a sample
+//! (large, [`datamule_abi::uav_to_sink::Staged`]) comes as a sample
 //! of its own, written by the sink when it produced it; the UAV checks
 //! its header against the batch that lists it and keeps the sample
 //! itself, copying nothing. A delivery is loaned from the UAV's segment
@@ -16,12 +16,13 @@
 
 use std::time::{Duration, Instant};
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::uav_to_ledger::Delivery;
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged, STAGED};
-use datamule_wire::abi::{starts_new_message, Header, Reading, MAX_BATCH, MAX_BATCH_BYTES};
-use datamule_wire::authority::Role;
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::topic;
+use datamule_abi::uav_to_allocator::Telemetry;
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryStatus};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, CollectStatus, Staged, STAGED};
+use datamule_abi::{starts_new_message, Header, Reading, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_wire::authority::Member;
 use datamule_wire::child::Child;
 use datamule_wire::ipc::{
     self, CollectClient, DeliverClient, IpcError, Notifier, PayloadSubscriber, Publisher, StagedSample, Subscriber,
@@ -67,18 +68,18 @@ impl<'c> Link<'c> {
         let (p, cfg) = (&child.scenario.problem, &child.cfg);
         for k in 0..child.info.sink_procs {
             collect.push(ipc::collect_client(node, k)?);
-            wake_sinks.push(ipc::notifier(node, &ipc::wake_sinks(k))?);
+            wake_sinks.push(ipc::notifier(node, &topic::WAKE_SINK, k)?);
             let mut hosted = cfg.sinks_of_process(k, p.sinks.len());
             let stages = hosted.any(|s| ipc::stages(cfg.reading_bytes_of(&p.sinks[s].id) as usize));
             staged.push(if stages { Some(ipc::payload_subscriber(node, k)?) } else { None });
         }
         Ok(Link {
             child,
-            telemetry: ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
-            assignments: ipc::assignment_subscriber(node, u)?,
+            telemetry: ipc::publisher(node, &topic::TELEMETRY, 0)?,
+            assignments: ipc::subscriber(node, &topic::ASSIGNMENT, u)?,
             deliver: ipc::deliver_client(node)?,
-            wake_allocator: ipc::notifier(node, ipc::WAKE_ALLOCATOR)?,
-            wake_ledger: ipc::notifier(node, ipc::WAKE_LEDGER)?,
+            wake_allocator: ipc::notifier(node, &topic::WAKE_ALLOCATOR, 0)?,
+            wake_ledger: ipc::notifier(node, &topic::WAKE_LEDGER, 0)?,
             collect,
             wake_sinks,
             staged,
@@ -92,7 +93,7 @@ impl<'c> Link<'c> {
         while let Ok(Some(sample)) = self.assignments.receive() {
             let a: Assignment = *sample.payload();
             // Only the allocator's process plans.
-            if !self.child.believe(&sample.header().node_id(), Role::Allocator, Some(a.header.incarnation)) {
+            if !self.child.believe(&sample.header().node_id(), Member::ALLOCATOR, Some(a.header.incarnation)) {
                 continue;
             }
             // The service is this UAV's own: another UAV's assignment on it
@@ -188,7 +189,7 @@ impl<'c> Link<'c> {
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // Only the sink process's own answer counts.
-                if !self.child.believe(&answer.header().node_id(), Role::Sink(k), None) {
+                if !self.child.believe(&answer.header().node_id(), Member::sink(k), None) {
                     continue;
                 }
                 // The header is copied out of shared memory before it is
@@ -206,7 +207,7 @@ impl<'c> Link<'c> {
             // Sent before the batches that list them: here by now, unless
             // this UAV's buffer was full (the sink hands them again after
             // the lease).
-            let from_sink = |s: &StagedSample| self.child.believe(&s.header().node_id(), Role::Sink(k), None);
+            let from_sink = |s: &StagedSample| self.child.believe(&s.header().node_id(), Member::sink(k), None);
             refused += take_staged(staged, &req, &from_sink, &mut expect, &mut got);
         }
         agent.saved.dropped_messages += refused;
@@ -262,14 +263,14 @@ impl<'c> Link<'c> {
             let answered = self.await_answers(agent, || {
                 if let Ok(Some(a)) = pending.receive() {
                     // Only the ledger's ack lets the UAV drop its copies.
-                    if self.child.believe(&a.header().node_id(), Role::Ledger, None) {
+                    if self.child.believe(&a.header().node_id(), Member::LEDGER, None) {
                         ack = Some(*a.payload());
                     }
                 }
                 ack.is_some()
             });
             match ack {
-                Some(a) if answered && a.status == 0 => {
+                Some(a) if answered && a.status() == Some(DeliveryStatus::Committed) => {
                     agent.saved.delivered += a.accepted as u64;
                     agent.saved.duplicates += a.duplicates as u64;
                     if a.forged + a.rejected > 0 {
@@ -428,8 +429,9 @@ pub fn take_batch(
     got: &mut Vec<Carried>,
     expect: &mut Vec<Reading>,
 ) -> u64 {
-    if b.status != 0 || b.sink as usize != sink {
-        return u64::from(b.status == 0);
+    let ok = b.status() == Some(CollectStatus::Ok);
+    if !ok || b.sink as usize != sink {
+        return u64::from(ok);
     }
     let n = (b.count as usize).min(MAX_BATCH);
     let mut refused = (b.count as usize).saturating_sub(MAX_BATCH) as u64;

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use datamule_planner::model::Node;
-use datamule_wire::authority::Role;
+use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::Stamper;
 use datamule_wire::ipc::IpcError;
@@ -30,7 +30,7 @@ pub enum UavRunError {
 
 /// Run UAV `u` until SIGTERM.
 pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> {
-    let child = Child::open(dir, Role::Uav(u), incarnation)?;
+    let child = Child::open(dir, Member::uav(u), incarnation)?;
     let p = &child.scenario.problem;
     let cfg = &child.cfg;
     let link = Link::open(&child, u)?;

@@ -4,10 +4,10 @@
 //! answer takes them, a sample that does not match its batch is refused,
 //! and a sample taken outlives its sink's publisher and node.
 
+use datamule_abi::uav_to_sink::{CollectRequest, STAGED};
+use datamule_abi::{Header, Reading};
 use datamule_sinks::{Handed, Hosted, Stage};
 use datamule_uavs::{take_staged, Carried, Payload};
-use datamule_wire::abi::uav_to_sink::{CollectRequest, STAGED};
-use datamule_wire::abi::{Header, Reading};
 use datamule_wire::ipc;
 
 const BYTES: usize = ipc::STAGE_MIN_BYTES;
@@ -42,7 +42,7 @@ fn staged_samples_go_to_the_request_they_answer_and_outlive_their_sink() {
     let config = ipc::run_config(&prefix).unwrap();
     let owner = ipc::node(&config, "owner").unwrap();
     let services =
-        ipc::create_all(&owner, &ipc::Limits { uavs: 2, sinks: 1, sink_procs: 1, sinks_per_proc: 1 }).unwrap();
+        ipc::create_all(&owner, &ipc::RunSize { uavs: 2, sinks: 1, sink_procs: 1, sinks_per_proc: 1 }).unwrap();
     let sink_node = ipc::node(&config, "sink").unwrap();
     let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: BYTES as u32 }];
     let mut stage = Stage::open(&sink_node, 0, &hosted).unwrap();

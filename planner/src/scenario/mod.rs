@@ -1,4 +1,4 @@
-//! Scenario files (SCENARIO.md): TOML or JSON by extension, explicit or
+//! Scenario files (docs/scenario.md): TOML or JSON by extension, explicit or
 //! generated networks, validated as a whole before anything is planned.
 //!
 //! A malformed scenario is refused whole with every broken rule, each naming

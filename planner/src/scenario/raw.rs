@@ -1,4 +1,4 @@
-//! The scenario file as written (SCENARIO.md), before validation. One set of
+//! The scenario file as written (docs/scenario.md), before validation. One set of
 //! serde types reads both TOML and JSON. Unknown fields are refused: a typo
 //! such as `sped` must not silently fall back to a default.
 

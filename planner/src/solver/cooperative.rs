@@ -1,4 +1,4 @@
-//! The paper's cooperative heuristic (Algorithm 1 as MODEL.md §6 reads it).
+//! The paper's cooperative heuristic (Algorithm 1 as docs/model.md §6 reads it).
 //!
 //! Each step, every UAV that has a feasible choice picks its cheapest open
 //! sink by Eq. 2; a sink wanted by several goes to the cheapest of them and

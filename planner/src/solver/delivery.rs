@@ -1,8 +1,8 @@
-//! Delivery, step 4 of MODEL.md §6: the same cheapest-first steps over
+//! Delivery, step 4 of docs/model.md §6: the same cheapest-first steps over
 //! base stations. Each UAV that collected something (or stands away from a
 //! base) picks the base of least E(p) that still has capacity, along the
 //! shortest path over P whose intermediate sinks are not intermediates of
-//! another UAV's delivery path (MODEL.md §4 rule 2; a UAV may start its
+//! another UAV's delivery path (docs/model.md §4 rule 2; a UAV may start its
 //! delivery at a sink another flies over); conflicts go to the cheapest.
 //!
 //! Two choices here are the product's, not the paper's, and both exist so

@@ -1,6 +1,6 @@
 //! An exact solver for small instances, the yardstick for the heuristics.
 //!
-//! It optimises MODEL.md §4-5 as stated (fewer unvisited sinks, then lower
+//! It optimises docs/model.md §4-5 as stated (fewer unvisited sinks, then lower
 //! Z) under its constraints: each sink visited at most once, delivery
 //! intermediates pairwise disjoint, base capacities counting every UAV that
 //! ends there (idle ones stay home), bounds, battery and memory.

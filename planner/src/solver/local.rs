@@ -1,5 +1,5 @@
 //! Local search from the cooperative plan: a better solver than the paper's
-//! greedy on the same objective (MODEL.md §8).
+//! greedy on the same objective (docs/model.md §8).
 //!
 //! Moves, tried in a fixed order and taken at the first improvement:
 //! - relocate one sink to any position of any route (an idle UAV's too);

@@ -6,6 +6,7 @@ mod delivery;
 mod exact;
 mod local;
 mod pool;
+mod replan;
 mod search;
 
 use std::str::FromStr;
@@ -19,6 +20,7 @@ use crate::state::PlanState;
 pub use cooperative::Cooperative;
 pub use exact::{Exact, EXACT_MAX_SINKS, EXACT_MAX_UAVS};
 pub use local::Local;
+pub use replan::{Effort, LiveSearch, Repaired, Replanner};
 pub use search::{Search, SearchCache, Session};
 
 /// A round planner.
@@ -38,42 +40,82 @@ pub enum SolveError {
     StateMismatch { got: usize, want: usize, got_sinks: usize, want_sinks: usize },
 }
 
-/// The solvers the CLI offers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SolverKind {
+/// Every solver by its one name: on the command line, in `[runtime]
+/// solver`, in the plan JSON and the summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverName {
     Cooperative,
     Exact,
     Local,
     Search,
 }
 
-impl SolverKind {
-    /// The solver itself.
+impl SolverName {
+    pub const ALL: [SolverName; 4] =
+        [SolverName::Cooperative, SolverName::Exact, SolverName::Local, SolverName::Search];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolverName::Cooperative => "cooperative",
+            SolverName::Exact => "exact",
+            SolverName::Local => "local",
+            SolverName::Search => "search",
+        }
+    }
+
+    /// The solver itself, with its defaults (`search`: one second).
     pub fn solver(self) -> Box<dyn Solver + Send + Sync> {
         match self {
-            SolverKind::Cooperative => Box::new(Cooperative),
-            SolverKind::Exact => Box::new(Exact),
-            SolverKind::Local => Box::new(Local::default()),
-            SolverKind::Search => Box::new(Search::default()),
+            SolverName::Cooperative => Box::new(Cooperative),
+            SolverName::Exact => Box::new(Exact),
+            SolverName::Local => Box::new(Local::default()),
+            SolverName::Search => Box::new(Search::default()),
         }
+    }
+
+    /// The planner the allocator holds for this solver, searching
+    /// `event_iterations` after an event's repair and
+    /// `background_iterations` when idle, each within `budget`. None for
+    /// the solvers that cannot plan a live run: `exact` (8 sinks at most)
+    /// and `local` (seconds a plan above 100 sinks).
+    pub fn replanner(
+        self,
+        event_iterations: u64,
+        background_iterations: u64,
+        budget: Option<std::time::Duration>,
+    ) -> Option<Box<dyn Replanner>> {
+        match self {
+            SolverName::Cooperative => Some(Box::new(Cooperative)),
+            SolverName::Search => Some(Box::new(LiveSearch::new(event_iterations, background_iterations, budget))),
+            SolverName::Exact | SolverName::Local => None,
+        }
+    }
+
+    /// Whether the allocator can plan a live run with it.
+    pub fn replans(self) -> bool {
+        self.replanner(0, 0, None).is_some()
     }
 }
 
-impl FromStr for SolverKind {
+impl std::fmt::Display for SolverName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for SolverName {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "cooperative" => Ok(SolverKind::Cooperative),
-            "exact" => Ok(SolverKind::Exact),
-            "local" => Ok(SolverKind::Local),
-            "search" => Ok(SolverKind::Search),
-            other => Err(format!("unknown solver `{other}` (expected cooperative, local, search or exact)")),
-        }
+        SolverName::ALL
+            .into_iter()
+            .find(|n| n.as_str() == s)
+            .ok_or_else(|| format!("unknown solver `{s}` (expected cooperative, local, search or exact)"))
     }
 }
 
 /// The plan of given collection orders, one per UAV, delivered as the
-/// cooperative solver delivers (MODEL.md §6 step 4: cheapest first, within
+/// cooperative solver delivers (docs/model.md §6 step 4: cheapest first, within
 /// capacities, no shared intermediates) and evaluated by the cost model:
 /// for plans made elsewhere. A sink after which its UAV can reach no base
 /// is given up (`undeliverable`).

@@ -9,12 +9,13 @@
 //! `cargo bench -p datamule-allocator --bench replan`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::uav_to_allocator::Telemetry;
+use datamule_abi::Header;
 use datamule_allocator::Picture;
 use datamule_planner::Scenario;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::Header;
-use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
+use datamule_planner::SolverName;
+use datamule_wire::config::RuntimeConfig;
 
 /// When the re-plans happen, scenario minutes: the round-start plan is
 /// under way, so every UAV is planned from its committed prefix.
@@ -30,12 +31,11 @@ fn replan(c: &mut Criterion) {
         // The default event re-plan (repair and 8 iterations), the repair
         // alone (`replan_iterations = 0`), and the greedy's re-solve.
         let default = RuntimeConfig::default().replan_iterations;
-        for (solver, it) in
-            [(RuntimeSolver::Search, default), (RuntimeSolver::Search, 0), (RuntimeSolver::Cooperative, default)]
+        for (solver, it) in [(SolverName::Search, default), (SolverName::Search, 0), (SolverName::Cooperative, default)]
         {
             let cfg =
                 RuntimeConfig { solver, improve_iterations: 0, replan_iterations: it, ..RuntimeConfig::default() };
-            if solver == RuntimeSolver::Search && it == default {
+            if solver == SolverName::Search && it == default {
                 // Idle: the background improvement (default iterations),
                 // what a readiness arriving meanwhile waits behind.
                 let mut pic = fed(p, &RuntimeConfig::default());
@@ -53,10 +53,7 @@ fn replan(c: &mut Criterion) {
             // drops it), and the picture re-plans.
             let mut k = 0u64;
             group.bench_function(
-                BenchmarkId::new(
-                    if it == 0 { "search-repair-only".to_owned() } else { solver.name().to_owned() },
-                    label,
-                ),
+                BenchmarkId::new(if it == 0 { "search-repair-only".to_owned() } else { solver.to_string() }, label),
                 |b| {
                     b.iter(|| {
                         k += 1;

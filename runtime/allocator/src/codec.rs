@@ -2,7 +2,7 @@
 //! unmaintained and 3.0 does not compile, so nothing else depends on it).
 //!
 //! It encodes the allocator's journal [`Record`]s, for the wire (chunks of
-//! [`datamule_wire::abi::allocator_journal::JournalChunk`]) and for
+//! [`datamule_abi::allocator_journal::JournalChunk`]) and for
 //! recording files:
 //!
 //! ```text
@@ -22,11 +22,11 @@ use bincode::enc::{Encode, Encoder};
 use bincode::error::{DecodeError, EncodeError};
 use thiserror::Error;
 
-use datamule_wire::abi::allocator_to_uav::{Assignment, Stop};
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::{Control, Phase};
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::Header;
+use datamule_abi::allocator_to_uav::{Assignment, Stop};
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::uav_to_allocator::Telemetry;
+use datamule_abi::Header;
 
 use crate::record::{Record, RecordingHeader};
 use crate::state::{Link, PictureState, Trigger, TriggerKind, UavView};
@@ -449,7 +449,7 @@ pub fn read_record(r: &mut impl Read) -> Result<Option<Record>, CodecError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use datamule_wire::abi::NO_NODE;
+    use datamule_abi::NO_NODE;
 
     fn records() -> Vec<Record> {
         let mut a = Assignment { epoch: 7, uav: 2, round: 1, n_stops: 3, n_collect: 2, ..Assignment::default() };
@@ -531,7 +531,7 @@ mod tests {
     fn a_file_round_trips_and_damage_is_named() {
         let h = RecordingHeader {
             format: FORMAT_VERSION,
-            abi: datamule_wire::abi::ABI_VERSION,
+            abi: datamule_abi::ABI_VERSION,
             info_json: "{}".into(),
             scenario_text: "name = 'x'".into(),
             source: "runs/x".into(),

@@ -19,10 +19,10 @@
 //! before its landing, round after round, and could carry what it
 //! collected to the end of the run.
 
+use datamule_abi::allocator_to_uav::{Assignment, Stop, StopAction};
+use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_planner::model::{Node, Problem};
 use datamule_planner::Location;
-use datamule_wire::abi::allocator_to_uav::{Assignment, Stop, StopAction};
-use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::nodes::node_from_wire;
 
 use crate::state::UavView;

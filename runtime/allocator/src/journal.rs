@@ -13,8 +13,9 @@
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::PortFactory;
 
-use datamule_wire::abi::allocator_journal::{JournalChunk, JOURNAL_CHUNK};
-use datamule_wire::abi::Header;
+use datamule_abi::allocator_journal::{JournalChunk, JOURNAL_CHUNK};
+use datamule_abi::topic::{Msg, Topic};
+use datamule_abi::Header;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, IpcError, PubSub};
 
@@ -36,17 +37,18 @@ pub struct JournalWriter {
 }
 
 impl JournalWriter {
-    /// Open the journal publisher of `service`. `lossless`: block while a
-    /// subscriber's buffer is full (a replay's input) rather than drop.
+    /// Open the journal publisher of `topic` (the journal, or a replay's
+    /// input). `lossless`: block while a subscriber's buffer is full (a
+    /// replay's input) rather than drop.
     pub fn open(
         node: &iceoryx2::node::Node<Ipc>,
-        service: &str,
+        topic: &Topic<Msg<JournalChunk>>,
         incarnation: u32,
         lossless: bool,
     ) -> Result<Self, IpcError> {
-        let factory = ipc::open_pubsub::<JournalChunk>(node, service)?;
+        let factory = ipc::open(node, topic, 0)?;
         let publisher =
-            if lossless { ipc::lossless_publisher(&factory, service)? } else { ipc::publisher(&factory, service)? };
+            if lossless { ipc::lossless_publisher(node, topic, 0)? } else { ipc::publisher(node, topic, 0)? };
         Ok(JournalWriter { factory, publisher, incarnation, seq: 0, subscribers: 0, last_snapshot: None })
     }
 

@@ -2,11 +2,11 @@
 //! flown path ([`datamule_planner::flight`]) as assignment stops, each
 //! collection with the sink's maturity, transfer time and bounds.
 
+use datamule_abi::allocator_to_uav::{Stop, StopAction};
 use datamule_planner::flight::{flown_path, Action};
 use datamule_planner::model::{Node, Problem};
 use datamule_planner::plan::Route;
 use datamule_planner::PlanState;
-use datamule_wire::abi::allocator_to_uav::{Stop, StopAction};
 use datamule_wire::nodes::node_to_wire;
 
 /// The path of `route` from `state` as stops (empty for a UAV that stays).

@@ -5,12 +5,12 @@
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use datamule_wire::abi::allocator_journal::JournalChunk;
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::Header;
-use datamule_wire::authority::Role;
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::topic;
+use datamule_abi::uav_to_allocator::Telemetry;
+use datamule_abi::Header;
+use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{epoch_possible, mono_ns, SimClock};
 use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
@@ -88,23 +88,23 @@ impl Outbox {
 /// its clock: it applies each record, sends what it decides and journals
 /// its decisions back, and answers each step with the step itself.
 pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), AllocatorRunError> {
-    let child = Child::open(dir, Role::Allocator, incarnation)?;
+    let child = Child::open(dir, Member::ALLOCATOR, incarnation)?;
     let p = &child.scenario.problem;
     let node = child.node();
     let mut outbox = Outbox {
-        publishers: (0..p.uavs.len()).map(|u| ipc::assignment_publisher(node, u)).collect::<Result<_, _>>()?,
-        wakes: (0..p.uavs.len()).map(|u| ipc::notifier(node, &ipc::wake_uav(u))).collect::<Result<_, _>>()?,
+        publishers: (0..p.uavs.len()).map(|u| ipc::publisher(node, &topic::ASSIGNMENT, u)).collect::<Result<_, _>>()?,
+        wakes: (0..p.uavs.len()).map(|u| ipc::notifier(node, &topic::WAKE_UAV, u)).collect::<Result<_, _>>()?,
         incarnation,
         seq: 0,
         connected: Instant::now(),
     };
-    let mut journal = JournalWriter::open(node, ipc::JOURNAL, incarnation, false)?;
+    let mut journal = JournalWriter::open(node, &topic::JOURNAL, incarnation, false)?;
     let mut picture = Picture::new(p, child.info.round_minutes, &child.cfg);
     if replay {
         return run_replay(&child, &mut picture, &mut outbox, &mut journal);
     }
-    let readiness = ipc::subscriber(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?;
-    let telemetry = ipc::subscriber(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?;
+    let readiness = ipc::subscriber(node, &topic::READINESS, 0)?;
+    let telemetry = ipc::subscriber(node, &topic::TELEMETRY, 0)?;
     let stats = dir.allocator_stats();
     let mut latencies = std::fs::OpenOptions::new()
         .create(true)
@@ -150,27 +150,26 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         while let Ok(Some(s)) = readiness.receive() {
             let msg: Readiness = *s.payload();
             let k = msg.header.sender as usize;
-            if !child.believe(&s.header().node_id(), Role::Sink(k), Some(msg.header.incarnation)) {
+            if !child.believe(&s.header().node_id(), Member::sink(k), Some(msg.header.incarnation)) {
                 continue;
             }
             if !msg.from_its_host(per_proc) || !readiness_in_time(&msg, &clock) {
-                tracing::warn!(
-                    "refused readiness of sink {} from sink process {k}: not its sink, or in the future",
-                    msg.sink
-                );
-                child.refuse(MALFORMED, 1);
+                child.refuse_because(MALFORMED, || {
+                    format!("readiness of sink {} from sink process {k}: not its sink, or in the future", msg.sink)
+                });
                 continue;
             }
             feed(Record::Readiness { msg, recv_wall: mono_ns() });
         }
         while let Ok(Some(s)) = telemetry.receive() {
             let msg: Telemetry = *s.payload();
-            if !child.believe(&s.header().node_id(), Role::Uav(msg.uav as usize), Some(msg.header.incarnation)) {
+            if !child.believe(&s.header().node_id(), Member::uav(msg.uav as usize), Some(msg.header.incarnation)) {
                 continue;
             }
             if !msg.from_its_uav() || !telemetry_in_time(&msg, &clock) {
-                tracing::warn!("refused telemetry of UAV {}: another sender's, or in the future", msg.uav);
-                child.refuse(MALFORMED, 1);
+                child.refuse_because(MALFORMED, || {
+                    format!("telemetry of UAV {}: another sender's, or in the future", msg.uav)
+                });
                 continue;
             }
             feed(Record::Telemetry { msg, recv_wall: mono_ns() });
@@ -232,8 +231,8 @@ fn run_replay(
     journal: &mut JournalWriter,
 ) -> Result<(), AllocatorRunError> {
     let node = child.node();
-    let input = ipc::subscriber(&ipc::open_pubsub::<JournalChunk>(node, ipc::REPLAY)?, ipc::REPLAY)?;
-    let answered = ipc::notifier(node, ipc::WAKE_REPLAYER)?;
+    let input = ipc::subscriber(node, &topic::REPLAY, 0)?;
+    let answered = ipc::notifier(node, &topic::WAKE_REPLAYER, 0)?;
     let mut reassembler = Reassembler::default();
     let mut pieces = Vec::new();
     let mut undecodable = 0u64;

@@ -4,10 +4,10 @@
 //! a [`Record`] carries exactly those, and `Picture::apply` is the one
 //! place that turns records into decisions, live and in a replay alike.
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Control;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::Control;
+use datamule_abi::uav_to_allocator::Telemetry;
 
 use crate::state::PictureState;
 

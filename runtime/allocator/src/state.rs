@@ -3,10 +3,10 @@
 //! data, shared by the picture (which updates it), the journal records
 //! (which carry it) and the codec (which encodes it).
 
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Phase;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::Phase;
+use datamule_abi::uav_to_allocator::Telemetry;
 
 /// What the allocator knows of one UAV.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -6,12 +6,13 @@
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
+use datamule_abi::topic;
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest};
+use datamule_abi::{Header, Reading, MAC_LEN, MAX_BATCH};
 use datamule_sinks::{Hosted, SinkStore};
 use datamule_supervisor::domain;
 use datamule_supervisor::Spread;
-use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Header, Reading, MAC_LEN, MAX_BATCH};
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError};
 use datamule_wire::seal::Key;
@@ -85,26 +86,28 @@ pub(crate) fn answer_pingpong(
     iters: usize,
 ) -> Result<(Vec<f64>, f64), IpcError> {
     let (service, server_wake) = match path {
-        "collect" => ("datamule/collect/0", "datamule/wake/sinks/0"),
-        _ => (ipc::DELIVER, ipc::WAKE_LEDGER),
+        "collect" => (topic::COLLECT.name_of(0), (&topic::WAKE_SINK, 0)),
+        _ => (topic::DELIVER.name_of(0), (&topic::WAKE_LEDGER, 0)),
     };
+    // Named in every error of both threads (a few bytes, once per run).
+    let service: &'static str = Box::leak(service.into_boxed_str());
     let prefix = format!("dmbench{:x}_", wall_ns() & 0xffff_ffff);
     let config = ipc::run_config(&prefix)?;
     let owner = ipc::node(&config, "bench")?;
-    let services = ipc::create_all(&owner, &ipc::Limits { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
+    let services = ipc::create_all(&owner, &ipc::RunSize { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
     let warm = iters / 10 + 5;
     let barrier = Arc::new(Barrier::new(2));
     // A store's hand-over: the UAV says when it has dropped what it took,
     // the sink when it has written its next staged samples.
     let (done_tx, done_rx) = crossbeam_channel::unbounded::<()>();
     let (ready_tx, ready_rx) = crossbeam_channel::unbounded::<()>();
-    let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::new(action, service, e);
+    let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::described(action, service, e);
     let (c2, b2, l2) = (config.clone(), barrier.clone(), load.clone());
     let server = std::thread::spawn(move || -> Result<f64, IpcError> {
         pin(cores.1);
         let node = ipc::node(&c2, "server")?;
-        let listener = ipc::listener(&node, server_wake)?;
-        let notifier = ipc::notifier(&node, &ipc::wake_uav(0))?;
+        let listener = ipc::listener(&node, server_wake.0, server_wake.1)?;
+        let notifier = ipc::notifier(&node, &topic::WAKE_UAV, 0)?;
         let mut store = match &l2 {
             Load::Store { path, .. } => Some(open_store(path).map_err(|e| fail("open the sink buffer")(&e))?),
             Load::Synthetic { .. } => None,
@@ -201,8 +204,8 @@ pub(crate) fn answer_pingpong(
     let client = std::thread::spawn(move || -> Result<(Vec<f64>, f64), IpcError> {
         pin(cores.0);
         let node = ipc::node(&config, "client")?;
-        let listener = ipc::listener(&node, &ipc::wake_uav(0))?;
-        let notifier = ipc::notifier(&node, server_wake)?;
+        let listener = ipc::listener(&node, &topic::WAKE_UAV, 0)?;
+        let notifier = ipc::notifier(&node, server_wake.0, server_wake.1)?;
         let collect = if path == "collect" { Some(ipc::collect_client(&node, 0)?) } else { None };
         let deliver = if path == "deliver" { Some(ipc::deliver_client(&node)?) } else { None };
         let staged_in = if path == "collect" { Some(ipc::payload_subscriber(&node, 0)?) } else { None };

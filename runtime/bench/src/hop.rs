@@ -7,8 +7,8 @@ use std::os::unix::net::UnixStream;
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
+use datamule_abi::Header;
 use datamule_supervisor::domain;
-use datamule_wire::abi::Header;
 use datamule_wire::clock::{mono_ns, wall_ns, SimClock, Stamper};
 use datamule_wire::ipc::{self, Ipc, IpcError};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -66,7 +66,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     let Mode { iters, spin, handover } = mode;
     let node = ipc::node(config, name)?;
     fn e<'a>(action: &'static str, s: &'a str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError + 'a {
-        move |err| IpcError::new(action, s, err)
+        move |err| IpcError::described(action, s, err)
     }
     let open = |s: &str| {
         node.service_builder(&ServiceName::new(s).map_err(|x| e("name", s)(&x))?)
@@ -235,7 +235,7 @@ pub(crate) fn iox_pingpong(
                 run_side(&config, ping, runtime_path, mode, &barrier)
             })
             .join()
-            .unwrap_or_else(|_| Err(IpcError::new("run", "bench", "the ping thread panicked")))
+            .unwrap_or_else(|_| Err(IpcError::described("run", "bench", "the ping thread panicked")))
     });
     domain::remove_shm(&prefix);
     rtts

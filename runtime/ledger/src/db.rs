@@ -11,8 +11,8 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_planner::Problem;
-use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_wire::seal::Key;
 use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 
@@ -277,7 +277,7 @@ mod tests {
     /// refused and counted, in the database on disk.
     #[test]
     fn only_readings_sealed_with_the_key_are_stored() {
-        use datamule_wire::abi::Reading;
+        use datamule_abi::Reading;
         let path = std::env::temp_dir().join(format!("datamule-ledger-mac-{}.sqlite", std::process::id()));
         let _ = std::fs::remove_file(&path);
         let db = open_db(&path).unwrap();

@@ -3,11 +3,12 @@
 
 use std::time::Duration;
 
+use datamule_abi::ledger_to_sink::Watermarks;
+use datamule_abi::topic;
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck, DeliveryStatus};
+use datamule_abi::{Header, WATERMARK_CHUNK};
 use datamule_planner::Problem;
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use datamule_wire::abi::{Header, WATERMARK_CHUNK};
-use datamule_wire::authority::Role;
+use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, DeliverServer, IpcError, Publisher, UavWakes};
@@ -37,7 +38,7 @@ pub enum LedgerRunError {
 
 /// Run the ledger until SIGTERM.
 pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
-    let child = Child::open(dir, Role::Ledger, incarnation)?;
+    let child = Child::open(dir, Member::LEDGER, incarnation)?;
     let key = Key::from_stdin().map_err(ChildSetupError::from)?;
     let p = &child.scenario.problem;
     let path = dir.ledger_db();
@@ -46,7 +47,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
     let marks = db::marks(&db, p).map_err(db_err)?;
     let node = child.node();
     let server = ipc::deliver_server(node)?;
-    let wm_pub = ipc::publisher(&ipc::open_pubsub::<Watermarks>(node, ipc::WATERMARK)?, ipc::WATERMARK)?;
+    let wm_pub = ipc::publisher(node, &topic::WATERMARK, 0)?;
     let Some(start) = child.start() else { return Ok(()) };
     let mut ledger = Ledger {
         db,
@@ -114,8 +115,8 @@ impl Ledger<'_> {
                 let d: Delivery = *req.user_header();
                 // Only the UAV it names may deliver (its own copies, sealed
                 // by the sinks); anyone else is refused before the database.
-                if !child.believe(&req.header().node_id(), Role::Uav(d.uav as usize), Some(d.header.incarnation)) {
-                    let _ = req.send_copy(DeliveryAck { header: self.header(), status: 2, ..DeliveryAck::default() });
+                if !child.believe(&req.header().node_id(), Member::uav(d.uav as usize), Some(d.header.incarnation)) {
+                    let _ = req.send_copy(DeliveryAck::answer(self.header(), DeliveryStatus::Refused));
                     continue;
                 }
                 copied.push((d, req.payload().to_vec()));
@@ -134,7 +135,7 @@ impl Ledger<'_> {
                 }
                 Err(e) => {
                     tracing::error!("commit failed, {} deliveries not acked: {e}", copied.len());
-                    vec![(DeliveryAck { status: 1, ..DeliveryAck::default() }, Vec::new()); copied.len()]
+                    vec![(DeliveryAck::answer(Header::default(), DeliveryStatus::Retry), Vec::new()); copied.len()]
                 }
             };
             for ((req, (d, _)), (ack, stored)) in requests.iter().zip(&copied).zip(results) {

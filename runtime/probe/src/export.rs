@@ -25,20 +25,21 @@
 //! network is on `/network` as `foxglove.GeoJSON`, once, at the first log
 //! time, so Foxglove's Map panel shows the fleet over its sinks and bases.
 //!
-//! Chunks are zstd-compressed, a compression the MCAP format defines (the
-//! zstd crate builds libzstd with the C compiler); the tests read them back
-//! with the Rust and the Python `mcap` readers.
+//! Chunks are LZ4-compressed, a compression the MCAP format defines and
+//! Foxglove reads (LZ4, not zstd: liblz4 builds in a few seconds, libzstd
+//! took 51 s of a 2-core release build); the tests read them back with
+//! the Rust and the Python `mcap` readers.
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;
 
+use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_allocator::record::Record;
 use datamule_planner::scenario::{Format, GeoFrame};
 use datamule_planner::{Scenario, ScenarioLoadError};
 use datamule_report::export::geojson;
 use datamule_report::palette;
-use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_wire::start::RunTime;
 use mcap::records::MessageHeader;
 use serde::Serialize;
@@ -80,7 +81,7 @@ pub fn scenario_of(r: &Recording) -> Result<Scenario, ScenarioLoadError> {
 /// `clock`.
 fn write(r: &Recording, scenario: &Scenario, mut clock: LogClock, out: &Path) -> Result<ExportStats, RecordingError> {
     let file = std::fs::File::create(out).map_err(io(out))?;
-    let opts = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").library("datamule");
+    let opts = mcap::WriteOptions::new().compression(Some(mcap::Compression::Lz4)).profile("").library("datamule");
     let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err(out))?;
     let mut channels = Channels::default();
     let mut stats = ExportStats { geo: scenario.geo.is_some(), ..ExportStats::default() };
@@ -446,8 +447,8 @@ pub fn schemas() -> Vec<(&'static str, Value)> {
 
 #[cfg(test)]
 mod tests {
+    use datamule_abi::uav_to_allocator::Telemetry;
     use datamule_allocator::record::RecordingHeader;
-    use datamule_wire::abi::uav_to_allocator::Telemetry;
 
     use super::*;
 

@@ -3,12 +3,8 @@
 
 use std::fmt::Write;
 
-use datamule_wire::abi::allocator_journal::JournalChunk;
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Control;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
+use datamule_abi::service::{port_names, Kind};
+use datamule_abi::topic::{self, Topic, Visit};
 use datamule_wire::ipc::{self, Ipc};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -44,39 +40,36 @@ pub fn list(dir: &RunDir) -> Result<String, ProbeError> {
     services.sort();
     let _ = writeln!(out, "services ({}):", services.len());
     for (name, pattern) in &services {
-        let ports = ports_of(&node, name, pattern);
+        let ports = ports_of(&node, name);
         let kind = pattern.split(['(', ' ']).next().unwrap_or("?");
         let _ = writeln!(out, "  {name:<28} {kind:<18} {ports}");
     }
     Ok(out)
 }
 
-fn ports_of(node: &Node<Ipc>, name: &str, pattern: &str) -> String {
-    macro_rules! pubsub {
-        ($t:ty) => {
-            ipc::open_pubsub::<$t>(node, name).map(|f| {
-                let d = f.dynamic_config();
-                format!("{} publishers, {} subscribers", d.number_of_publishers(), d.number_of_subscribers())
-            })
-        };
+/// The ports on service `name`, if it is one of the table's.
+fn ports_of(node: &Node<Ipc>, name: &str) -> String {
+    struct Ports<'a> {
+        node: &'a Node<Ipc>,
+        name: &'a str,
+        found: Option<String>,
     }
-    let r = if pattern.starts_with("PublishSubscribe") {
-        match name {
-            ipc::TELEMETRY => pubsub!(Telemetry),
-            ipc::READINESS => pubsub!(Readiness),
-            n if n.starts_with(ipc::ASSIGNMENT_PREFIX) => pubsub!(Assignment),
-            ipc::WATERMARK => pubsub!(Watermarks),
-            ipc::CONTROL => pubsub!(Control),
-            ipc::JOURNAL => pubsub!(JournalChunk),
-            _ => return String::new(),
+    impl Visit for Ports<'_> {
+        fn topic<K: Kind>(&mut self, t: &Topic<K>) {
+            if self.found.is_some() || t.key_of(self.name).is_none() {
+                return;
+            }
+            let [senders, receivers] = port_names(K::PATTERN);
+            self.found = Some(match K::open(self.node, self.name) {
+                Ok(f) => {
+                    let [s, r] = K::ports(&f);
+                    format!("{s} {senders}, {r} {receivers}")
+                }
+                Err(e) => e.to_string(),
+            });
         }
-    } else if pattern.starts_with("Event") {
-        ipc::open_event(node, name).map(|f| {
-            let d = f.dynamic_config();
-            format!("{} notifiers, {} listeners", d.number_of_notifiers(), d.number_of_listeners())
-        })
-    } else {
-        return String::new();
-    };
-    r.unwrap_or_else(|e| e.detail)
+    }
+    let mut p = Ports { node, name, found: None };
+    topic::walk(&mut p);
+    p.found.unwrap_or_default()
 }

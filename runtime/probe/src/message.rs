@@ -4,12 +4,12 @@
 
 use std::time::{Duration, Instant};
 
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Control;
-use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
-use datamule_wire::abi::Header;
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::ledger_to_sink::Watermarks;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_abi::Header;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, Subscriber};
 use datamule_wire::rundir::RunInfo;
@@ -120,7 +120,7 @@ fn decode_watermarks(w: &Watermarks) -> Value {
 }
 
 fn decode_control(c: &Control) -> Value {
-    json!({"header": header_json(&c.header), "phase": if c.phase == 1 { "drain" } else { "run" },
+    json!({"header": header_json(&c.header), "phase": if Phase::of(c) == Phase::Drain { "drain" } else { "run" },
            "epoch_ns": c.epoch_ns, "scale": c.scale})
 }
 
@@ -137,20 +137,15 @@ pub enum Tap {
 
 impl Tap {
     /// A tap on `topic` of the run `info` describes.
-    pub fn open(node: &Node<Ipc>, info: &RunInfo, topic: &str) -> Result<Tap, ProbeError> {
-        fn sub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-            node: &Node<Ipc>,
-            name: &str,
-        ) -> Result<Subscriber<T>, ProbeError> {
-            Ok(ipc::subscriber(&ipc::open_pubsub(node, name)?, name)?)
-        }
-        Ok(match topic {
-            "telemetry" => Tap::Telemetry(sub(node, ipc::TELEMETRY)?),
-            "readiness" => Tap::Readiness(sub(node, ipc::READINESS)?),
-            "assignment" if info.uavs == 0 => return Err(ProbeError::NoUavs),
-            "assignment" => Tap::Assignment(ipc::assignment_subscribers(node, info.uavs)?),
-            "watermark" => Tap::Watermark(sub(node, ipc::WATERMARK)?),
-            "control" => Tap::Control(sub(node, ipc::CONTROL)?),
+    pub fn open(node: &Node<Ipc>, info: &RunInfo, short: &str) -> Result<Tap, ProbeError> {
+        use datamule_abi::topic::{ASSIGNMENT, CONTROL, READINESS, TELEMETRY, WATERMARK};
+        Ok(match short {
+            s if s == TELEMETRY.short => Tap::Telemetry(ipc::subscriber(node, &TELEMETRY, 0)?),
+            s if s == READINESS.short => Tap::Readiness(ipc::subscriber(node, &READINESS, 0)?),
+            s if s == ASSIGNMENT.short && info.uavs == 0 => return Err(ProbeError::NoUavs),
+            s if s == ASSIGNMENT.short => Tap::Assignment(ipc::assignment_subscribers(node, info.uavs)?),
+            s if s == WATERMARK.short => Tap::Watermark(ipc::subscriber(node, &WATERMARK, 0)?),
+            s if s == CONTROL.short => Tap::Control(ipc::subscriber(node, &CONTROL, 0)?),
             other => return Err(ProbeError::Topic(other.to_owned())),
         })
     }

@@ -12,11 +12,11 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use datamule_abi::topic;
+use datamule_abi::ABI_VERSION;
 use datamule_allocator::codec::{self, CodecError};
 use datamule_allocator::journal::{Assembled, Reassembler};
 use datamule_allocator::record::{Record, RecordingHeader};
-use datamule_wire::abi::allocator_journal::JournalChunk;
-use datamule_wire::abi::ABI_VERSION;
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
@@ -150,7 +150,7 @@ fn record_into(
         source: dir.root.display().to_string(),
         started_wall_ns: wall_ns(),
     };
-    let sub = ipc::subscriber(&ipc::open_pubsub::<JournalChunk>(&node, ipc::JOURNAL)?, ipc::JOURNAL)?;
+    let sub = ipc::subscriber(&node, &topic::JOURNAL, 0)?;
     let mut file = BufWriter::new(std::fs::File::create(out).map_err(io(out))?);
     codec::write_header(&mut file, &header).map_err(io(out))?;
     let mut stats = RecordStats::default();

@@ -9,17 +9,18 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use datamule_abi::allocator_journal::JournalChunk;
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::Control;
+use datamule_abi::topic;
+use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_allocator::codec;
 use datamule_allocator::journal::{Assembled, JournalWriter, Reassembler};
 use datamule_allocator::record::Record;
 use datamule_supervisor::{domain, ReadyMsg, Role, Supervised};
-use datamule_wire::abi::allocator_journal::JournalChunk;
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::Control;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::clock::wall_ns;
-use datamule_wire::ipc::{self, Limits, Listener, Notifier, Publisher, Subscriber};
+use datamule_wire::ipc::{self, Listener, Notifier, Publisher, RunSize, Subscriber};
 use datamule_wire::rundir::{write_json, RunDir};
 use serde::Serialize;
 
@@ -153,23 +154,23 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
     let config = ipc::run_config(&info.prefix)?;
     let result = (|| {
         let node = ipc::node(&config, "replayer")?;
-        let limits = Limits {
+        let size = RunSize {
             uavs: p.uavs.len(),
             sinks: p.sinks.len(),
             sink_procs: info.sink_procs,
             sinks_per_proc: p.sinks.len().div_ceil(info.sink_procs.max(1)),
         };
-        let services = ipc::create_all(&node, &limits)?;
+        let services = ipc::create_all(&node, &size)?;
         let _input = ipc::create_replay(&node)?;
         let mut replayer = Replayer {
-            feed: JournalWriter::open(&node, ipc::REPLAY, 0, true)?,
-            wake: ipc::notifier(&node, ipc::WAKE_ALLOCATOR)?,
-            answers: ipc::subscriber(&services.journal, ipc::JOURNAL)?,
-            answered: ipc::listener(&node, ipc::WAKE_REPLAYER)?,
+            feed: JournalWriter::open(&node, &topic::REPLAY, 0, true)?,
+            wake: ipc::notifier(&node, &topic::WAKE_ALLOCATOR, 0)?,
+            answers: ipc::subscriber(&node, &topic::JOURNAL, 0)?,
+            answered: ipc::listener(&node, &topic::WAKE_REPLAYER, 0)?,
             topics: Topics {
-                control: ipc::publisher(&services.control, ipc::CONTROL)?,
-                readiness: ipc::publisher(&services.readiness, ipc::READINESS)?,
-                telemetry: ipc::publisher(&services.telemetry, ipc::TELEMETRY)?,
+                control: ipc::publisher(&node, &topic::CONTROL, 0)?,
+                readiness: ipc::publisher(&node, &topic::READINESS, 0)?,
+                telemetry: ipc::publisher(&node, &topic::TELEMETRY, 0)?,
             },
             allocator: spawn_allocator(&dir)?,
         };
@@ -364,9 +365,9 @@ impl Replayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use datamule_abi::{Header, NO_NODE};
     use datamule_allocator::Picture;
     use datamule_planner::{Problem, Scenario};
-    use datamule_wire::abi::{Header, NO_NODE};
 
     fn telemetry(u: usize, seq: u64, at: i32, recv_wall: u64) -> Record {
         let msg = Telemetry {

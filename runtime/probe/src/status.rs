@@ -3,9 +3,9 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_supervisor::summary::human_bytes;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::rundir::RunDir;
 
 use crate::message::{collect, phase_name, Message, Tap};

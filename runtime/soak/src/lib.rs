@@ -49,7 +49,7 @@ pub struct SoakOptions {
     pub run_dir: Option<PathBuf>,
     pub time_scale: Option<f64>,
     /// The allocator's solver (None: the scenario's).
-    pub solver: Option<datamule_wire::config::RuntimeSolver>,
+    pub solver: Option<datamule_planner::SolverName>,
     /// Payload bytes of every reading (None: the scenario's).
     pub reading_bytes: Option<u32>,
     /// Where the run's progress goes (the children's output is not shown).

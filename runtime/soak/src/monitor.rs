@@ -7,11 +7,12 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
+use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::ledger_to_sink::Watermarks;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::topic;
+use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_supervisor::{Role, Supervised, SupervisorError, Watch, Watcher};
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::uav_to_allocator::Telemetry;
 use datamule_wire::ipc::{self, Subscriber};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -195,9 +196,9 @@ impl Monitor {
             let n = w.node;
             self.ports = Some(Ports {
                 assignment: ipc::assignment_subscribers(n, self.uavs)?,
-                telemetry: ipc::subscriber(&ipc::open_pubsub(n, ipc::TELEMETRY)?, ipc::TELEMETRY)?,
-                readiness: ipc::subscriber(&ipc::open_pubsub(n, ipc::READINESS)?, ipc::READINESS)?,
-                watermark: ipc::subscriber(&ipc::open_pubsub(n, ipc::WATERMARK)?, ipc::WATERMARK)?,
+                telemetry: ipc::subscriber(n, &topic::TELEMETRY, 0)?,
+                readiness: ipc::subscriber(n, &topic::READINESS, 0)?,
+                watermark: ipc::subscriber(n, &topic::WATERMARK, 0)?,
             });
         }
         Ok(())

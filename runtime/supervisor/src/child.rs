@@ -26,37 +26,7 @@ use datamule_wire::READY_LINE;
 
 use crate::console::Console;
 
-/// The four kinds of child, in start order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Role {
-    Ledger,
-    Allocator,
-    Sink,
-    Uav,
-}
-
-impl Role {
-    /// Child `index` of this role, as receivers name the sender they check
-    /// (`children.json`'s names come from it).
-    pub fn of(self, index: usize) -> datamule_wire::authority::Role {
-        use datamule_wire::authority::Role as Sender;
-        match self {
-            Role::Ledger => Sender::Ledger,
-            Role::Allocator => Sender::Allocator,
-            Role::Sink => Sender::Sink(index),
-            Role::Uav => Sender::Uav(index),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Role::Ledger => "ledger",
-            Role::Allocator => "allocator",
-            Role::Sink => "sink",
-            Role::Uav => "uav",
-        }
-    }
-}
+pub use datamule_wire::authority::{Member, Role};
 
 /// A message from a child's output reader.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -99,7 +69,7 @@ pub struct Supervised {
 
 impl Supervised {
     pub fn new(role: Role, index: usize) -> Self {
-        let name = role.of(index).child_name().unwrap_or_default();
+        let name = Member { role, index }.name();
         Supervised {
             role,
             index,

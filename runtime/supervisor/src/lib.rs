@@ -27,7 +27,7 @@ pub mod domain;
 pub mod run;
 pub mod summary;
 
-use datamule_wire::config::RuntimeSolver;
+use datamule_planner::SolverName;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -62,7 +62,7 @@ pub struct RunOptions {
     /// Sinks per sink process (overrides `[runtime] sinks_per_process`).
     pub sinks_per_process: Option<usize>,
     /// The allocator's solver (overrides `[runtime] solver`).
-    pub solver: Option<RuntimeSolver>,
+    pub solver: Option<SolverName>,
     /// Payload bytes of every reading (overrides `[runtime] reading_bytes`
     /// and `sink_reading_bytes`).
     pub reading_bytes: Option<u32>,

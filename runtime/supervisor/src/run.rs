@@ -7,16 +7,16 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use datamule_abi::child_to_supervisor::Heartbeat;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
+use datamule_abi::Header;
 use datamule_ledger::db as ledger;
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
-use datamule_wire::abi::child_to_supervisor::Heartbeat;
-use datamule_wire::abi::supervisor_to_all::{Control, Phase};
-use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
-use datamule_wire::abi::Header;
 use datamule_wire::clock::{mono_ns, wall_ns};
 use datamule_wire::config::RuntimeConfig;
-use datamule_wire::ipc::{self, Ipc, Limits, Notifier, Publisher, RunServices, Subscriber};
+use datamule_wire::ipc::{self, topic, Ipc, Notifier, Publisher, RunServices, RunSize, Subscriber};
 use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::{Node, PayloadHeader};
@@ -50,7 +50,7 @@ pub fn run_watched<'w>(
     let p = &scenario.problem;
     let mut domain = Domain::open(
         &info,
-        &Limits {
+        &RunSize {
             uavs: p.uavs.len(),
             sinks: p.sinks.len(),
             sink_procs: info.sink_procs,
@@ -104,7 +104,7 @@ pub fn run_watched<'w>(
         let own = summary.messages_refused.entry("supervisor".into()).or_default();
         own.insert(datamule_wire::refusals::UNAUTHORISED.into(), refused);
     }
-    summary.conformance.solver = cfg.solver.name().to_owned();
+    summary.conformance.solver = cfg.solver.to_string();
     // The drain round is planned but not flown.
     summary.conformance.rounds.retain(|r| r.round < rounds);
     write_json(&dir.summary(), &summary)?;
@@ -114,7 +114,7 @@ pub fn run_watched<'w>(
 /// Restarts by role, and `total`.
 fn restarts_by_role(children: &Children) -> BTreeMap<String, u32> {
     let mut restarts = BTreeMap::new();
-    for role in [Role::Ledger, Role::Allocator, Role::Sink, Role::Uav] {
+    for role in Role::CHILDREN {
         let n = children.list.iter().filter(|c| c.role == role).map(|c| c.restarts).sum();
         restarts.insert(role.name().to_owned(), n);
     }
@@ -227,17 +227,14 @@ struct Domain {
 }
 
 impl Domain {
-    fn open(info: &RunInfo, limits: &Limits) -> Result<Domain, SupervisorError> {
+    fn open(info: &RunInfo, size: &RunSize) -> Result<Domain, SupervisorError> {
         let config = ipc::run_config(&info.prefix)?;
         let node = ipc::node(&config, "supervisor")?;
-        let services = ipc::create_all(&node, limits)?;
-        let control = ipc::publisher(&services.control, ipc::CONTROL)?;
-        let telemetry = ipc::subscriber(&services.telemetry, ipc::TELEMETRY)?;
-        let heartbeat = ipc::subscriber(&services.heartbeat, ipc::HEARTBEAT)?;
-        let wakes = ipc::wake_services(limits.sink_procs, limits.uavs)
-            .iter()
-            .map(|n| ipc::notifier(&node, n))
-            .collect::<Result<_, _>>()?;
+        let services = ipc::create_all(&node, size)?;
+        let control = ipc::publisher(&node, &topic::CONTROL, 0)?;
+        let telemetry = ipc::subscriber(&node, &topic::TELEMETRY, 0)?;
+        let heartbeat = ipc::subscriber(&node, &topic::HEARTBEAT, 0)?;
+        let wakes = services.notifiers()?;
         Ok(Domain { config, node, services, control, telemetry, heartbeat, wakes, seq: 0 })
     }
 

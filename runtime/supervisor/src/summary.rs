@@ -267,12 +267,12 @@ pub struct HandedOver {
 
 /// Every child's refusal counts (those that refused anything).
 fn refusals(dir: &RunDir, p: &Problem, sink_procs: usize) -> BTreeMap<String, BTreeMap<String, u64>> {
-    use datamule_wire::authority::Role;
-    [Role::Ledger, Role::Allocator]
+    use datamule_wire::authority::Member;
+    [Member::LEDGER, Member::ALLOCATOR]
         .into_iter()
-        .chain((0..sink_procs).map(Role::Sink))
-        .chain((0..p.uavs.len()).map(Role::Uav))
-        .filter_map(Role::child_name)
+        .chain((0..sink_procs).map(Member::sink))
+        .chain((0..p.uavs.len()).map(Member::uav))
+        .map(|m| m.name())
         .map(|name| {
             let counts = datamule_wire::refusals::Refusals::read(dir, &name);
             (name, counts)

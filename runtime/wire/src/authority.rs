@@ -28,38 +28,7 @@ use iceoryx2::identifiers::UniqueNodeId;
 use crate::ipc::Ipc;
 use crate::rundir::{read_json, ChildRecord, ChildrenFile, RunDir};
 
-/// Who a message says it is from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Supervisor,
-    Ledger,
-    Allocator,
-    /// Sink process `k`.
-    Sink(usize),
-    /// UAV `u`.
-    Uav(usize),
-}
-
-impl Role {
-    /// Its index within its role (0 for the roles of one process).
-    pub fn index(self) -> usize {
-        match self {
-            Role::Sink(i) | Role::Uav(i) => i,
-            _ => 0,
-        }
-    }
-
-    /// Its name in `children.json` (none for the supervisor).
-    pub fn child_name(self) -> Option<String> {
-        match self {
-            Role::Supervisor => None,
-            Role::Ledger => Some("ledger".into()),
-            Role::Allocator => Some("allocator".into()),
-            Role::Sink(k) => Some(format!("sink-{k}")),
-            Role::Uav(u) => Some(format!("uav-{u}")),
-        }
-    }
-}
+pub use datamule_abi::topic::{Member, Role};
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Verdict {
@@ -105,7 +74,7 @@ impl Roster {
 
     /// Whether a message from `node` claiming to come from `role`, at
     /// `incarnation` (None: the message carries none), is believed.
-    pub fn allows(&mut self, node: &UniqueNodeId, role: Role, incarnation: Option<u32>) -> bool {
+    pub fn allows(&mut self, node: &UniqueNodeId, role: Member, incarnation: Option<u32>) -> bool {
         // The pid is decoded only for a node not judged yet.
         let pid = || node.pid::<Ipc>().ok().and_then(|p| u32::try_from(p.value()).ok());
         self.judged(node.value(), pid, role, incarnation)
@@ -113,11 +82,11 @@ impl Roster {
 
     /// [`Roster::allows`] for node `id` of process `pid`.
     #[cfg(test)]
-    fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
+    fn allows_pid(&mut self, id: u128, pid: Option<u32>, role: Member, incarnation: Option<u32>) -> bool {
         self.judged(id, || pid, role, incarnation)
     }
 
-    fn judged(&mut self, id: u128, pid: impl FnOnce() -> Option<u32>, role: Role, incarnation: Option<u32>) -> bool {
+    fn judged(&mut self, id: u128, pid: impl FnOnce() -> Option<u32>, role: Member, incarnation: Option<u32>) -> bool {
         let stale = match self.verdicts.get(&id) {
             None => true,
             Some(Verdict::Stranger { seen }) => self.modified() != *seen,
@@ -129,9 +98,9 @@ impl Roster {
             self.verdicts.insert(id, v);
         }
         match (&self.verdicts[&id], role) {
-            (Verdict::Supervisor, Role::Supervisor) => true,
+            (Verdict::Supervisor, r) => r.role == Role::Supervisor,
             (Verdict::Child { name, incarnation: inc }, role) => {
-                role.child_name().as_deref() == Some(name.as_str()) && incarnation.is_none_or(|i| i == *inc)
+                role.role != Role::Supervisor && role.name() == *name && incarnation.is_none_or(|i| i == *inc)
             }
             _ => false,
         }
@@ -245,25 +214,25 @@ mod tests {
     #[test]
     fn only_the_process_started_for_a_role_speaks_for_it() {
         let mut r = Roster::fixed(10, vec![child("allocator", 11, 0), child("uav-0", 12, 2), child("sink-0", 13, 0)]);
-        assert!(r.allows_pid(1, Some(10), Role::Supervisor, None));
-        assert!(r.allows_pid(2, Some(11), Role::Allocator, Some(0)));
-        assert!(r.allows_pid(3, Some(12), Role::Uav(0), Some(2)));
+        assert!(r.allows_pid(1, Some(10), Member::SUPERVISOR, None));
+        assert!(r.allows_pid(2, Some(11), Member::ALLOCATOR, Some(0)));
+        assert!(r.allows_pid(3, Some(12), Member::uav(0), Some(2)));
         // Another role, another index, an incarnation not started, a stranger.
-        assert!(!r.allows_pid(2, Some(11), Role::Supervisor, None));
-        assert!(!r.allows_pid(3, Some(12), Role::Uav(1), Some(2)));
-        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(u32::MAX)));
-        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(1)));
-        assert!(!r.allows_pid(4, Some(99), Role::Uav(0), Some(2)));
-        assert!(!r.allows_pid(5, None, Role::Sink(0), Some(0)));
+        assert!(!r.allows_pid(2, Some(11), Member::SUPERVISOR, None));
+        assert!(!r.allows_pid(3, Some(12), Member::uav(1), Some(2)));
+        assert!(!r.allows_pid(3, Some(12), Member::uav(0), Some(u32::MAX)));
+        assert!(!r.allows_pid(3, Some(12), Member::uav(0), Some(1)));
+        assert!(!r.allows_pid(4, Some(99), Member::uav(0), Some(2)));
+        assert!(!r.allows_pid(5, None, Member::sink(0), Some(0)));
         // A verdict sticks to its node id.
-        assert!(!r.allows_pid(4, Some(12), Role::Uav(0), Some(2)));
+        assert!(!r.allows_pid(4, Some(12), Member::uav(0), Some(2)));
         // A former process speaks as what it was (its messages are stale).
         let mut restarted = child("uav-0", 14, 3);
         restarted.former = vec![(12, 2)];
         let mut r = Roster::fixed(10, vec![restarted]);
-        assert!(r.allows_pid(3, Some(12), Role::Uav(0), Some(2)));
-        assert!(!r.allows_pid(3, Some(12), Role::Uav(0), Some(3)));
-        assert!(r.allows_pid(6, Some(14), Role::Uav(0), Some(3)));
+        assert!(r.allows_pid(3, Some(12), Member::uav(0), Some(2)));
+        assert!(!r.allows_pid(3, Some(12), Member::uav(0), Some(3)));
+        assert!(r.allows_pid(6, Some(14), Member::uav(0), Some(3)));
     }
 
     #[test]
@@ -273,7 +242,7 @@ mod tests {
         let me = std::process::id();
         let parent = ancestors(me).first().copied().expect("a parent");
         let mut r = Roster::fixed(1, vec![child("ledger", parent, 0)]);
-        assert!(r.allows_pid(7, Some(me), Role::Ledger, Some(0)));
+        assert!(r.allows_pid(7, Some(me), Member::LEDGER, Some(0)));
         let file = ChildrenFile { children: vec![child("ledger", parent, 0)] };
         assert!(lists_me(&file, "ledger", 0));
         assert!(!lists_me(&file, "ledger", 1));

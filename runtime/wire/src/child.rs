@@ -19,15 +19,15 @@ use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
-use crate::abi::child_to_supervisor::Heartbeat;
-use crate::abi::supervisor_to_all::{Control, Phase};
-use crate::abi::Header;
-use crate::authority::{self, Role, Roster};
+use crate::authority::{self, Member, Roster};
 use crate::clock::{mono_ns, SimClock};
 use crate::config::RuntimeConfig;
-use crate::ipc::{self, Ipc, IpcError, Listener, Publisher, Subscriber};
+use crate::ipc::{self, topic, Ipc, IpcError, Listener, Publisher, Subscriber};
 use crate::refusals::{Refusals, MALFORMED, UNAUTHORISED};
 use crate::rundir::{ChildrenFile, RunDir, RunDirError, RunInfo};
+use datamule_abi::child_to_supervisor::Heartbeat;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::Header;
 
 /// Why a child could not set itself up from its run directory.
 #[derive(Debug, Error)]
@@ -68,7 +68,7 @@ pub struct Child {
     pub scenario: Scenario,
     pub cfg: RuntimeConfig,
     pub incarnation: u32,
-    pub role: Role,
+    pub role: Member,
     name: String,
     node: Node<Ipc>,
     control: Subscriber<Control>,
@@ -89,22 +89,17 @@ impl Child {
     /// wake-up service. Fails unless `children.json` lists this process
     /// for the role: receivers believe only processes the supervisor
     /// started ([`crate::authority`]).
-    pub fn open(dir: &RunDir, role: Role, incarnation: u32) -> Result<Child, ChildSetupError> {
-        let (node_name, wake) = match role {
-            Role::Supervisor => return Err(ChildSetupError::NotAChild),
-            Role::Ledger => (format!("ledger-{incarnation}"), ipc::WAKE_LEDGER.to_owned()),
-            Role::Allocator => (format!("allocator-{incarnation}"), ipc::WAKE_ALLOCATOR.to_owned()),
-            Role::Sink(k) => (format!("sinks-{k}-{incarnation}"), ipc::wake_sinks(k)),
-            Role::Uav(u) => (format!("uav-{u}-{incarnation}"), ipc::wake_uav(u)),
-        };
-        let child_name = role.child_name().unwrap_or_default();
+    pub fn open(dir: &RunDir, role: Member, incarnation: u32) -> Result<Child, ChildSetupError> {
+        let Some((wake_topic, wake_key)) = role.wake() else { return Err(ChildSetupError::NotAChild) };
+        let node_name = role.node_name(incarnation);
+        let child_name = role.name();
         let info = dir.read_info()?;
         let (scenario, cfg) = dir.scenario(&info)?;
         await_listed(dir, &child_name, incarnation, Duration::from_millis(cfg.start_timeout_ms))?;
         let node = ipc::node(&ipc::run_config(&info.prefix)?, &node_name)?;
-        let control = ipc::subscriber(&ipc::open_pubsub::<Control>(&node, ipc::CONTROL)?, ipc::CONTROL)?;
-        let wake = ipc::listener(&node, &wake)?;
-        let heartbeat = ipc::publisher(&ipc::open_pubsub::<Heartbeat>(&node, ipc::HEARTBEAT)?, ipc::HEARTBEAT)?;
+        let control = ipc::subscriber(&node, &topic::CONTROL, 0)?;
+        let wake = ipc::listener(&node, wake_topic, wake_key)?;
+        let heartbeat = ipc::publisher(&node, &topic::HEARTBEAT, 0)?;
         Ok(Child {
             dir: dir.clone(),
             roster: RefCell::new(Roster::new(dir, info.supervisor_pid)),
@@ -139,12 +134,21 @@ impl Child {
     /// Whether a message from `node`, claiming to come from `role` at
     /// `incarnation`, is from the process the supervisor started for it;
     /// one that is not is counted as unauthorised.
-    pub fn believe(&self, node: &UniqueNodeId, role: Role, incarnation: Option<u32>) -> bool {
+    pub fn believe(&self, node: &UniqueNodeId, role: Member, incarnation: Option<u32>) -> bool {
         let ok = self.roster.borrow_mut().allows(node, role, incarnation);
         if !ok {
-            self.refuse(UNAUTHORISED, 1);
+            self.refuse_because(UNAUTHORISED, || {
+                format!("a message in the name of {role} from a process the supervisor did not start as it")
+            });
         }
         ok
+    }
+
+    /// Count one refused message of `kind`, for the reason `why` gives;
+    /// said in the log at most once per [`crate::refusals::SAY_EVERY`]
+    /// with the counts since, never once per message.
+    pub fn refuse_because(&self, kind: &str, why: impl FnOnce() -> String) {
+        self.refusals.borrow_mut().add_because(kind, why);
     }
 
     /// Count `n` refused messages of `kind` ([`crate::refusals`]); written
@@ -164,11 +168,13 @@ impl Child {
         let mut out = Vec::new();
         while let Ok(Some(c)) = self.control.receive() {
             let msg: Control = *c.payload();
-            if !self.believe(&c.header().node_id(), Role::Supervisor, None) {
+            if !self.believe(&c.header().node_id(), Member::SUPERVISOR, None) {
                 continue;
             }
             if msg.epoch_ns == 0 || !(msg.scale.is_finite() && msg.scale > 0.0) {
-                self.refuse(MALFORMED, 1);
+                self.refuse_because(MALFORMED, || {
+                    format!("run control with epoch {} and scale {}", msg.epoch_ns, msg.scale)
+                });
                 continue;
             }
             out.push(msg);
@@ -193,7 +199,7 @@ impl Child {
         let now = self.clock.get().map_or(0.0, |c| c.now());
         let beat = Heartbeat {
             header: Header {
-                sender: self.role.index() as u32,
+                sender: self.role.index as u32,
                 incarnation: self.incarnation,
                 seq: self.beats.get(),
                 sim_time: now,
@@ -244,10 +250,10 @@ impl Child {
         tick: Duration,
         mut step: impl FnMut(Wake) -> Result<Option<Duration>, E>,
     ) -> Result<(), E> {
-        let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| ipc::wait_error(&e))?;
-        let woken_by = waitset.attach_notification(&self.wake).map_err(|e| ipc::wait_error(&e))?;
-        let ticked_by = waitset.attach_interval(tick).map_err(|e| ipc::wait_error(&e))?;
-        let _beat_by = waitset.attach_interval(self.beat_every).map_err(|e| ipc::wait_error(&e))?;
+        let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(ipc::wait_error)?;
+        let woken_by = waitset.attach_notification(&self.wake).map_err(ipc::wait_error)?;
+        let ticked_by = waitset.attach_interval(tick).map_err(ipc::wait_error)?;
+        let _beat_by = waitset.attach_interval(self.beat_every).map_err(ipc::wait_error)?;
         let mut due: Option<Instant> = None;
         loop {
             self.beat();
@@ -282,7 +288,7 @@ impl Child {
                     return Ok(());
                 }
                 Ok(_) => {}
-                Err(e) => return Err(ipc::wait_error(&e).into()),
+                Err(e) => return Err(ipc::wait_error(e).into()),
             }
             if wake.woken {
                 let _ = self.wake.try_wait(|_| {});

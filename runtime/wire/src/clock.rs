@@ -105,9 +105,9 @@ impl Stamper {
     }
 
     /// The header of the next message.
-    pub fn stamp(&mut self) -> crate::abi::Header {
+    pub fn stamp(&mut self) -> datamule_abi::Header {
         self.seq += 1;
-        crate::abi::Header {
+        datamule_abi::Header {
             sender: self.sender,
             incarnation: self.incarnation,
             seq: self.seq,

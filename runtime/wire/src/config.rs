@@ -1,14 +1,14 @@
-//! The runtime's own table in a scenario file, `[runtime]` (SCENARIO.md
+//! The runtime's own table in a scenario file, `[runtime]` (docs/scenario.md
 //! leaves its fields to the runtime). Every field has a default; unknown
 //! fields are refused like the rest of a scenario.
 
 use std::collections::BTreeMap;
 
-use datamule_planner::Problem;
+use datamule_planner::{Problem, SolverName};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::abi::MAX_READING_BYTES;
+use datamule_abi::MAX_READING_BYTES;
 
 /// The shortest watchdog: a child's slowest tick (the ledger's, 500 ms)
 /// fits it twice.
@@ -33,26 +33,6 @@ impl Default for RestartPolicy {
     }
 }
 
-/// The solver the allocator plans with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RuntimeSolver {
-    /// The paper's greedy, re-solved from scratch on every event.
-    Cooperative,
-    /// `search`, warm-started from the plan being flown.
-    Search,
-}
-
-impl RuntimeSolver {
-    pub fn name(self) -> &'static str {
-        match self {
-            RuntimeSolver::Cooperative => "cooperative",
-            RuntimeSolver::Search => "search",
-        }
-    }
-}
-
-/// The `[runtime]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RuntimeConfig {
@@ -95,7 +75,7 @@ pub struct RuntimeConfig {
     pub drain_timeout_ms: Option<u64>,
     pub restart: RestartPolicy,
     /// What the allocator plans with (the CLI's `run --solver`).
-    pub solver: RuntimeSolver,
+    pub solver: SolverName,
     /// `search`: ruin-and-recreate iterations per event (deterministic, so
     /// a recording replays to the same decisions), capped at
     /// `replan_budget_ms` of wall time (0: no cap).
@@ -140,7 +120,7 @@ impl Default for RuntimeConfig {
             watchdog_ms: 3_000,
             drain_timeout_ms: None,
             restart: RestartPolicy::default(),
-            solver: RuntimeSolver::Search,
+            solver: SolverName::Search,
             replan_iterations: 8,
             replan_budget_ms: 0.0,
             improve_iterations: 200,
@@ -194,6 +174,12 @@ impl RuntimeConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(field, format!("must be a finite number of at least 0, got {v}")));
             }
+        }
+        if !cfg.solver.replans() {
+            return Err(bad(
+                "solver",
+                format!("the allocator re-plans with cooperative or search, not {}", cfg.solver),
+            ));
         }
         if cfg.sinks_per_process == 0 {
             return Err(bad("sinks_per_process", "must be at least 1".into()));
@@ -281,6 +267,17 @@ mod tests {
             Err(e) => e.to_string(),
             Ok(_) => "accepted".into(),
         }
+    }
+
+    #[test]
+    fn the_solver_is_one_the_allocator_can_fly() {
+        assert_eq!(rule(serde_json::json!({"solver": "cooperative"})), "accepted");
+        assert_eq!(rule(serde_json::json!({"solver": "search"})), "accepted");
+        assert_eq!(
+            rule(serde_json::json!({"solver": "exact"})),
+            "s.toml: [runtime] field `solver`: the allocator re-plans with cooperative or search, not exact"
+        );
+        assert!(rule(serde_json::json!({"solver": "greedy"})).contains("unknown variant `greedy`"));
     }
 
     #[test]

@@ -1,6 +1,6 @@
-//! The wire contract of a datamule run, shared by every process: the ABI
-//! ([`abi`], the only `#[repr(C)]` + `ZeroCopySend` types), the services
-//! of a run with their names and limits ([`ipc`]), scenario time and
+//! The runtime kernel every process of a run shares (the ABI and the
+//! table of services are `datamule-abi`'s): opening the services and
+//! making ports ([`ipc`]), who may say what ([`authority`]), scenario time and
 //! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
 //! run directory every child reads its setup from ([`rundir`]), the run's
 //! start and time as readers outside it map them ([`start`]), the
@@ -12,7 +12,6 @@
 //! and UAVs live in their own crates and depend on this one; this crate
 //! depends on no process.
 
-pub mod abi;
 pub mod authority;
 pub mod child;
 pub mod clock;

@@ -4,7 +4,7 @@
 use datamule_planner::model::Node;
 use datamule_planner::Problem;
 
-use crate::abi::{WireNode, NO_NODE};
+use datamule_abi::{WireNode, NO_NODE};
 
 /// Decode a wire node; None for [`NO_NODE`] or out of range.
 pub fn node_from_wire(p: &Problem, n: WireNode) -> Option<Node> {

@@ -18,6 +18,7 @@ use datamule_planner::scenario::{Format, Scenario};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::authority::Member;
 use crate::clock::SimClock;
 use crate::config::{RuntimeConfig, RuntimeConfigError};
 
@@ -155,7 +156,7 @@ impl RunDir {
         self.root.join("children.json")
     }
     pub fn sink_db(&self, proc_index: usize) -> PathBuf {
-        self.state().join(format!("sinks-{proc_index}.sqlite"))
+        self.state().join(format!("{}.sqlite", Member::sink(proc_index).name()))
     }
     pub fn uav_state(&self, uav: usize) -> PathBuf {
         self.state().join(format!("uav-{uav}.json"))

@@ -17,7 +17,7 @@
 use std::io::{Read, Write};
 use std::path::Path;
 
-use crate::abi::MAC_LEN;
+use datamule_abi::MAC_LEN;
 
 /// The per-run key.
 #[derive(Clone, PartialEq, Eq)]

@@ -41,15 +41,17 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use datamule_wire::abi::allocator_to_uav::{Assignment, Stop};
-use datamule_wire::abi::child_to_supervisor::Heartbeat;
-use datamule_wire::abi::ledger_to_sink::Watermarks;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::{Control, Phase};
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use datamule_wire::abi::uav_to_sink::{CollectBatch, CollectRequest};
-use datamule_wire::abi::{Header, Reading, MAC_LEN, NO_NODE};
+use datamule_abi::allocator_to_uav::{Assignment, Stop};
+use datamule_abi::child_to_supervisor::Heartbeat;
+use datamule_abi::ledger_to_sink::Watermarks;
+use datamule_abi::service::Kind;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::topic::{self, Msg, Topic};
+use datamule_abi::uav_to_allocator::Telemetry;
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest};
+use datamule_abi::{Header, Reading, MAC_LEN, NO_NODE};
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, IpcError, Publisher};
 use datamule_wire::rundir::{RunDir, RunDirError, RunInfo};
@@ -104,7 +106,8 @@ pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
     let node = ipc::node(&config, "rogue")?;
     match kind {
         "abi" => {
-            ipc::open_pubsub::<TelemetryV0>(&node, ipc::TELEMETRY)?;
+            // The run's telemetry service, opened with another layout.
+            <Msg<TelemetryV0> as Kind>::open(&node, topic::TELEMETRY.name)?;
             Ok(RogueReport::default())
         }
         "messages" => messages(&node, &info),
@@ -120,7 +123,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     let big = u64::MAX / 2;
     // Stamped as the real UAV 0 would be: sender 0, its incarnation.
     let stamp = |seq: u64, incarnation: u32| Header { sim_time: clock.now(), ..header(seq, incarnation) };
-    let telemetry = connected(ipc::publisher(&ipc::open_pubsub::<Telemetry>(node, ipc::TELEMETRY)?, ipc::TELEMETRY)?);
+    let telemetry = connected(ipc::publisher(node, &topic::TELEMETRY, 0)?);
     let base = Telemetry { leg_from: NO_NODE, leg_to: NO_NODE, at: 0, last_collected: -1, ..Telemetry::default() };
     let _ = telemetry.send_copy(Telemetry { header: stamp(big, u32::MAX), uav: 0, at_time: clock.now(), ..base });
     report.cases.push(("telemetry-incarnation", "sent".into()));
@@ -133,7 +136,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
         ..base
     });
     report.cases.push(("telemetry-ranges", "sent".into()));
-    let readiness = connected(ipc::publisher(&ipc::open_pubsub::<Readiness>(node, ipc::READINESS)?, ipc::READINESS)?);
+    let readiness = connected(ipc::publisher(node, &topic::READINESS, 0)?);
     let fresh = Readiness {
         header: stamp(big, 0),
         sink: 0,
@@ -144,14 +147,14 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     };
     let _ = readiness.send_copy(fresh);
     report.cases.push(("readiness-fresh", "sent".into()));
-    let beats = connected(ipc::publisher(&ipc::open_pubsub::<Heartbeat>(node, ipc::HEARTBEAT)?, ipc::HEARTBEAT)?);
+    let beats = connected(ipc::publisher(node, &topic::HEARTBEAT, 0)?);
     let _ = beats.send_copy(Heartbeat { header: stamp(1, 0) });
     report.cases.push(("heartbeat", "sent".into()));
     // The one-publisher services: the port itself is refused.
     let mut a = Assignment { header: header(1, 0), epoch: big, uav: 0, ..Assignment::default() };
     a.n_stops = 1;
     a.path[0] = Stop { node: 0, action: 2, ..Stop::default() };
-    report.cases.push(("assignment-epoch", send_if_port(node, &ipc::assignment(0), a)));
+    report.cases.push(("assignment-epoch", send_if_port(node, &topic::ASSIGNMENT, 0, a)));
     let drain = Control {
         header: header(1, 0),
         phase: Phase::Drain as u32,
@@ -159,22 +162,23 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
         scale: info.time_scale,
         ..Control::default()
     };
-    report.cases.push(("control-drain", send_if_port(node, ipc::CONTROL, drain)));
+    report.cases.push(("control-drain", send_if_port(node, &topic::CONTROL, 0, drain)));
     let mut w = Watermarks { header: header(big, 0), count: 1, ..Watermarks::default() };
     w.upto[0] = big;
-    report.cases.push(("watermark", send_if_port(node, ipc::WATERMARK, w)));
+    report.cases.push(("watermark", send_if_port(node, &topic::WATERMARK, 0, w)));
     // Wake everyone so the messages are read at once.
-    for name in
-        [ipc::WAKE_ALLOCATOR.to_owned(), ipc::wake_uav(0)].into_iter().chain((0..info.sink_procs).map(ipc::wake_sinks))
-    {
-        if let Ok(n) = ipc::notifier(node, &name) {
+    let wakes = [(&topic::WAKE_ALLOCATOR, 0), (&topic::WAKE_UAV, 0)]
+        .into_iter()
+        .chain((0..info.sink_procs).map(|k| (&topic::WAKE_SINK, k)));
+    for (wake, key) in wakes {
+        if let Ok(n) = ipc::notifier(node, wake, key) {
             let _ = n.notify();
         }
     }
     // A collect request naming UAV 0, and the sink's answer.
     let client = ipc::collect_client(node, 0)?;
-    let wake_sink = ipc::notifier(node, &ipc::wake_sinks(0))?;
-    let woken = ipc::listener(node, &ipc::wake_uav(0))?;
+    let wake_sink = ipc::notifier(node, &topic::WAKE_SINK, 0)?;
+    let woken = ipc::listener(node, &topic::WAKE_UAV, 0)?;
     let req =
         CollectRequest { header: stamp(big, 0), uav: 0, sink: 0, max_bytes: u64::MAX, ..CollectRequest::default() };
     let verdict = match client.send_copy(req) {
@@ -196,7 +200,7 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
     report.cases.push(("collect-as-uav", verdict));
     // A delivery naming UAV 0.
     let deliver_client = ipc::deliver_client(node)?;
-    let wake_ledger = ipc::notifier(node, ipc::WAKE_LEDGER)?;
+    let wake_ledger = ipc::notifier(node, &topic::WAKE_LEDGER, 0)?;
     let r = Reading { sink: 0, seq: 1, bytes: 1, produced_at: 0.0, ..Reading::default() };
     let verdict = match deliver(&deliver_client, &wake_ledger, &woken, 0, &[r], &[0]) {
         Some(a) => format!("status {}, accepted {}", a.status, a.accepted),
@@ -223,14 +227,12 @@ fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config)
     };
     let mut victim = pid(dir).ok_or_else(|| RogueError::Db("no allocator in children.json".into()))?;
     kill(victim);
-    let name = ipc::assignment(0);
-    let factory = ipc::open_pubsub::<Assignment>(node, &name)?;
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
         // The dead allocator's node and port go first (as the supervisor
         // cleans them before its restart).
         ipc::remove_dead_nodes(config);
-        match ipc::publisher(&factory, &name) {
+        match ipc::publisher(node, &topic::ASSIGNMENT, 0) {
             Ok(p) => {
                 let mut report = RogueReport::default();
                 report.cases.push(("squat", format!("holding the assignment publisher (killed {victim})")));
@@ -252,19 +254,20 @@ fn squat(node: &Node<ipc::Ipc>, dir: &RunDir, config: &iceoryx2::config::Config)
     }
 }
 
-/// Send `msg` on `service` if this process can make a publisher there
-/// (`sent`), or say why it cannot (`port refused (...)`).
+/// Send `msg` on instance `key` of `topic` if this process can make a
+/// publisher there (`sent`), or say why it cannot (`port refused (...)`).
 fn send_if_port<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Ipc>,
-    service: &str,
+    topic: &Topic<Msg<T>>,
+    key: usize,
     msg: T,
 ) -> String {
-    match ipc::open_pubsub::<T>(node, service).and_then(|f| ipc::publisher(&f, service)) {
+    match ipc::publisher(node, topic, key) {
         Ok(p) => {
             let _ = connected(p).send_copy(msg);
             "sent".into()
         }
-        Err(e) => format!("port refused ({})", e.detail),
+        Err(e) => format!("port refused ({:?})", e.source),
     }
 }
 
@@ -330,8 +333,8 @@ fn deliveries(node: &Node<ipc::Ipc>, dir: &RunDir) -> Result<RogueReport, RogueE
         })
         .ok_or_else(|| RogueError::Db("no buffered reading".into()))?;
     let client = ipc::deliver_client(node)?;
-    let wake = ipc::notifier(node, ipc::WAKE_LEDGER)?;
-    let woken = ipc::listener(node, &ipc::wake_uav(0))?;
+    let wake = ipc::notifier(node, &topic::WAKE_LEDGER, 0)?;
+    let woken = ipc::listener(node, &topic::WAKE_UAV, 0)?;
     let mut flipped = payload.clone();
     if let Some(b) = flipped.first_mut() {
         *b ^= 1;

@@ -3,8 +3,8 @@
 
 use std::collections::VecDeque;
 
+use datamule_abi::allocator_to_uav::{Assignment, Stop, StopAction};
 use datamule_planner::model::Node;
-use datamule_wire::abi::allocator_to_uav::{Assignment, Stop, StopAction};
 use datamule_wire::clock::{epoch_possible, mono_ns};
 use datamule_wire::nodes::node_from_wire;
 

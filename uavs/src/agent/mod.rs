@@ -10,12 +10,12 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
-use datamule_planner::model::{Node, Pos, Problem};
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
-use datamule_wire::abi::uav_to_allocator::{
+use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::uav_to_allocator::{
     Telemetry, UavPhase, VIOLATION_BATTERY, VIOLATION_LATENESS, VIOLATION_MEMORY, VIOLATION_WAITING,
 };
-use datamule_wire::abi::{Header, Reading, NO_NODE};
+use datamule_abi::{Header, Reading, NO_NODE};
+use datamule_planner::model::{Node, Pos, Problem};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::StagedSample;
 use datamule_wire::nodes::node_to_wire;
@@ -139,7 +139,7 @@ impl MemoryPeak {
 
 /// A stop of the path being flown (an assignment's [`Stop`], checked).
 ///
-/// [`Stop`]: datamule_wire::abi::allocator_to_uav::Stop
+/// [`Stop`]: datamule_abi::allocator_to_uav::Stop
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Waypoint {
     pub node: Node,

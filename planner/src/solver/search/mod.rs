@@ -1,5 +1,5 @@
 //! `search`: ruin-and-recreate with simulated annealing, over exactly the
-//! model of MODEL.md (soft early and late penalties, hard bounds with
+//! model of docs/model.md (soft early and late penalties, hard bounds with
 //! optional sinks, heterogeneous speeds and energy rates, batteries and
 //! memory, open routes ending at any base with room, delivery paths that
 //! share no intermediate), minimising (unvisited sinks, Z)
@@ -413,7 +413,7 @@ fn finish(problem: &Problem, state: &PlanState, best: &Solution, start: RoundPla
     }
 }
 
-/// MODEL.md §4 rules 2 and 3: no sink is an intermediate of two delivery
+/// docs/model.md §4 rules 2 and 3: no sink is an intermediate of two delivery
 /// paths, no base holds more UAVs than its capacity.
 fn deliveries_ok(problem: &Problem, plan: &RoundPlan) -> bool {
     let mut via = vec![false; problem.sinks.len()];

@@ -32,15 +32,15 @@
 
 use std::time::Duration;
 
+use datamule_abi::allocator_to_uav::Assignment;
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::supervisor_to_all::{Control, Phase};
+use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_planner::model::Node;
 use datamule_planner::{
-    plan_of, Cooperative, Location, PlanState, Problem, RoundPlan, Search, SearchCache, SinkState, Solver, UavState,
+    plan_of, Cooperative, Effort, Location, PlanState, Problem, Replanner, RoundPlan, SinkState, UavState,
 };
-use datamule_wire::abi::allocator_to_uav::Assignment;
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::supervisor_to_all::{Control, Phase};
-use datamule_wire::abi::uav_to_allocator::Telemetry;
-use datamule_wire::config::{RuntimeConfig, RuntimeSolver};
+use datamule_wire::config::RuntimeConfig;
 use datamule_wire::nodes::node_from_wire;
 
 use crate::commit::{commit, Commit};
@@ -64,8 +64,6 @@ pub struct Picture<'a> {
     /// ns.
     lead_ns: f64,
     minutes_per_ns: f64,
-    /// What the search derives from the problem alone, built once.
-    cache: Option<SearchCache>,
     st: PictureState,
 }
 
@@ -76,31 +74,24 @@ const IMPROVE_EVERY_NS: u64 = 250_000_000;
 const DISPATCH_SLACK: f64 = 1.5;
 const MAX_LEAD_NS: f64 = 2e9;
 
-/// How the picture plans (from `[runtime]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How the picture plans (from `[runtime]`): with the solver's
+/// [`Replanner`], and sending a new plan only when it is better by the
+/// margin.
+#[derive(Debug)]
 pub struct Planner {
-    pub solver: RuntimeSolver,
-    pub replan: Search,
-    pub improve: Search,
+    pub replanner: Box<dyn Replanner>,
     pub margin: f64,
 }
 
 impl Planner {
     pub fn of(cfg: &RuntimeConfig) -> Self {
         let budget = (cfg.replan_budget_ms > 0.0).then(|| Duration::from_secs_f64(cfg.replan_budget_ms / 1e3));
-        let search = |iterations| Search { budget, iterations: Some(iterations), seed: 1, local_search: false };
-        Planner {
-            solver: cfg.solver,
-            replan: search(cfg.replan_iterations),
-            improve: search(cfg.improve_iterations),
-            margin: cfg.resend_margin,
-        }
-    }
-
-    /// An event is the repair alone (`replan_iterations = 0`): nothing is
-    /// left to search for after it.
-    pub fn repairs_only(&self) -> bool {
-        self.replan.iterations == Some(0)
+        // The configuration was validated: its solver re-plans.
+        let replanner = cfg
+            .solver
+            .replanner(cfg.replan_iterations, cfg.improve_iterations, budget)
+            .unwrap_or_else(|| Box::new(Cooperative));
+        Planner { replanner, margin: cfg.resend_margin }
     }
 }
 
@@ -139,7 +130,6 @@ impl<'a> Picture<'a> {
             planner: Planner::of(cfg),
             lead_ns: cfg.dispatch_lead_ms * 1e6,
             minutes_per_ns: cfg.time_scale / 1e9,
-            cache: None,
             st: PictureState {
                 round: None,
                 phase: Phase::Run,
@@ -194,7 +184,7 @@ impl<'a> Picture<'a> {
     pub fn on_readiness(&mut self, r: &Readiness, recv_wall: u64) {
         // Counts that cannot be true together, or a UAV that does not exist.
         let consistent = u64::from(r.pending) <= r.buffered
-            && r.pending_bytes <= u64::from(r.pending) * datamule_wire::abi::MAX_READING_BYTES as u64
+            && r.pending_bytes <= u64::from(r.pending) * datamule_abi::MAX_READING_BYTES as u64
             && r.buffered <= r.produced
             && r.dropped <= r.produced
             && (-1..self.problem.uavs.len() as i32).contains(&r.last_collected_by)
@@ -236,14 +226,14 @@ impl<'a> Picture<'a> {
         let finite =
             t.pos.iter().chain([&t.energy_used, &t.at_time, &t.busy_until, &t.leg_remaining_m]).all(|x| x.is_finite());
         let nodes = (self.problem.bases.len() + self.problem.sinks.len()) as i32;
-        let node_ok = |n: i32| n == datamule_wire::abi::NO_NODE || (0..nodes).contains(&n);
+        let node_ok = |n: i32| n == datamule_abi::NO_NODE || (0..nodes).contains(&n);
         // Every number in range before it reaches the planner: a leg no
         // longer than the longest distance between two nodes, energy used
         // not negative, nodes of the network, a path index of a path.
         let in_range = (0.0..=self.longest_leg_m).contains(&t.leg_remaining_m)
             && t.energy_used >= 0.0
             && [t.at, t.leg_from, t.leg_to].into_iter().all(node_ok)
-            && [t.path_index, t.stop_index].iter().all(|i| (-1..=datamule_wire::abi::MAX_PATH as i32).contains(i))
+            && [t.path_index, t.stop_index].iter().all(|i| (-1..=datamule_abi::MAX_PATH as i32).contains(i))
             && t.last_collected >= -1
             && t.last_collected < self.problem.sinks.len() as i32;
         if u >= self.st.uavs.len() || !finite || !in_range {
@@ -285,7 +275,7 @@ impl<'a> Picture<'a> {
             // routes. With iterations it is kept: dropping it cost 2.5% of
             // realised Z on the default network (3 rounds, 14,471 ->
             // 14,829, two and three runs).
-            let repair_only = self.planner.solver == RuntimeSolver::Search && self.planner.repairs_only();
+            let repair_only = self.planner.replanner.repairs_only();
             let collected = (t.done != prev.done && t.epoch == prev.epoch) || t.last_collected != prev.last_collected;
             let changed = t.done != prev.done || t.phase != prev.phase;
             replan |= h.incarnation != prev.header.incarnation
@@ -506,42 +496,34 @@ impl<'a> Picture<'a> {
         let published = trigger.map_or(0, |t| t.published);
         let p = self.problem;
         let (state, commits) = self.view(now);
-        let plan = match self.planner.solver {
-            RuntimeSolver::Cooperative => Cooperative.solve(p, &state).ok()?,
-            RuntimeSolver::Search => match self.flown_routes(&state) {
-                // The repair changes what the event touched; the search's
-                // plan replaces it only if worth the churn. (The routes
-                // flown are repaired as lists: pricing them first would
-                // cost a pass over the fleet for nothing.)
-                Some(prev) => {
-                    // The clock's events (a round's start re-inserts every
-                    // sink; a silent UAV's sinks go to others) change many
-                    // routes at once: the repair is sent at once and the
-                    // iterations refine it at the next step, so the UAVs
-                    // hear a route without waiting for them (on the default
-                    // network they were 330 to 800 us of a round start's
-                    // re-plan).
-                    let clock = trigger.is_some_and(|t| t.kind == TriggerKind::Clock);
-                    let mut search = self.planner.replan;
-                    if clock && !self.planner.repairs_only() {
-                        self.st.refine = true;
-                        search.iterations = Some(0);
-                    }
-                    let cache = self.cache.get_or_insert_with(|| SearchCache::new(p));
-                    let (repaired, improved) = search.repair_routes_and_improve_cached(cache, p, &prev, &state).ok()?;
-                    if self.worth_it(&repaired, &improved) {
-                        improved
-                    } else {
-                        repaired
-                    }
+        let flown = self.flown_routes(&state).filter(|_| self.planner.replanner.repairs());
+        let plan = match flown {
+            // The repair changes what the event touched; the search's plan
+            // replaces it only if worth the churn. (The routes flown are
+            // repaired as lists: pricing them first would cost a pass over
+            // the fleet for nothing.)
+            Some(prev) => {
+                // The clock's events (a round's start re-inserts every
+                // sink; a silent UAV's sinks go to others) change many
+                // routes at once: the repair is sent at once and the
+                // iterations refine it at the next step, so the UAVs hear a
+                // route without waiting for them (on the default network
+                // they were 330 to 800 us of a round start's re-plan).
+                let clock = trigger.is_some_and(|t| t.kind == TriggerKind::Clock);
+                let effort = if clock && !self.planner.replanner.repairs_only() {
+                    self.st.refine = true;
+                    Effort::RepairOnly
+                } else {
+                    Effort::Event
+                };
+                let r = self.planner.replanner.repair(p, &prev, &state, effort).ok()?;
+                if self.worth_it(&r.repaired, &r.improved) {
+                    r.improved
+                } else {
+                    r.repaired
                 }
-                None => {
-                    // The start: what the problem alone gives the search is
-                    // built now, not at the first event (24 ms at 1,000 x 50).
-                    self.cache.get_or_insert_with(|| SearchCache::new(p));
-                    self.planner.replan.solve(p, &state).ok()?
-                }
-            },
+            }
+            None => self.planner.replanner.plan(p, &state).ok()?,
         };
         let mut out = self.publish(&state, &commits, plan, published, wall, false);
         out.trigger = trigger;
@@ -551,29 +533,25 @@ impl<'a> Picture<'a> {
     /// Idle: improve the plan being flown; send it only if it is cheaper by
     /// the margin (or visits more).
     fn improve(&mut self, now: f64, wall: u64) -> Option<Planned> {
-        if self.planner.solver != RuntimeSolver::Search
-            || self.planner.improve.iterations == Some(0)
-            || wall.saturating_sub(self.st.improved_wall) < IMPROVE_EVERY_NS
-        {
+        if !self.planner.replanner.improves() || wall.saturating_sub(self.st.improved_wall) < IMPROVE_EVERY_NS {
             return None;
         }
         self.st.improved_wall = wall;
-        self.improve_with(self.planner.improve, now, wall)
+        self.improve_with(Effort::Background, now, wall)
     }
 
     /// The step after a clock event's repair: the event re-plan's own
     /// iterations, from the plan being flown (the repair), sent only if
     /// worth the churn; a background improvement, not timed as an event.
     fn refine(&mut self, now: f64, wall: u64) -> Option<Planned> {
-        self.improve_with(self.planner.replan, now, wall)
+        self.improve_with(Effort::Event, now, wall)
     }
 
     /// `search` from the plan being flown; the plan if worth sending.
-    fn improve_with(&mut self, search: Search, now: f64, wall: u64) -> Option<Planned> {
+    fn improve_with(&mut self, effort: Effort, now: f64, wall: u64) -> Option<Planned> {
         let (state, commits) = self.view(now);
         let prev = self.flown_plan(&state)?;
-        let cache = self.cache.get_or_insert_with(|| SearchCache::new(self.problem));
-        let (_, better) = search.repair_and_improve_cached(cache, self.problem, &prev, &state).ok()?;
+        let better = self.planner.replanner.improve(self.problem, &prev, &state, effort)?.ok()?;
         if !self.worth_it(&prev, &better) {
             return None;
         }
@@ -609,7 +587,7 @@ impl<'a> Picture<'a> {
         // each). With iterations to improve it, a fresh start flew 4%
         // cheaper on the default network than the last-assignment seed
         // (one run each).
-        let seeding = self.planner.repairs_only();
+        let seeding = self.planner.replanner.repairs_only();
         // (The sinks are looked through only when a route needs its seed,
         // not at every event.)
         let earlier = self.st.current.iter().flatten().any(|a| Some(a.round) < self.st.round);

@@ -2,12 +2,12 @@
 //! sent only where they change what a UAV flies, and sent again to a UAV
 //! whose telemetry shows it has not heard.
 
+use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::WireNode;
+use datamule_abi::MAX_PATH;
 use datamule_planner::model::Node;
 use datamule_planner::plan::Route;
 use datamule_planner::{plan_of, PlanState, RoundPlan};
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
-use datamule_wire::abi::WireNode;
-use datamule_wire::abi::MAX_PATH;
 use datamule_wire::nodes::{node_from_wire, node_to_wire};
 
 use super::{Picture, Planned};

@@ -1,8 +1,8 @@
 use super::*;
-use datamule_planner::Scenario;
-use datamule_wire::abi::allocator_to_uav::StopAction;
-use datamule_wire::abi::uav_to_allocator::UavPhase;
-use datamule_wire::abi::{Header, WireNode, MAX_PATH};
+use datamule_abi::allocator_to_uav::StopAction;
+use datamule_abi::uav_to_allocator::UavPhase;
+use datamule_abi::{Header, WireNode, MAX_PATH};
+use datamule_planner::{Scenario, SolverName};
 
 fn telemetry(u: u32, seq: u64, at: WireNode) -> Telemetry {
     Telemetry::standing(u, seq, at)
@@ -97,7 +97,7 @@ fn out_of_range_numbers_never_reach_the_planner() {
 
 #[test]
 fn plans_each_sink_once_and_drops_replays_and_nan() {
-    for solver in [RuntimeSolver::Search, RuntimeSolver::Cooperative] {
+    for solver in [SolverName::Search, SolverName::Cooperative] {
         let s = Scenario::default_scenario();
         let p = &s.problem;
         let mut pic = picture(p, RuntimeConfig { uav_silence_ms: 1_000, solver, ..RuntimeConfig::default() });
@@ -234,7 +234,7 @@ fn a_route_too_long_for_an_assignment_is_cut_and_lands() {
                 [[uav]]\nid = \"U\"\nbase = \"B1\"\nspeed = 500.0\n";
     let s = Scenario::parse(text, "long", datamule_planner::scenario::Format::Toml).expect("loads");
     let p = &s.problem;
-    for solver in [RuntimeSolver::Cooperative, RuntimeSolver::Search] {
+    for solver in [SolverName::Cooperative, SolverName::Search] {
         let mut pic = picture(p, RuntimeConfig { solver, ..RuntimeConfig::default() });
         let planned = plan_start(&mut pic);
         let a = &planned.sent[0];
@@ -274,7 +274,7 @@ fn a_late_uav_caught_by_the_next_round_finishes_its_route_and_lands_first() {
     let t = Telemetry {
         header: Header { seq: 3, sim_time: now, ..Header::default() },
         uav: a.uav,
-        at: datamule_wire::abi::NO_NODE,
+        at: datamule_abi::NO_NODE,
         leg_from: stops[i - 1].node,
         leg_to: stops[i].node,
         leg_remaining_m: stops[i].leg_m,

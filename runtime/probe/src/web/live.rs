@@ -14,6 +14,9 @@
 
 use std::time::{Duration, Instant};
 
+use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::sink_to_allocator::Readiness;
+use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_ledger::db as ledger;
 use datamule_planner::model::Node;
 use datamule_planner::node::Pos;
@@ -22,10 +25,7 @@ use datamule_planner::Problem;
 use datamule_report::map::drawn_links;
 use datamule_report::palette;
 use datamule_supervisor::summary::Summary;
-use datamule_wire::abi::allocator_to_uav::{Assignment, StopAction};
-use datamule_wire::abi::sink_to_allocator::Readiness;
-use datamule_wire::abi::uav_to_allocator::{Telemetry, UavPhase};
-use datamule_wire::authority::{Role, Roster};
+use datamule_wire::authority::{Member, Roster};
 use datamule_wire::clock::mono_ns;
 use datamule_wire::nodes::node_from_wire;
 use datamule_wire::rundir::{read_json, ChildrenFile, RunDir};
@@ -270,23 +270,23 @@ impl Belief {
                 if u >= self.uavs || !t.from_its_uav() || !t.pos.iter().all(|x| x.is_finite()) {
                     return false;
                 }
-                (Role::Uav(u), Some(t.header.incarnation))
+                (Member::uav(u), Some(t.header.incarnation))
             }
             Message::Readiness(r) => {
                 let k = r.header.sender as usize;
                 if r.sink as usize >= self.sinks || !r.from_its_host(self.per_proc) {
                     return false;
                 }
-                (Role::Sink(k), Some(r.header.incarnation))
+                (Member::sink(k), Some(r.header.incarnation))
             }
             Message::Assignment(a) => {
                 if a.uav as usize >= self.uavs {
                     return false;
                 }
-                (Role::Allocator, Some(a.header.incarnation))
+                (Member::ALLOCATOR, Some(a.header.incarnation))
             }
-            Message::Control(_) => (Role::Supervisor, None),
-            Message::Watermark(w) => (Role::Ledger, Some(w.header.incarnation)),
+            Message::Control(_) => (Member::SUPERVISOR, None),
+            Message::Watermark(w) => (Member::LEDGER, Some(w.header.incarnation)),
         };
         self.roster.allows(node, role, incarnation)
     }
@@ -397,8 +397,8 @@ pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Resu
 
 #[cfg(test)]
 mod tests {
+    use datamule_abi::allocator_to_uav::Stop;
     use datamule_planner::Scenario;
-    use datamule_wire::abi::allocator_to_uav::Stop;
     use datamule_wire::nodes::node_to_wire;
 
     use super::*;

@@ -1,238 +1,87 @@
-//! Creating a run's services with their final limits (supervisor and
-//! replayer only; every other process opens them).
+//! Creating a run's services with their final limits, by walking the
+//! topic table (supervisor and replayer only; every other process opens
+//! them).
 
 use iceoryx2::prelude::*;
 
-use super::names::*;
-use super::{err, service_name, CollectService, DeliverService, Event, Ipc, IpcError, PayloadService, PubSub};
-use crate::abi::allocator_journal::JournalChunk;
-use crate::abi::allocator_to_uav::Assignment;
-use crate::abi::child_to_supervisor::Heartbeat;
-use crate::abi::ledger_to_sink::Watermarks;
-use crate::abi::sink_to_allocator::Readiness;
-use crate::abi::supervisor_to_all::Control;
-use crate::abi::uav_to_allocator::Telemetry;
-use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use crate::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
-use crate::abi::WATERMARK_CHUNK;
+use datamule_abi::service::Kind;
+use datamule_abi::topic::{self, RunSize, Scope, Topic, Visit};
 
-/// How many of each process a run has.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
-    pub uavs: usize,
-    pub sinks: usize,
-    pub sink_procs: usize,
-    pub sinks_per_proc: usize,
-}
+use super::{Ipc, IpcError};
 
-impl Limits {
-    fn nodes(&self) -> usize {
-        // supervisor, ledger, allocator, sinks, UAVs, probes, restarts.
-        3 + self.sink_procs + self.uavs + PROBE_SLOTS + 2 * RESTART_SLACK
-    }
-    fn watermark_chunks(&self) -> usize {
-        self.sinks.div_ceil(WATERMARK_CHUNK).max(1)
-    }
-}
-
-/// Every service of a run, kept alive by the supervisor for the run's
-/// length (dropping this removes them once no child holds them).
-#[derive(Debug)]
+/// Every service of a run, kept alive by its creator for the run's length
+/// (dropping this removes them once no other process holds them).
 pub struct RunServices {
-    pub control: PubSub<Control>,
-    pub telemetry: PubSub<Telemetry>,
-    pub readiness: PubSub<Readiness>,
-    /// One per UAV ([`assignment`]).
-    pub assignment: Vec<PubSub<Assignment>>,
-    pub watermark: PubSub<Watermarks>,
-    pub journal: PubSub<JournalChunk>,
-    pub heartbeat: PubSub<Heartbeat>,
-    pub deliver: DeliverService,
-    pub collect: Vec<CollectService>,
-    /// One per sink process ([`payload_service`]).
-    pub payload: Vec<PayloadService>,
-    pub wakes: Vec<Event>,
+    services: Vec<(String, Box<dyn core::any::Any>)>,
 }
 
-/// Create every service with its final limits (supervisor only).
-pub fn create_all(node: &Node<Ipc>, l: &Limits) -> Result<RunServices, IpcError> {
-    let nodes = l.nodes();
-    let children = 2 + l.sink_procs + l.uavs;
-    let pubsub = |name: &str| -> Result<_, IpcError> { Ok(node.service_builder(&service_name(name)?)) };
-    let control = pubsub(CONTROL)?
-        .publish_subscribe::<Control>()
-        .max_publishers(1)
-        .max_subscribers(children + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(1)
-        .subscriber_max_buffer_size(4)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", CONTROL, e))?;
-    let telemetry = pubsub(TELEMETRY)?
-        .publish_subscribe::<Telemetry>()
-        .max_publishers(l.uavs + RESTART_SLACK)
-        .max_subscribers(2 + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(1)
-        .subscriber_max_buffer_size(64)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", TELEMETRY, e))?;
-    let readiness = pubsub(READINESS)?
-        .publish_subscribe::<Readiness>()
-        .max_publishers(l.sink_procs + RESTART_SLACK)
-        .max_subscribers(2 + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(l.sinks_per_proc)
-        .subscriber_max_buffer_size(l.sinks_per_proc.max(16) * 4)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", READINESS, e))?;
-    // One service per UAV: its assignments must not be overwritten unread,
-    // and its history holds its latest for a restarted UAV or a late probe
-    // (delivered when the allocator's publisher next looks for new
-    // subscribers: at a send, and once a second).
-    let assignment = (0..l.uavs)
-        .map(|u| {
-            let name = assignment(u);
-            pubsub(&name)?
-                .publish_subscribe::<Assignment>()
-                .enable_safe_overflow(false)
-                .max_publishers(1)
-                .max_subscribers(1 + PROBE_SLOTS + RESTART_SLACK)
-                .history_size(1)
-                .subscriber_max_buffer_size(ASSIGNMENT_BUFFER)
-                .max_nodes(nodes)
-                .create()
-                .map_err(|e| err("create", &name, e))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let watermark = pubsub(WATERMARK)?
-        .publish_subscribe::<Watermarks>()
-        .max_publishers(1)
-        .max_subscribers(l.sink_procs + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(l.watermark_chunks())
-        .subscriber_max_buffer_size(l.watermark_chunks() * 4)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", WATERMARK, e))?;
-    // Lossy: a slow recorder loses chunks (and sees the gap), the
-    // allocator never waits for it.
-    let journal = pubsub(JOURNAL)?
-        .publish_subscribe::<JournalChunk>()
-        .max_publishers(1)
-        .max_subscribers(PROBE_SLOTS + RESTART_SLACK)
-        .history_size(0)
-        .subscriber_max_buffer_size(JOURNAL_BUFFER)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", JOURNAL, e))?;
-    let heartbeat = pubsub(HEARTBEAT)?
-        .publish_subscribe::<Heartbeat>()
-        .max_publishers(children + RESTART_SLACK)
-        .max_subscribers(1 + PROBE_SLOTS)
-        .history_size(0)
-        .subscriber_max_buffer_size(4 * children)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", HEARTBEAT, e))?;
-    let deliver = pubsub(DELIVER)?
-        .request_response::<[u8], DeliveryAck>()
-        .request_user_header::<Delivery>()
-        .enable_safe_overflow_for_requests(false)
-        .enable_safe_overflow_for_responses(false)
-        .max_servers(1)
-        .max_clients(l.uavs + RESTART_SLACK)
-        .max_active_requests_per_client(4)
-        // A UAV carries what it collected in loaned delivery samples.
-        .max_loaned_requests(MAX_ONBOARD_BATCHES)
-        .max_response_buffer_size(4)
-        .max_nodes(nodes)
-        .create()
-        .map_err(|e| err("create", DELIVER, e))?;
-    let mut collect = Vec::new();
-    for k in 0..l.sink_procs {
-        let name = collect_service(k);
-        collect.push(
-            pubsub(&name)?
-                .request_response::<CollectRequest, [u8]>()
-                .response_user_header::<CollectBatch>()
-                .enable_safe_overflow_for_requests(false)
-                .enable_safe_overflow_for_responses(false)
-                .max_servers(1)
-                .max_clients(l.uavs + RESTART_SLACK)
-                .max_active_requests_per_client(2)
-                .max_response_buffer_size(MAX_COLLECT_BATCHES)
-                // A UAV copies each batch out and drops it before the next.
-                .max_borrowed_responses_per_pending_response(2)
-                .max_nodes(nodes)
-                .create()
-                .map_err(|e| err("create", &name, e))?,
-        );
+impl std::fmt::Debug for RunServices {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.services.iter().map(|(name, _)| name)).finish()
     }
-    // Staged payloads: every UAV subscribes; lossless into a buffer (a
-    // full one drops the sample for that UAV alone, which then leaves the
-    // reading to the lease); a UAV carries what it was handed.
-    let mut payload = Vec::new();
-    for k in 0..l.sink_procs {
-        let name = payload_service(k);
-        payload.push(
-            pubsub(&name)?
-                .publish_subscribe::<[u8]>()
-                .user_header::<Staged>()
-                .enable_safe_overflow(false)
-                .max_publishers(1)
-                .max_subscribers(l.uavs + RESTART_SLACK)
-                .history_size(0)
-                .subscriber_max_buffer_size(STAGED_QUEUE)
-                .subscriber_max_borrowed_samples(MAX_HELD_STAGED)
-                .max_nodes(nodes)
-                .create()
-                .map_err(|e| err("create", &name, e))?,
-        );
-    }
-    let mut wakes = Vec::new();
-    for name in &wake_services(l.sink_procs, l.uavs) {
-        wakes.push(
-            node.service_builder(&service_name(name)?)
-                .event()
-                .max_notifiers(children + 1 + PROBE_SLOTS + RESTART_SLACK)
-                .max_listeners(1 + PROBE_SLOTS + RESTART_SLACK)
-                .max_nodes(nodes)
-                .create()
-                .map_err(|e| err("create", name, e))?,
-        );
-    }
-    Ok(RunServices {
-        control,
-        telemetry,
-        readiness,
-        assignment,
-        watermark,
-        journal,
-        heartbeat,
-        deliver,
-        collect,
-        payload,
-        wakes,
-    })
 }
 
-/// The input service of a replay and the replayer's wake-up (replayer
-/// only): lossless, one publisher.
-pub fn create_replay(node: &Node<Ipc>) -> Result<(PubSub<JournalChunk>, Event), IpcError> {
-    let wake = node
-        .service_builder(&service_name(WAKE_REPLAYER)?)
-        .event()
-        .create()
-        .map_err(|e| err("create", WAKE_REPLAYER, e))?;
-    let input = node
-        .service_builder(&service_name(REPLAY)?)
-        .publish_subscribe::<JournalChunk>()
-        .enable_safe_overflow(false)
-        .max_publishers(1)
-        .max_subscribers(1 + PROBE_SLOTS + RESTART_SLACK)
-        .history_size(0)
-        .subscriber_max_buffer_size(JOURNAL_BUFFER)
-        .create()
-        .map_err(|e| err("create", REPLAY, e))?;
-    Ok((input, wake))
+impl RunServices {
+    /// The names of the services held, in the table's order.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.services.iter().map(|(n, _)| n.as_str())
+    }
+
+    /// A notifier on every wake-up held: the supervisor wakes every
+    /// process after it publishes run control.
+    pub fn notifiers(&self) -> Result<Vec<super::Notifier>, IpcError> {
+        self.services
+            .iter()
+            .filter_map(|(name, f)| {
+                Some((name, f.downcast_ref::<iceoryx2::service::port_factory::event::PortFactory<Ipc>>()?))
+            })
+            .map(|(name, f)| f.notifier_builder().create().map_err(|e| IpcError::new("notify on", name, e)))
+            .collect()
+    }
+}
+
+struct Creator<'a> {
+    node: &'a Node<Ipc>,
+    size: &'a RunSize,
+    scope: Scope,
+    made: RunServices,
+    failed: Option<IpcError>,
+}
+
+impl Visit for Creator<'_> {
+    fn topic<K: Kind>(&mut self, t: &Topic<K>) {
+        if t.scope != self.scope || self.failed.is_some() {
+            return;
+        }
+        let limits = (t.limits)(self.size);
+        for name in t.names(self.size) {
+            match K::create(self.node, &name, &limits) {
+                Ok(f) => self.made.services.push((name, Box::new(f))),
+                Err(e) => {
+                    self.failed = Some(e);
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn create(node: &Node<Ipc>, size: &RunSize, scope: Scope) -> Result<RunServices, IpcError> {
+    let mut c = Creator { node, size, scope, made: RunServices { services: Vec::new() }, failed: None };
+    topic::walk(&mut c);
+    match c.failed {
+        Some(e) => Err(e),
+        None => Ok(c.made),
+    }
+}
+
+/// Create every service of a run with its final limits (supervisor, or a
+/// replayer for its own run).
+pub fn create_all(node: &Node<Ipc>, size: &RunSize) -> Result<RunServices, IpcError> {
+    create(node, size, Scope::Run)
+}
+
+/// The services of a replay alone: its input and the replayer's wake-up.
+pub fn create_replay(node: &Node<Ipc>) -> Result<RunServices, IpcError> {
+    create(node, &RunSize { uavs: 0, sinks: 0, sink_procs: 0, sinks_per_proc: 0 }, Scope::Replay)
 }

@@ -1,5 +1,6 @@
-//! iceoryx2 for a run: service names, limits, the per-run configuration,
-//! and the ports every process opens.
+//! iceoryx2 for a run: the per-run configuration, the services created by
+//! walking the topic table ([`datamule_abi::topic`]), and the ports every
+//! process opens by naming a topic.
 //!
 //! Every run has its own prefix, so two runs (or a test and a run) on one
 //! host never see each other's resources. The supervisor creates every
@@ -17,39 +18,28 @@ mod pages;
 mod ports;
 mod wait;
 
-use std::fmt::Debug;
-
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
-use thiserror::Error;
+use iceoryx2::service::port_factory::publish_subscribe;
 
-use crate::abi::uav_to_ledger::{Delivery, DeliveryAck};
-use crate::abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 
-pub use create::{create_all, create_replay, Limits, RunServices};
+pub use create::{create_all, create_replay, RunServices};
+pub use datamule_abi::service::{Ipc, IpcError};
+pub use datamule_abi::topic::{self, RunSize};
 pub use names::*;
 pub use pages::{give_back_read_pages, SharedPayload};
 pub use ports::{
-    assignment_publisher, assignment_subscriber, assignment_subscribers, client, collect_client, collect_server,
-    deliver_client, deliver_server, listener, lossless_publisher, notifier, open_event, open_pubsub, open_rr,
-    payload_publisher, payload_subscriber, publisher, server, subscriber, UavWakes,
+    assignment_subscribers, collect_client, collect_server, deliver_client, deliver_server, listener,
+    lossless_publisher, notifier, open, payload_publisher, payload_subscriber, publisher, subscriber, UavWakes,
 };
 pub use wait::{await_start, should_stop, spin_for, wait_error, ANSWER_SPIN};
 
-/// The service type of every port: inter-process, ports not `Send`.
-pub type Ipc = ipc::Service;
 pub type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
-pub type Event = event::PortFactory<Ipc>;
-pub type ReqRes<Q, R> = request_response::PortFactory<Ipc, Q, (), R, ()>;
 pub type Publisher<T> = iceoryx2::port::publisher::Publisher<Ipc, T, ()>;
 pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>;
-pub type Server<Q, R> = iceoryx2::port::server::Server<Ipc, Q, (), R, ()>;
-pub type Client<Q, R> = iceoryx2::port::client::Client<Ipc, Q, (), R, ()>;
 pub type Notifier = iceoryx2::port::notifier::Notifier<Ipc>;
-/// Hand-over: a request, answered by byte slices of payloads with the
-/// readings' metadata as user header.
-pub type CollectService = request_response::PortFactory<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectServer = iceoryx2::port::server::Server<Ipc, CollectRequest, (), [u8], CollectBatch>;
 pub type CollectClient = iceoryx2::port::client::Client<Ipc, CollectRequest, (), [u8], CollectBatch>;
 /// A hand-over request as the sink process serves it.
@@ -58,16 +48,12 @@ pub type CollectIn = iceoryx2::active_request::ActiveRequest<Ipc, CollectRequest
 pub type CollectAnswer = iceoryx2::response::Response<Ipc, [u8], CollectBatch>;
 /// Staged payloads of a sink process: one reading's payload a sample, its
 /// metadata and addressee the user header.
-pub type PayloadService = publish_subscribe::PortFactory<Ipc, [u8], Staged>;
 pub type PayloadPublisher = iceoryx2::port::publisher::Publisher<Ipc, [u8], Staged>;
 pub type PayloadSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, [u8], Staged>;
 /// A staged payload written and held by its sink until a hand-over.
 pub type StagedLoan = iceoryx2::sample_mut::SampleMut<Ipc, [u8], Staged>;
 /// A staged payload as a UAV receives and carries it.
 pub type StagedSample = iceoryx2::sample::Sample<Ipc, [u8], Staged>;
-/// Delivery: a byte slice of payloads with the readings' metadata as user
-/// header, answered by an ack.
-pub type DeliverService = request_response::PortFactory<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type DeliverServer = iceoryx2::port::server::Server<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type DeliverClient = iceoryx2::port::client::Client<Ipc, [u8], Delivery, DeliveryAck, ()>;
 /// One delivery as the ledger receives it.
@@ -75,26 +61,6 @@ pub type DeliveryIn = iceoryx2::active_request::ActiveRequest<Ipc, [u8], Deliver
 /// A delivery sample loaned and filled: what a UAV carries.
 pub type Onboard = iceoryx2::request_mut::RequestMut<Ipc, [u8], Delivery, DeliveryAck, ()>;
 pub type Listener = iceoryx2::port::listener::Listener<Ipc>;
-
-/// A failed iceoryx2 operation, with the service it concerned.
-#[derive(Debug, Error)]
-#[error("iceoryx2: cannot {action} `{service}`: {detail}")]
-pub struct IpcError {
-    pub action: &'static str,
-    pub service: String,
-    pub detail: String,
-}
-
-impl IpcError {
-    /// `action` on `service` failed with `e`.
-    pub fn new(action: &'static str, service: &str, e: impl Debug) -> Self {
-        IpcError { action, service: service.to_owned(), detail: format!("{e:?}") }
-    }
-}
-
-pub(crate) fn err(action: &'static str, service: &str, e: impl Debug) -> IpcError {
-    IpcError::new(action, service, e)
-}
 
 /// Remove what dead nodes of a run left behind (their node entries and
 /// ports): a service with one publisher then takes a new one.
@@ -110,21 +76,17 @@ pub fn remove_dead_nodes(config: &Config) {
 /// The iceoryx2 configuration of a run: the default with the run's prefix.
 pub fn run_config(prefix: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err("use prefix", prefix, e))?;
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| IpcError::new("use prefix", prefix, e))?;
     Ok(config)
 }
 
 /// A node of this run, named for logs and `Node::list`.
 pub fn node(config: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
-    let node_name = NodeName::new(name).map_err(|e| err("name node", name, e))?;
+    let node_name = NodeName::new(name).map_err(|e| IpcError::new("name node", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
-        .map_err(|e| err("create node", name, e))
-}
-
-pub(crate) fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|e| err("name service", name, e))
+        .map_err(|e| IpcError::new("create node", name, e))
 }

@@ -1,11 +1,9 @@
 //! Waiting: for the run's start, on a WaitSet, and briefly for an answer.
 
-use std::fmt::Debug;
-
 use iceoryx2::prelude::*;
 
-use super::{err, Ipc, IpcError, Listener};
-use crate::abi::supervisor_to_all::Control;
+use super::{Ipc, IpcError, Listener};
+use datamule_abi::supervisor_to_all::Control;
 
 /// Wait until the supervisor has published the run's start (the clock
 /// epoch), or SIGTERM. Children call this once after reporting ready; a
@@ -26,8 +24,8 @@ pub fn await_start(node: &Node<Ipc>, wake: &Listener, mut controls: impl FnMut()
 }
 
 /// A WaitSet failure as an [`IpcError`].
-pub fn wait_error(e: &impl Debug) -> IpcError {
-    err("wait on", "waitset", e)
+pub fn wait_error(e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
+    IpcError::new("wait on", "waitset", e)
 }
 
 /// Whether a WaitSet result means "stop": SIGTERM, SIGINT or the callback

@@ -26,7 +26,7 @@ fn no_worse(a: (usize, f64), b: (usize, f64)) -> bool {
 }
 
 /// Everything a plan for `state` must be: every route from its UAV's
-/// origin, feasible, over open sinks each collected once, MODEL.md §4's
+/// origin, feasible, over open sinks each collected once, docs/model.md §4's
 /// delivery rules kept, the unvisited list the open sinks no route takes,
 /// and its costs those the cost model computes from its routes.
 fn assert_valid(problem: &Problem, state: &PlanState, plan: &RoundPlan, what: &str) {

@@ -62,10 +62,44 @@ pub struct CollectBatch {
     pub count: u32,
     /// 1 while more batches follow for this request.
     pub more: u32,
-    /// 0: ok; 1: the sink is not hosted by this process; 2: refused, the
-    /// request did not come from the UAV it names.
+    /// [`CollectStatus`] as u32 (read it with [`CollectBatch::status`]).
     pub status: u32,
     pub readings: [Reading; MAX_BATCH],
+}
+
+/// How a sink process answered a hand-over request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CollectStatus {
+    /// The readings follow (possibly none).
+    Ok = 0,
+    /// The sink is not hosted by this process.
+    NotHosted = 1,
+    /// Refused: the request did not come from the UAV it names.
+    Refused = 2,
+}
+
+impl CollectStatus {
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Ok),
+            1 => Some(Self::NotHosted),
+            2 => Some(Self::Refused),
+            _ => None,
+        }
+    }
+}
+
+impl CollectBatch {
+    /// A batch answering with `status` and no readings.
+    pub fn answer(header: Header, sink: u32, status: CollectStatus) -> Self {
+        CollectBatch { header, sink, status: status as u32, ..CollectBatch::default() }
+    }
+
+    /// Its status (None: a code no sink sends).
+    pub fn status(&self) -> Option<CollectStatus> {
+        CollectStatus::from_wire(self.status)
+    }
 }
 
 impl Default for CollectBatch {

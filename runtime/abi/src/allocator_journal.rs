@@ -1,5 +1,5 @@
 //! The allocator's journal: what it consumed and decided, step by step, as
-//! a byte stream of codec records (see `crate::codec`) cut into chunks. The
+//! a byte stream of codec records (see the allocator's `codec`) cut into chunks. The
 //! allocator publishes it only while someone subscribes (`probe record`),
 //! and a replayer feeds a recording back the same way. Telemetry-like on a
 //! live run (a slow recorder loses chunks and sees the gap in `header.seq`);

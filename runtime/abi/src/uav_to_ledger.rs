@@ -47,10 +47,44 @@ pub struct DeliveryAck {
     /// Readings refused as malformed (unknown sink, seq 0, NaN time, a
     /// payload outside the message's slice).
     pub rejected: u32,
-    /// 0: committed; 1: the ledger could not commit (retry); 2: refused,
-    /// the delivery did not come from the UAV it names.
+    /// [`DeliveryStatus`] as u32 (read it with [`DeliveryAck::status`]).
     pub status: u32,
     /// Readings whose MAC does not verify (forged or altered), refused.
     pub forged: u32,
     pub _pad: u32,
+}
+
+/// How the ledger answered a delivery.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DeliveryStatus {
+    /// Committed (its counts say how many rows were new).
+    Committed = 0,
+    /// The ledger could not commit: send it again.
+    Retry = 1,
+    /// Refused: the delivery did not come from the UAV it names.
+    Refused = 2,
+}
+
+impl DeliveryStatus {
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Committed),
+            1 => Some(Self::Retry),
+            2 => Some(Self::Refused),
+            _ => None,
+        }
+    }
+}
+
+impl DeliveryAck {
+    /// An ack with `status` and no counts.
+    pub fn answer(header: Header, status: DeliveryStatus) -> Self {
+        DeliveryAck { header, status: status as u32, ..DeliveryAck::default() }
+    }
+
+    /// Its status (None: a code no ledger sends).
+    pub fn status(&self) -> Option<DeliveryStatus> {
+        DeliveryStatus::from_wire(self.status)
+    }
 }

@@ -1,5 +1,8 @@
-//! The wire ABI: the only `#[repr(C)]` + `ZeroCopySend` types of datamule,
-//! defined once so every process maps the same layout. Fixed-size fields
+//! The wire ABI of a datamule run: the only `#[repr(C)]` + `ZeroCopySend`
+//! types, defined once so every process maps the same layout, and the
+//! table of the run's services ([`topic`]). Depends on iceoryx2 alone, so
+//! a program that speaks to a run (a bridge, a probe, a test's rogue)
+//! needs neither the planner nor the runtime. Fixed-size fields
 //! only (no heap, no pointers); routes and reading batches are fixed-capacity
 //! arrays with a count. Modules are named by direction.
 //!
@@ -7,15 +10,19 @@
 //! with another layout fails to connect (`IncompatibleTypes`) instead of
 //! misreading memory. Bump the version with any layout change.
 //!
-//! Domain types (planner indices, `Reading` batches in the sinks' buffers)
-//! are converted at the edges; nothing here knows the planner.
+//! Domain types (planner indices, readings in the sinks' buffers) are
+//! converted at the edges; nothing here knows the planner.
 
 pub mod allocator_journal;
 pub mod allocator_to_uav;
 pub mod child_to_supervisor;
+#[cfg(test)]
+mod layout;
 pub mod ledger_to_sink;
+pub mod service;
 pub mod sink_to_allocator;
 pub mod supervisor_to_all;
+pub mod topic;
 pub mod uav_to_allocator;
 pub mod uav_to_ledger;
 pub mod uav_to_sink;
@@ -72,7 +79,7 @@ pub struct Header {
     pub seq: u64,
     /// Scenario time at publish, minutes.
     pub sim_time: f64,
-    /// The host's monotonic clock at publish, ns ([`crate::clock::mono_ns`]):
+    /// The host's monotonic clock at publish, ns (`datamule_wire::clock::mono_ns`):
     /// latency between processes, immune to wall-clock steps.
     pub mono_ns: u64,
 }
@@ -94,7 +101,7 @@ pub struct Reading {
     pub produced_at: f64,
     /// Where its payload starts in the message's byte slice.
     pub offset: u64,
-    /// Sealed at the sink ([`crate::seal`]), verified at the ledger.
+    /// Sealed at the sink (`datamule_wire::seal`), verified at the ledger.
     pub mac: [u8; MAC_LEN],
 }
 
