@@ -9,7 +9,7 @@ use datamule_abi::sink_to_allocator::Readiness;
 use datamule_abi::supervisor_to_all::Phase;
 use datamule_abi::topic;
 use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, CollectStatus, STAGED};
-use datamule_abi::{starts_new_message, Header, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_abi::{starts_new_message, Header, ReadingKey, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
@@ -21,7 +21,7 @@ use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
 use crate::stage::Stage;
-use crate::store::{BatchLimits, Handed, Hosted, SinkStore};
+use crate::store::{BatchLimits, Handed, Hosted, Pending, SinkStore};
 
 /// How a hand-over is cut into messages.
 pub const LIMITS: BatchLimits =
@@ -64,7 +64,8 @@ impl Proc {
 
     fn publish(&mut self, sink: u32) {
         let now = self.clock.now();
-        let (pending, pending_bytes, buffered, oldest) = self.store.pending(sink, now, self.lease);
+        let Pending { readings: pending, bytes: pending_bytes, held: buffered, oldest_at: oldest } =
+            self.store.pending(sink, now, self.lease);
         let c = self.store.counters.get(&sink).copied().unwrap_or_default();
         let r = Readiness {
             header: self.header(),
@@ -191,10 +192,10 @@ pub fn send_batches(
     req: &ipc::CollectIn,
     sink: u32,
     handed: &[Handed],
-    staged: &HashSet<(u32, u64)>,
+    staged: &HashSet<ReadingKey>,
     mut header: impl FnMut() -> Header,
 ) {
-    let is_staged = |h: &Handed| staged.contains(&(h.reading.sink, h.reading.seq));
+    let is_staged = |h: &Handed| staged.contains(&h.reading.key());
     let mut parts: Vec<&[Handed]> = Vec::new();
     let (mut from, mut bytes) = (0, 0u64);
     for (i, h) in handed.iter().enumerate() {

@@ -14,7 +14,7 @@
 use std::collections::{BTreeMap, HashSet};
 
 use datamule_abi::uav_to_sink::{CollectRequest, Staged};
-use datamule_abi::{Header, Reading};
+use datamule_abi::{Header, Reading, ReadingKey};
 use datamule_wire::ipc::{self, IpcError, PayloadPublisher, StagedLoan, STAGED_PER_HANDOVER, STAGE_LOANS};
 use iceoryx2::prelude::Node;
 
@@ -25,7 +25,7 @@ use crate::store::{Handed, Hosted, SinkStore};
 pub struct Stage {
     publisher: Option<PayloadPublisher>,
     /// Keyed by (sink, seq).
-    loans: BTreeMap<(u32, u64), StagedLoan>,
+    loans: BTreeMap<ReadingKey, StagedLoan>,
 }
 
 impl Stage {
@@ -77,14 +77,14 @@ impl Stage {
     pub fn keep(&mut self, loans: Vec<StagedLoan>) {
         for l in loans {
             let r = l.user_header().reading;
-            self.loans.insert((r.sink, r.seq), l);
+            self.loans.insert(r.key(), l);
         }
     }
 
     /// Drop the samples of readings no longer in the buffer (dropped when
     /// it was full).
     pub fn prune(&mut self, store: &SinkStore) {
-        self.loans.retain(|&(sink, seq), _| store.holds(sink, seq));
+        self.loans.retain(|k, _| store.holds(k.sink, k.seq));
     }
 
     /// Send the staged samples of the readings in `handed` to the UAV of
@@ -93,14 +93,14 @@ impl Stage {
     /// [`datamule_abi::uav_to_sink::STAGED`] and carry no payload
     /// for them. A sample that cannot be sent is gone; its reading goes in
     /// a batch.
-    pub fn send(&mut self, handed: &[Handed], req: &CollectRequest, header: Header) -> HashSet<(u32, u64)> {
+    pub fn send(&mut self, handed: &[Handed], req: &CollectRequest, header: Header) -> HashSet<ReadingKey> {
         let mut sent = HashSet::new();
         let most = (req.max_staged as usize).min(STAGED_PER_HANDOVER);
         for h in handed {
             if sent.len() >= most {
                 break;
             }
-            let key = (h.reading.sink, h.reading.seq);
+            let key = h.reading.key();
             let Some(mut loan) = self.loans.remove(&key) else { continue };
             let s = loan.user_header_mut();
             s.header = header;
@@ -111,7 +111,7 @@ impl Stage {
                 Ok(_) => {
                     sent.insert(key);
                 }
-                Err(e) => tracing::warn!("staged reading {} of sink {} not sent: {e:?}", key.1, key.0),
+                Err(e) => tracing::warn!("staged reading {} of sink {} not sent: {e:?}", key.seq, key.sink),
             }
         }
         sent

@@ -8,7 +8,7 @@
 //! integrated, checked before each collection leg (with the way to the
 //! nearest base kept) and reset when it lands and delivers (recharge);
 //! memory limits are passed to each sink. It keeps the books of flown
-//! against planned ([`agent::Conformance`]).
+//! against planned (`datamule_wire::files::uav::Conformance`).
 //!
 //! A newer assignment replaces the current one; the UAV first finishes the
 //! leg it is on (the planner plans from the leg's end) and the transfer
@@ -28,6 +28,7 @@ pub mod link;
 pub mod process;
 pub mod saver;
 
-pub use agent::{Carried, MemoryPeak, Payload, UavSaved};
+pub use agent::{Carried, Payload};
+pub use datamule_wire::files::uav::{MemoryPeak, UavSaved};
 pub use link::{take_answer, take_batch, take_staged, Hold};
 pub use process::{run, UavRunError};

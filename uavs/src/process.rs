@@ -11,11 +11,12 @@ use datamule_wire::clock::Stamper;
 use datamule_wire::ipc::IpcError;
 use datamule_wire::nodes::node_from_wire;
 use datamule_wire::refusals::{Follow, MALFORMED};
-use datamule_wire::rundir::{read_json, RunDir, RunDirError};
+use datamule_wire::rundir::{RunDir, RunDirError};
 use thiserror::Error;
 
-use crate::agent::{Agent, Need, UavSaved};
+use crate::agent::{Agent, Need};
 use crate::link::Link;
+use datamule_wire::files::uav::UavSaved;
 
 /// Why a UAV process stopped.
 #[derive(Debug, Error)]
@@ -42,8 +43,7 @@ pub fn run(dir: &RunDir, u: usize, incarnation: u32) -> Result<(), UavRunError> 
     std::fs::write(&sched_path, format!("{scheduling}\n"))
         .map_err(|source| RunDirError::Io { path: sched_path.clone(), source })?;
     let Some(start) = child.start() else { return Ok(()) };
-    let saved: UavSaved =
-        read_json(&dir.uav_state(u)).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });
+    let saved = UavSaved::read(dir, u).unwrap_or(UavSaved { at: p.uavs[u].base as i32, ..UavSaved::default() });
     let at = node_from_wire(p, saved.at).unwrap_or(Node::Base(p.uavs[u].base));
     let stamp = Stamper::new(u as u32, incarnation, start.clock);
     let mut agent = Agent::new(u, p, start.clock, cfg.sinks_per_process, dir.clone(), at, stamp, saved);

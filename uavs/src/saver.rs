@@ -15,10 +15,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-use datamule_wire::rundir::write_json;
 use parking_lot::{Condvar, Mutex};
 
-use crate::agent::UavSaved;
+use datamule_wire::files::uav::UavSaved;
 
 #[derive(Debug, Default)]
 struct Slot {
@@ -82,7 +81,7 @@ fn write_loop(shared: &Shared, path: &std::path::Path) {
                 None => return,
             }
         };
-        if let Err(e) = write_json(path, &state) {
+        if let Err(e) = state.write(path) {
             tracing::warn!("cannot save state: {e}");
         }
     }
@@ -91,6 +90,7 @@ fn write_loop(shared: &Shared, path: &std::path::Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use datamule_wire::files::uav::CarriedReading;
     use datamule_wire::rundir::read_json;
 
     #[test]
@@ -100,12 +100,16 @@ mod tests {
         let path = dir.join("uav-0.json");
         let saver = Saver::spawn(path.clone());
         for k in 0..100u64 {
-            saver.post(UavSaved { delivered: k, carried: vec![(1, k, 256)], ..UavSaved::default() });
+            saver.post(UavSaved {
+                delivered: k,
+                carried: vec![CarriedReading { sink: 1, seq: k, bytes: 256 }],
+                ..UavSaved::default()
+            });
         }
         drop(saver);
         let on_disk: UavSaved = read_json(&path).unwrap();
         assert_eq!(on_disk.delivered, 99);
-        assert_eq!(on_disk.carried, vec![(1, 99, 256)]);
+        assert_eq!(on_disk.carried, vec![CarriedReading { sink: 1, seq: 99, bytes: 256 }]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

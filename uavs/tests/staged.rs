@@ -61,7 +61,7 @@ fn staged_samples_go_to_the_request_they_answer_and_outlive_their_sink() {
     let req = request(0, 7, 2);
     let handed: Vec<Handed> = (1..=3).map(|q| Handed { reading: reading(q) }).collect();
     let sent = stage.send(&handed, &req, Header::default());
-    assert_eq!(sent, [(0, 1), (0, 2)].into_iter().collect());
+    assert_eq!(sent, [(0, 1), (0, 2)].into_iter().map(|(sink, seq)| datamule_abi::ReadingKey { sink, seq }).collect());
     assert_eq!(stage.held(), 1, "the third stays staged");
 
     // UAV 1 hears both and takes neither: they answer another request.

@@ -59,6 +59,9 @@ pub struct Scenario {
     pub geo: Option<GeoFrame>,
     /// The `[export]` settings.
     pub export: Export,
+    /// The TOML text it was read from (None for JSON, whose parser keeps no
+    /// positions): to locate a problem found later, in `[runtime]`.
+    toml: Option<std::sync::Arc<str>>,
 }
 
 /// The `[export]` table: settings of missions and maps written for other tools.
@@ -153,6 +156,14 @@ impl Scenario {
         Self::parse(&text, &path.display().to_string(), format)
     }
 
+    /// Line and column (1-based) where the file spells out the field at
+    /// `keys` (`["runtime", "watchdog_ms"]`), or the deepest part of it that
+    /// it spells out; None for JSON.
+    pub fn locate(&self, keys: &[&str]) -> Option<(usize, usize)> {
+        let path = validate::FieldPath(keys.iter().map(|k| validate::Seg::Key((*k).to_owned())).collect());
+        locate::TomlLocator::new(self.toml.as_deref()?)?.find(&path)
+    }
+
     /// The embedded default scenario.
     pub fn default_scenario() -> Scenario {
         Self::parse(DEFAULT_SCENARIO, DEFAULT_LABEL, Format::Toml).expect("the embedded default scenario is valid")
@@ -185,7 +196,8 @@ impl Scenario {
     pub fn from_raw(raw: RawScenario, text: &str, label: &str, format: Format) -> Result<Scenario, ScenarioLoadError> {
         match validate::build(&raw) {
             Ok(validate::Built { problem, geo, export }) => {
-                Ok(Scenario { problem, raw, source: label.to_owned(), geo, export })
+                let toml = (format == Format::Toml && !text.is_empty()).then(|| text.into());
+                Ok(Scenario { problem, raw, source: label.to_owned(), geo, export, toml })
             }
             Err(issues) => {
                 let locator = match format {

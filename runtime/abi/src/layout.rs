@@ -20,6 +20,7 @@ macro_rules! layout {
 
 fn type_name_carries_version<T: ZeroCopySend>() {
     // SAFETY: `type_name` only returns the name the derive macro stored.
+    #[allow(unsafe_code)]
     let name = unsafe { <T as ZeroCopySend>::type_name() };
     assert_eq!(name.split('.').nth(1), Some(format!("v{ABI_VERSION}").as_str()), "{name}");
     assert!(name.starts_with("datamule."), "{name}");

@@ -105,7 +105,19 @@ pub struct Reading {
     pub mac: [u8; MAC_LEN],
 }
 
+/// A reading's identity across a run: its sink and its sequence number
+/// (the ledger's key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ReadingKey {
+    pub sink: u32,
+    pub seq: u64,
+}
+
 impl Reading {
+    pub fn key(&self) -> ReadingKey {
+        ReadingKey { sink: self.sink, seq: self.seq }
+    }
+
     /// Its payload in a message's byte slice, if the slice holds it.
     pub fn payload_in<'a>(&self, slice: &'a [u8]) -> Option<&'a [u8]> {
         let start = usize::try_from(self.offset).ok()?;

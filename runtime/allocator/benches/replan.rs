@@ -87,7 +87,7 @@ fn round_start(c: &mut Criterion) {
     group.sample_size(20);
     for (label, scenario) in networks() {
         let p = &scenario.problem;
-        let cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source).expect("valid");
+        let cfg = RuntimeConfig::of(&scenario).expect("valid");
         let cfg = RuntimeConfig { improve_iterations: 0, ..cfg };
         group.bench_function(BenchmarkId::new("search", label), |b| {
             b.iter_batched(

@@ -64,7 +64,7 @@ pub struct Supervised {
     /// Times the watchdog killed it (counted in `restarts` too).
     pub watchdog_kills: u32,
     /// Its earlier processes, (pid, incarnation), latest last.
-    pub former: Vec<(u32, u32)>,
+    pub former: Vec<datamule_wire::rundir::Former>,
 }
 
 impl Supervised {
@@ -145,7 +145,7 @@ impl Supervised {
     /// former one.
     pub fn gone(&mut self) {
         if let Some(p) = self.process.take() {
-            self.former.push((p.id(), self.incarnation));
+            self.former.push(datamule_wire::rundir::Former { pid: p.id(), incarnation: self.incarnation });
             let n = self.former.len();
             self.former.drain(..n.saturating_sub(datamule_wire::rundir::FORMER_KEPT));
         }

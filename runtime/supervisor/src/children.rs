@@ -112,7 +112,7 @@ impl Children {
     /// Whether process `pid` was a child that has since died (its last
     /// messages are stale, not forged).
     pub(crate) fn was_child(&self, pid: u32) -> bool {
-        self.list.iter().any(|c| c.former.iter().any(|(p, _)| *p == pid))
+        self.list.iter().any(|c| c.former.iter().any(|f| f.pid == pid))
     }
 
     /// Watchdog kills so far, by role name, and `total`.

@@ -15,7 +15,7 @@ use datamule_ledger::db as ledger;
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
 use datamule_wire::clock::{mono_ns, wall_ns};
-use datamule_wire::config::RuntimeConfig;
+use datamule_wire::config::{Overrides, RuntimeConfig};
 use datamule_wire::ipc::{self, topic, Ipc, Notifier, Publisher, RunServices, RunSize, Subscriber};
 use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -144,20 +144,12 @@ impl Setup {
             }
             None => (Scenario::default_scenario(), DEFAULT_SCENARIO.to_owned(), Format::Toml),
         };
-        let mut cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
-        cfg.check_sinks(&scenario.problem, &scenario.source)?;
-        let overrides = [opts.time_scale.is_some(), opts.sinks_per_process.is_some(), opts.solver.is_some()];
-        if overrides.contains(&true) || opts.reading_bytes.is_some() {
-            cfg.time_scale = opts.time_scale.unwrap_or(cfg.time_scale);
-            cfg.sinks_per_process = opts.sinks_per_process.unwrap_or(cfg.sinks_per_process);
-            cfg.solver = opts.solver.unwrap_or(cfg.solver);
-            if let Some(b) = opts.reading_bytes {
-                cfg.reading_bytes = b;
-                cfg.sink_reading_bytes.clear();
-            }
-            let table = serde_json::to_value(&cfg).expect("the runtime table serialises");
-            cfg = RuntimeConfig::from_table(Some(&table), "command line")?;
-        }
+        let cfg = RuntimeConfig::of(&scenario)?.with(&Overrides {
+            time_scale: opts.time_scale,
+            sinks_per_process: opts.sinks_per_process,
+            solver: opts.solver,
+            reading_bytes: opts.reading_bytes,
+        })?;
         // The run directory, its logs, ledger and buffers are the user's
         // alone: children inherit the mask.
         nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077));

@@ -15,8 +15,8 @@ use std::path::PathBuf;
 use datamule_ledger::db as ledger;
 use datamule_planner::Problem;
 use datamule_sinks::store::{self, Held};
-use datamule_uavs::{MemoryPeak, UavSaved};
-use datamule_wire::rundir::{read_json, RunDir};
+use datamule_wire::files::uav::{Arrivals, MemoryPeak, UavSaved};
+use datamule_wire::rundir::RunDir;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -315,7 +315,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let mut realised: BTreeMap<u32, f64> = BTreeMap::new();
     let mut uav_memory = BTreeMap::new();
     for u in 0..p.uavs.len() {
-        if let Ok(saved) = read_json::<UavSaved>(&dir.uav_state(u)) {
+        if let Some(saved) = UavSaved::read(dir, u) {
             let c = &saved.conformance;
             conf.energy_planned += c.energy_planned;
             conf.energy_flown += c.energy_flown;
@@ -333,9 +333,9 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
                 *realised.entry(r).or_default() += z;
             }
             uav_memory.insert(p.uavs[u].id.clone(), UavMemory { limit_bytes: p.uavs[u].memory, peak: saved.memory });
-            for (s, q, bytes) in saved.carried {
-                if let Some(on_board) = carried.get_mut(s as usize) {
-                    on_board.insert(q, bytes);
+            for c in saved.carried {
+                if let Some(on_board) = carried.get_mut(c.sink as usize) {
+                    on_board.insert(c.seq, c.bytes);
                 }
             }
         }
@@ -412,13 +412,9 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
     let mut lags = Vec::new();
     for u in 0..p.uavs.len() {
         *summary.uav_scheduling.entry(scheduling(dir.uav_scheduling(u))).or_default() += 1;
-        let text = std::fs::read_to_string(dir.uav_arrivals(u)).unwrap_or_default();
-        for line in text.lines() {
-            let mut it = line.split_whitespace().map(str::parse::<f64>);
-            if let Some(Ok(d)) = it.next() {
-                deviations.push(d);
-                lags.extend(it.next().and_then(Result::ok));
-            }
+        for a in Arrivals::read(dir, u) {
+            deviations.push(a.deviation);
+            lags.extend(Some(a.lag).filter(|l| !l.is_nan()));
         }
     }
     conf.arrival_deviation_min = Spread::of(deviations);

@@ -135,7 +135,7 @@ impl Roster {
                 if c.pid == Some(p) {
                     return Some((c.name.clone(), c.incarnation));
                 }
-                c.former.iter().find(|(f, _)| *f == p).map(|&(_, inc)| (c.name.clone(), inc))
+                c.former.iter().find(|f| f.pid == p).map(|f| (c.name.clone(), f.incarnation))
             })
         };
         match by_pid_or_ancestor(pid, find) {
@@ -228,7 +228,7 @@ mod tests {
         assert!(!r.allows_pid(4, Some(12), Member::uav(0), Some(2)));
         // A former process speaks as what it was (its messages are stale).
         let mut restarted = child("uav-0", 14, 3);
-        restarted.former = vec![(12, 2)];
+        restarted.former = vec![crate::rundir::Former { pid: 12, incarnation: 2 }];
         let mut r = Roster::fixed(10, vec![restarted]);
         assert!(r.allows_pid(3, Some(12), Member::uav(0), Some(2)));
         assert!(!r.allows_pid(3, Some(12), Member::uav(0), Some(3)));

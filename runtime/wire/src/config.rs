@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use datamule_planner::{Problem, SolverName};
+use datamule_planner::{Problem, Scenario, SolverName};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -132,25 +132,98 @@ impl Default for RuntimeConfig {
     }
 }
 
-/// A `[runtime]` table that breaks a rule.
+/// A value of `[runtime]` that breaks a rule: the field, and the rule.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rule {
+    pub field: &'static str,
+    pub rule: String,
+}
+
+/// Where a `[runtime]` problem is: the file, with the line and column of
+/// the field when the file is TOML; or the command line's flag.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Place(String);
+
+impl Place {
+    fn of(scenario: &Scenario, field: Option<&str>) -> Place {
+        let keys: Vec<&str> = std::iter::once("runtime").chain(field).collect();
+        match scenario.locate(&keys) {
+            Some((line, column)) => Place(format!("{}:{line}:{column}", scenario.source)),
+            None => Place(scenario.source.clone()),
+        }
+    }
+}
+
+impl std::fmt::Display for Place {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// A `[runtime]` table that cannot be read or breaks a rule.
 #[derive(Debug, Error)]
 pub enum RuntimeConfigError {
-    #[error("{file}: [runtime]: {source}")]
-    Parse { file: String, source: serde_json::Error },
-    #[error("{file}: [runtime] field `{field}`: {rule}")]
-    Invalid { file: String, field: &'static str, rule: String },
+    #[error("{at}: table `runtime`: {source}")]
+    Parse { at: Place, source: serde_json::Error },
+    #[error("{at}: field `runtime.{field}`: {rule}")]
+    Invalid { at: Place, field: &'static str, rule: String },
+    #[error("command line: {flag}: {rule}")]
+    Flag { flag: &'static str, rule: String },
+}
+
+/// What `datamule run` and `soak` set over the scenario's `[runtime]`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Overrides {
+    pub time_scale: Option<f64>,
+    pub sinks_per_process: Option<usize>,
+    pub solver: Option<SolverName>,
+    /// Every sink's reading size (the scenario's per-sink sizes dropped).
+    pub reading_bytes: Option<u32>,
 }
 
 impl RuntimeConfig {
-    /// Read the table (None: all defaults) and check its numbers.
-    pub fn from_table(table: Option<&serde_json::Value>, file: &str) -> Result<Self, RuntimeConfigError> {
-        let cfg: RuntimeConfig = match table {
-            None => RuntimeConfig::default(),
-            Some(v) => serde_json::from_value(v.clone())
-                .map_err(|source| RuntimeConfigError::Parse { file: file.to_owned(), source })?,
-        };
-        let bad =
-            |field: &'static str, rule: String| RuntimeConfigError::Invalid { file: file.to_owned(), field, rule };
+    /// The `[runtime]` table of `scenario`, read and checked: every
+    /// problem names the file, the line and column (TOML) and the field.
+    pub fn of(scenario: &Scenario) -> Result<Self, RuntimeConfigError> {
+        let cfg = Self::parse(scenario.raw.runtime.as_ref()).map_err(|source| {
+            // serde names an unknown field in its message alone.
+            let msg = source.to_string();
+            let unknown = msg.strip_prefix("unknown field `").and_then(|m| m.split('`').next());
+            RuntimeConfigError::Parse { at: Place::of(scenario, unknown), source }
+        })?;
+        cfg.validate().and_then(|()| cfg.check_sinks(&scenario.problem)).map_err(|Rule { field, rule }| {
+            RuntimeConfigError::Invalid { at: Place::of(scenario, Some(field)), field, rule }
+        })?;
+        Ok(cfg)
+    }
+
+    /// The table's values over the defaults (None: all defaults); not
+    /// checked ([`RuntimeConfig::validate`]).
+    pub fn parse(table: Option<&serde_json::Value>) -> Result<Self, serde_json::Error> {
+        match table {
+            None => Ok(RuntimeConfig::default()),
+            Some(v) => RuntimeConfig::deserialize(v),
+        }
+    }
+
+    /// `o` over this configuration, checked again; a value that breaks a
+    /// rule names its flag.
+    pub fn with(mut self, o: &Overrides) -> Result<Self, RuntimeConfigError> {
+        self.time_scale = o.time_scale.unwrap_or(self.time_scale);
+        self.sinks_per_process = o.sinks_per_process.unwrap_or(self.sinks_per_process);
+        self.solver = o.solver.unwrap_or(self.solver);
+        if let Some(b) = o.reading_bytes {
+            self.reading_bytes = b;
+            self.sink_reading_bytes.clear();
+        }
+        self.validate().map_err(|Rule { field, rule }| RuntimeConfigError::Flag { flag: flag_of(field), rule })?;
+        Ok(self)
+    }
+
+    /// Check every value against its rule; the first broken one.
+    pub fn validate(&self) -> Result<(), Rule> {
+        let bad = |field: &'static str, rule: String| Rule { field, rule };
+        let cfg = self;
         let positive = [
             ("time_scale", cfg.time_scale),
             ("telemetry_hz", cfg.telemetry_hz),
@@ -229,18 +302,14 @@ impl RuntimeConfig {
                 ));
             }
         }
-        Ok(cfg)
+        Ok(())
     }
 
-    /// Check the fields that name sinks against the scenario's.
-    pub fn check_sinks(&self, p: &Problem, file: &str) -> Result<(), RuntimeConfigError> {
+    /// Every sink named in `sink_reading_bytes` is one of `p`'s.
+    pub fn check_sinks(&self, p: &Problem) -> Result<(), Rule> {
         for id in self.sink_reading_bytes.keys() {
             if !p.sinks.iter().any(|s| &s.id == id) {
-                return Err(RuntimeConfigError::Invalid {
-                    file: file.to_owned(),
-                    field: "sink_reading_bytes",
-                    rule: format!("no sink has id `{id}`"),
-                });
+                return Err(Rule { field: "sink_reading_bytes", rule: format!("no sink has id `{id}`") });
             }
         }
         Ok(())
@@ -258,15 +327,64 @@ impl RuntimeConfig {
     }
 }
 
+/// The flag of `datamule run` that sets `field`.
+fn flag_of(field: &'static str) -> &'static str {
+    match field {
+        "time_scale" => "--time-scale",
+        "sinks_per_process" => "--sinks-per-process",
+        "solver" => "--solver",
+        "reading_bytes" => "--reading-bytes",
+        other => other,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn rule(table: serde_json::Value) -> String {
-        match RuntimeConfig::from_table(Some(&table), "s.toml") {
+        match RuntimeConfig::parse(Some(&table)).map(|c| c.validate()) {
             Err(e) => e.to_string(),
-            Ok(_) => "accepted".into(),
+            Ok(Err(Rule { field, rule })) => format!("`{field}`: {rule}"),
+            Ok(Ok(())) => "accepted".into(),
         }
+    }
+
+    fn scenario(runtime: &str) -> Scenario {
+        let text = format!("{}\n[runtime]\n{runtime}\n", datamule_planner::scenario::DEFAULT_SCENARIO);
+        Scenario::parse(&text, "s.toml", datamule_planner::scenario::Format::Toml).unwrap()
+    }
+
+    #[test]
+    fn a_broken_value_names_its_file_line_field_and_rule() {
+        // Line and column of the value, as every scenario error gives.
+        let lines = datamule_planner::scenario::DEFAULT_SCENARIO.lines().count();
+        let e = RuntimeConfig::of(&scenario("tick_ms = 20\nwatchdog_ms = 10")).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "s.toml:{}:15: field `runtime.watchdog_ms`: must be at least 1000 (a child beats only between its steps), got 10",
+                lines + 4
+            )
+        );
+        let e = RuntimeConfig::of(&scenario("tick_ms = 20\nwachdog_ms = 10")).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("s.toml:{}:14: table `runtime`: unknown field `wachdog_ms`", lines + 4)), "{e}");
+        let e = RuntimeConfig::of(&scenario("sink_reading_bytes = { nosuch = 4 }")).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("s.toml:{}:22: field `runtime.sink_reading_bytes`: no sink", lines + 3)), "{e}");
+        assert!(RuntimeConfig::of(&scenario("tick_ms = 20")).is_ok());
+    }
+
+    #[test]
+    fn overrides_are_checked_and_name_their_flag() {
+        let cfg = RuntimeConfig::of(&scenario("time_scale = 4.0")).unwrap();
+        let o = Overrides { time_scale: Some(0.0), ..Overrides::default() };
+        assert_eq!(
+            cfg.clone().with(&o).unwrap_err().to_string(),
+            "command line: --time-scale: must be a finite number greater than 0, got 0"
+        );
+        let o = Overrides { sinks_per_process: Some(3), reading_bytes: Some(512), ..Overrides::default() };
+        let with = cfg.with(&o).unwrap();
+        assert_eq!((with.time_scale, with.sinks_per_process, with.reading_bytes), (4.0, 3, 512));
     }
 
     #[test]
@@ -275,7 +393,7 @@ mod tests {
         assert_eq!(rule(serde_json::json!({"solver": "search"})), "accepted");
         assert_eq!(
             rule(serde_json::json!({"solver": "exact"})),
-            "s.toml: [runtime] field `solver`: the allocator re-plans with cooperative or search, not exact"
+            "`solver`: the allocator re-plans with cooperative or search, not exact"
         );
         assert!(rule(serde_json::json!({"solver": "greedy"})).contains("unknown variant `greedy`"));
     }
@@ -290,12 +408,12 @@ mod tests {
         );
         assert_eq!(
             rule(serde_json::json!({"allocator_rt_priority": 100})),
-            "s.toml: [runtime] field `allocator_rt_priority`: must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got 100"
+            "`allocator_rt_priority`: must be 0 (normal scheduling) or a SCHED_FIFO priority 1 to 99, got 100"
         );
         assert!(rule(serde_json::json!({"uav_rt_priority": 120})).contains("`uav_rt_priority`: must be 0"));
         assert_eq!(
             rule(serde_json::json!({"uav_rt_priority": 10})),
-            "s.toml: [runtime] field `uav_rt_priority`: must be below allocator_rt_priority (10), so a UAV never delays a re-plan (0 for both: normal scheduling), got 10"
+            "`uav_rt_priority`: must be below allocator_rt_priority (10), so a UAV never delays a re-plan (0 for both: normal scheduling), got 10"
         );
         assert!(rule(serde_json::json!({"uav_rt_priority": 1, "allocator_rt_priority": 0})).contains("must be below"));
     }

@@ -2,7 +2,8 @@
 //! table of services are `datamule-abi`'s): opening the services and
 //! making ports ([`ipc`]), who may say what ([`authority`]), scenario time and
 //! message stamping ([`clock`]), planner nodes on the wire ([`nodes`]), the
-//! run directory every child reads its setup from ([`rundir`]), the run's
+//! run directory every child reads its setup from ([`rundir`]) and the files
+//! processes leave in it for others ([`files`]), the run's
 //! start and time as readers outside it map them ([`start`]), the
 //! `[runtime]` table ([`config`]), the skeleton of a child process's
 //! loop ([`child`]), real-time scheduling for the re-plan path
@@ -16,6 +17,7 @@ pub mod authority;
 pub mod child;
 pub mod clock;
 pub mod config;
+pub mod files;
 pub mod ipc;
 pub mod nodes;
 pub mod refusals;

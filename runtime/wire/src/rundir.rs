@@ -92,11 +92,18 @@ pub struct ChildRecord {
     pub pid: Option<u32>,
     pub incarnation: u32,
     pub ready: bool,
-    /// Its earlier processes, (pid, incarnation), the latest last (at most
-    /// [`FORMER_KEPT`]): their last messages may still be read after the
-    /// restart, and are stale, not forged.
+    /// Its earlier processes, the latest last (at most [`FORMER_KEPT`]):
+    /// their last messages may still be read after the restart, and are
+    /// stale, not forged.
     #[serde(default)]
-    pub former: Vec<(u32, u32)>,
+    pub former: Vec<Former>,
+}
+
+/// An earlier process of a child.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Former {
+    pub pid: u32,
+    pub incarnation: u32,
 }
 
 /// Earlier processes of a child kept in `children.json`.

@@ -10,40 +10,55 @@ use datamule_wire::nodes::node_from_wire;
 
 use super::{Agent, AtStop, Waypoint, EPS};
 
+/// Where a UAV is in a committed prefix (`Assignment::n_prefix`) of the
+/// path it flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Joined {
+    /// At one of its stops (or landed at its end), this many passed.
+    At(usize),
+    /// Past it: late, the prefix is done.
+    Past,
+    /// The prefix is not of its path, or it is not on the path: it flies
+    /// the whole new path.
+    Off,
+}
+
 impl Agent<'_> {
-    /// Where it is in a committed prefix (`Assignment::n_prefix`) of the
-    /// path it flies: `Ok(stops passed)` if at one of its stops (or landed
-    /// at its end); `Err(true)` if past it (late: the prefix is done);
-    /// `Err(false)` if the prefix is not of its path, or it is not on the
-    /// path (then it flies the whole new path).
-    fn joined(&self, a: &Assignment, n: usize) -> Result<usize, bool> {
+    /// Where it is in a committed prefix of `n` stops of `a`.
+    fn joined(&self, a: &Assignment, n: usize) -> Joined {
+        match self.join(a, n) {
+            Some(Ok(passed)) => Joined::At(passed),
+            Some(Err(())) => Joined::Past,
+            None => Joined::Off,
+        }
+    }
+
+    /// [`Agent::joined`]: `Some(Ok(passed))`, `Some(Err(()))` when past
+    /// it, None when off it.
+    fn join(&self, a: &Assignment, n: usize) -> Option<Result<usize, ()>> {
         if n == 0 {
-            return Err(false);
+            return None;
         }
         if a.commit_from != self.epoch {
             // A prefix of a later epoch it missed (assignments to a UAV busy
             // too long are dropped, not queued): its stops are copies of
             // the ones it flies, so the one it is at is found as is.
-            let w = self.waypoints.front().filter(|w| w.index.is_some()).ok_or(false)?;
+            let w = self.waypoints.front().filter(|w| w.index.is_some())?;
             let same = |s: &Stop| {
                 node_from_wire(self.p, s.node) == Some(w.node)
                     && s.action == w.action as u32
                     && s.arrive.to_bits() == w.arrive.to_bits()
             };
-            return a.stops()[..n].iter().position(same).ok_or(false);
+            return a.stops()[..n].iter().position(same).map(Ok);
         }
         let here = match self.waypoints.front() {
-            Some(w) => w.index.ok_or(false)? as usize,
+            Some(w) => w.index? as usize,
             None => self.path_len as usize,
         };
-        let passed = here.checked_sub(a.prefix_from as usize).ok_or(false)?;
+        let passed = here.checked_sub(a.prefix_from as usize)?;
         // Landed at the end of its path, which the prefix ends with.
         let to_the_end = a.prefix_from as usize + n >= self.path_len as usize;
-        if passed < n || to_the_end {
-            Ok(passed.min(n))
-        } else {
-            Err(true)
-        }
+        Some(if passed < n || to_the_end { Ok(passed.min(n)) } else { Err(()) })
     }
 
     /// Check an assignment's path: known nodes, finite times, each hop a
@@ -144,18 +159,17 @@ impl Agent<'_> {
         // was planned from its end, so it is off plan.
         let n_prefix = (a.n_prefix as usize).min(path.len());
         let joined = self.joined(a, n_prefix);
-        let late = joined == Err(true);
+        let late = joined == Joined::Past;
         let skip = match joined {
-            Ok(passed) => passed,
-            Err(true) => n_prefix,
-            Err(false) => 0,
+            Joined::At(passed) => passed,
+            Joined::Past => n_prefix,
+            Joined::Off => 0,
         };
         let done = path.drain(..skip).filter(|w| w.action == StopAction::Collect).count() as u32;
         // Joined, it is as much on time as it was.
-        if joined.is_err() {
+        if !matches!(joined, Joined::At(_)) {
             self.on_time = !late;
         }
-        let joined = joined.ok();
         tracing::debug!(
             epoch = a.epoch,
             n_prefix,
@@ -178,7 +192,9 @@ impl Agent<'_> {
         if let Some(here) = self.at {
             // Standing at a node: a path that starts there starts here (a
             // joined path's first stop is the one it is at).
-            if joined.is_none() && path.front().is_some_and(|w| w.node == here && w.action == StopAction::Pass) {
+            if !matches!(joined, Joined::At(_))
+                && path.front().is_some_and(|w| w.node == here && w.action == StopAction::Pass)
+            {
                 path.pop_front();
             }
             // The transfer time of a collection is spent whatever comes next.

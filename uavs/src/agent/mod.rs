@@ -7,7 +7,7 @@
 //! the talking: [`Agent::advance`] says when a collection or a delivery is
 //! due, and the loop reports back how it went.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use datamule_abi::allocator_to_uav::{Assignment, StopAction};
@@ -17,11 +17,10 @@ use datamule_abi::uav_to_allocator::{
 use datamule_abi::{Header, Reading, NO_NODE};
 use datamule_planner::model::{Node, Pos, Problem};
 use datamule_wire::clock::{SimClock, Stamper};
+use datamule_wire::files::uav::{Arrival, Arrivals, CarriedReading, UavSaved};
 use datamule_wire::ipc::StagedSample;
 use datamule_wire::nodes::node_to_wire;
-use datamule_wire::resident::Resident;
 use datamule_wire::rundir::RunDir;
-use serde::{Deserialize, Serialize};
 
 /// Slack on bound checks, scenario minutes (the planner's own tolerance).
 mod assign;
@@ -29,34 +28,6 @@ mod assign;
 use crate::saver::Saver;
 
 const EPS: f64 = 1e-6;
-
-/// Flown against planned, kept across restarts (in [`UavSaved`]).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Conformance {
-    /// Flight energy of the legs flown, as planned (each leg's planned
-    /// length times the UAV's rate) and as flown.
-    pub energy_planned: f64,
-    pub energy_flown: f64,
-    /// Flown minus planned arrival at each collection and landing this
-    /// incarnation, scenario minutes (in memory; every one is also appended
-    /// to `RUN_DIR/state/uav-U-arrivals.txt`, which the summary reads, so
-    /// the saved state does not grow with the run).
-    #[serde(skip)]
-    pub arrival_deviation: Vec<f64>,
-    /// Bounds not kept: waiting, lateness, battery, memory.
-    pub violations: [u64; 4],
-    /// Realised cost (Eq. 1 terms of what was flown: flight energy, alpha
-    /// times waiting, beta times lateness, gamma times e_i) per round.
-    pub realised: BTreeMap<u32, f64>,
-}
-
-impl Conformance {
-    /// What the state file keeps: all but the deviations, which have a
-    /// file of their own.
-    fn on_disk(&self) -> Conformance {
-        Conformance { arrival_deviation: Vec::new(), realised: self.realised.clone(), ..*self }
-    }
-}
 
 /// A reading on board: its metadata (as the sink sealed it) and its
 /// payload.
@@ -88,52 +59,6 @@ impl std::ops::Deref for Payload {
 impl From<Vec<u8>> for Payload {
     fn from(v: Vec<u8>) -> Self {
         Payload::Own(v.into())
-    }
-}
-
-/// What a UAV leaves in the run directory.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct UavSaved {
-    /// Last node it stood at (wire encoding).
-    pub at: i32,
-    pub energy_used: f64,
-    /// Readings on board when it stopped (written on SIGTERM): sink, seq,
-    /// payload bytes.
-    pub carried: Vec<(u32, u64, u64)>,
-    pub delivered: u64,
-    pub duplicates: u64,
-    /// Assignments refused (a past epoch, unknown nodes, non-finite times,
-    /// a path that does not follow P); those addressed to another UAV are
-    /// simply not ours.
-    #[serde(default)]
-    pub dropped_messages: u64,
-    #[serde(default)]
-    pub conformance: Conformance,
-    #[serde(default)]
-    pub memory: MemoryPeak,
-}
-
-/// A UAV's memory at its highest, over its incarnations: sampled from
-/// `/proc/PID/status` at each start and after each collection and
-/// delivery, where what it holds changes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct MemoryPeak {
-    /// Resident memory at the highest sample.
-    pub rss: Resident,
-    /// The most of its own (anonymous) memory in any sample, KiB.
-    pub anon_peak_kb: f64,
-    /// The most payload bytes it had on board at once.
-    pub payload_peak_bytes: u64,
-}
-
-impl MemoryPeak {
-    /// Take in a sample `now`, with `carried` payload bytes on board.
-    pub fn note(&mut self, now: Resident, carried: u64) {
-        if now.total_kb > self.rss.total_kb {
-            self.rss = now;
-        }
-        self.anon_peak_kb = self.anon_peak_kb.max(now.anon_kb);
-        self.payload_peak_bytes = self.payload_peak_bytes.max(carried);
     }
 }
 
@@ -236,7 +161,7 @@ pub struct Agent<'a> {
     /// Every node reached, in order, when set (tests and debugging).
     pub trace: Option<Vec<Node>>,
     /// Where arrival deviations are appended.
-    arrivals: Option<std::fs::File>,
+    arrivals: Arrivals,
     /// Writes `saved` off the loop ([`crate::saver`]).
     saver: Saver,
     /// Assignments read while a hand-over was being answered, with the
@@ -286,7 +211,7 @@ impl<'a> Agent<'a> {
             saved: UavSaved { carried: Vec::new(), ..saved },
             violations: [0; 4],
             trace: None,
-            arrivals: None,
+            arrivals: Arrivals::of(&dir, u),
             saver: Saver::spawn(dir.uav_state(u)),
             heard: VecDeque::new(),
             last_telemetry: Instant::now(),
@@ -410,7 +335,11 @@ impl<'a> Agent<'a> {
         self.saved.energy_used = self.energy_used;
         let s = &self.saved;
         self.saver.post(UavSaved {
-            carried: self.carried.iter().map(|c| (c.reading.sink, c.reading.seq, c.payload.len() as u64)).collect(),
+            carried: self
+                .carried
+                .iter()
+                .map(|c| CarriedReading { sink: c.reading.sink, seq: c.reading.seq, bytes: c.payload.len() as u64 })
+                .collect(),
             conformance: s.conformance.on_disk(),
             ..*s
         });
@@ -494,20 +423,11 @@ impl<'a> Agent<'a> {
         }
     }
 
-    /// Append an arrival's deviation and lag to the run directory's record
-    /// (`RUN_DIR/state/uav-U-arrivals.txt`, one `deviation lag` line each;
-    /// opened at first use; a directory without `state/`, as in unit tests,
-    /// records none).
+    /// Append an arrival's deviation and lag to the run directory's
+    /// record ([`Arrivals`]).
     fn log_arrival(&mut self, d: f64, lag: f64) {
-        use std::io::Write;
-        if self.arrivals.is_none() {
-            let path = self.dir.uav_arrivals(self.u);
-            self.arrivals = std::fs::OpenOptions::new().create(true).append(true).open(path).ok();
-        }
-        if let Some(f) = &mut self.arrivals {
-            if let Err(e) = writeln!(f, "{d} {lag}") {
-                tracing::warn!("cannot record an arrival: {e}");
-            }
+        if let Err(e) = self.arrivals.append(Arrival { deviation: d, lag }) {
+            tracing::warn!("cannot record an arrival: {e}");
         }
     }
 

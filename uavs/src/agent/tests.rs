@@ -438,7 +438,7 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
 #[test]
 fn the_memory_peak_keeps_the_highest_sample_and_the_most_carried() {
     use datamule_wire::resident::Resident;
-    let mut m = super::MemoryPeak::default();
+    let mut m = datamule_wire::files::uav::MemoryPeak::default();
     let at = |total_kb, anon_kb| Resident { total_kb, anon_kb, shmem_kb: total_kb - anon_kb };
     m.note(at(100.0, 40.0), 10);
     m.note(at(90.0, 60.0), 30);

@@ -2,7 +2,7 @@
 //! sent only where they change what a UAV flies, and sent again to a UAV
 //! whose telemetry shows it has not heard.
 
-use datamule_abi::allocator_to_uav::{Assignment, StopAction};
+use datamule_abi::allocator_to_uav::{Assignment, Stop, StopAction};
 use datamule_abi::WireNode;
 use datamule_abi::MAX_PATH;
 use datamule_planner::model::Node;
@@ -47,21 +47,27 @@ impl Picture<'_> {
         // at 1,000 x 50 in a profile, most of it these paths, and most
         // routes are unchanged; skipping them took the re-plan from 202 to
         // 165 us in the bench.)
-        let paths_of = |this: &Self, plan: &RoundPlan| -> Vec<Option<Option<Vec<_>>>> {
-            plan.routes.iter().map(|r| (!this.keeps(state, r)).then(|| full(r))).collect()
+        let paths_of = |this: &Self, plan: &RoundPlan| -> Vec<ToSend> {
+            plan.routes
+                .iter()
+                .map(|r| match (this.keeps(state, r), full(r)) {
+                    (true, _) => ToSend::Kept,
+                    (false, None) => ToSend::NoPath,
+                    (false, Some(path)) => ToSend::Path(path),
+                })
+                .collect()
         };
         let mut paths = paths_of(self, &plan);
         for _ in 0..8 {
-            let long: Vec<usize> = (0..paths.len())
-                .filter(|&u| paths[u].as_ref().and_then(Option::as_ref).is_some_and(|x| x.len() > MAX_PATH))
-                .collect();
+            let long: Vec<usize> =
+                (0..paths.len()).filter(|&u| matches!(&paths[u], ToSend::Path(x) if x.len() > MAX_PATH)).collect();
             if long.is_empty() {
                 break;
             }
             let mut collect: Vec<Vec<usize>> = plan.routes.iter().map(|r| r.collect.clone()).collect();
             for &u in &long {
                 // Keep the collections whose path fits, with room to land.
-                let stops = paths[u].as_ref().and_then(Option::as_ref).expect("long paths exist");
+                let ToSend::Path(stops) = &paths[u] else { unreachable!("long paths exist") };
                 let fits =
                     stops[..MAX_PATH - MAX_PATH / 8].iter().filter(|s| s.action == StopAction::Collect as u32).count();
                 let keep = fits.saturating_sub(prefix_collects(u)).min(collect[u].len().saturating_sub(1));
@@ -77,15 +83,19 @@ impl Picture<'_> {
         let z = plan.cost.total + commits.iter().flatten().map(|c| c.cost).sum::<f64>();
         let mut out = Planned { round, z, unvisited: plan.unvisited.len(), background, ..Planned::default() };
         for (r, path) in plan.routes.iter().zip(paths) {
-            let Some(path) = path else {
-                // Kept. (Checked against the assignment it would have made,
-                // in debug builds: the two tests must agree.)
-                debug_assert!(full(r).is_none_or(|path| path.len() > MAX_PATH || {
-                    let mut a = Assignment { round, n_stops: path.len() as u32, ..Assignment::default() };
-                    a.path[..path.len()].copy_from_slice(&path);
-                    self.flying_it_already(state, r.uav, &a)
-                }));
-                continue;
+            let path = match path {
+                ToSend::Path(path) => Some(path),
+                ToSend::NoPath => None,
+                ToSend::Kept => {
+                    // Kept. (Checked against the assignment it would have made,
+                    // in debug builds: the two tests must agree.)
+                    debug_assert!(full(r).is_none_or(|path| path.len() > MAX_PATH || {
+                        let mut a = Assignment { round, n_stops: path.len() as u32, ..Assignment::default() };
+                        a.path[..path.len()].copy_from_slice(&path);
+                        self.flying_it_already(state, r.uav, &a)
+                    }));
+                    continue;
+                }
             };
             let Some(path) = path.filter(|x| x.len() <= MAX_PATH) else {
                 tracing::warn!("UAV {}: no path over P fits an assignment; not sent", r.uav);
@@ -205,4 +215,16 @@ impl Picture<'_> {
         }
         out
     }
+}
+
+/// What publishing does with a planned route.
+#[derive(Debug)]
+enum ToSend {
+    /// The UAV already flies it: nothing is sent, and its path is not
+    /// worked out.
+    Kept,
+    /// No path over P flies it.
+    NoPath,
+    /// Its path (too long for an assignment, it is cut first).
+    Path(Vec<Stop>),
 }

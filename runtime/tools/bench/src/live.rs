@@ -46,7 +46,7 @@ pub(crate) const BIG_REPLAN_TIME_SCALE: f64 = 10.0;
 /// The 1,000-sink, 50-UAV network of the live re-plan case (shipped as
 /// `scenarios/big-1000x50.toml`).
 pub(crate) fn big_network() -> String {
-    include_str!("../../../scenarios/big-1000x50.toml").to_owned()
+    include_str!("../../../../scenarios/big-1000x50.toml").to_owned()
 }
 
 /// Fly `scenario` (None: the built-in network) for `seconds` at
@@ -194,7 +194,7 @@ pub struct PayloadRun {
 
 /// The 1 MiB scenario of the payload run.
 pub(crate) fn payload_network() -> String {
-    include_str!("../../../scenarios/payload-1mib.toml").to_owned()
+    include_str!("../../../../scenarios/payload-1mib.toml").to_owned()
 }
 
 /// Fly the 1 MiB scenario for `rounds` rounds as a child process and

@@ -85,8 +85,7 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
         Some(p) => datamule_planner::Scenario::load(p)?,
         None => datamule_planner::Scenario::default_scenario(),
     };
-    let cfg = RuntimeConfig::from_table(scenario.raw.runtime.as_ref(), &scenario.source)?;
-    cfg.check_sinks(&scenario.problem, &scenario.source)?;
+    let cfg = RuntimeConfig::of(&scenario)?;
     let sink_ids: Vec<String> = scenario.problem.sinks.iter().map(|s| s.id.clone()).collect();
     let sink_procs = sink_ids.len().div_ceil(cfg.sinks_per_process);
     let mut monitor =
