@@ -54,7 +54,7 @@ fn unvisited_falls_as_the_late_threshold_grows() {
 #[test]
 fn the_greedy_is_not_monotone_in_the_late_threshold_everywhere() {
     // Regression: seed 3, L = 2.35 -> 2.4 min: 0 -> 1 unvisited. A change
-    // to the heuristic that removes this is welcome; update EXPERIMENTS.md.
+    // to the heuristic that removes this is welcome; update docs/experiments.md.
     let c = counts(&run("late-threshold", 3));
     let at = |l: f64| c.iter().find(|(t, _)| (t - l).abs() < 1e-9).map(|&(_, n)| n);
     assert_eq!((at(2.35), at(2.4)), (Some(0), Some(1)));
