@@ -92,9 +92,10 @@ impl SolverName {
         }
     }
 
-    /// Whether the allocator can plan a live run with it.
+    /// Whether the allocator can plan a live run with it (it has a
+    /// [`SolverName::replanner`]).
     pub fn replans(self) -> bool {
-        self.replanner(0, 0, None).is_some()
+        matches!(self, SolverName::Cooperative | SolverName::Search)
     }
 }
 

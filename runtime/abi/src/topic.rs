@@ -270,23 +270,17 @@ impl<K: Kind> Topic<K> {
 
     /// The service name of instance `key` (ignored for a topic of one).
     pub fn name_of(&self, key: usize) -> String {
-        match self.instances {
-            Instances::One => self.name.to_owned(),
-            _ => format!("{}/{key}", self.name),
-        }
+        self.info().name_of(key)
     }
 
     /// The service names of this topic in a run of `size`.
     pub fn names(&self, size: &RunSize) -> Vec<String> {
-        (0..size.count(self.instances)).map(|k| self.name_of(k)).collect()
+        self.info().names(size)
     }
 
     /// The key of service `name` if it is an instance of this topic.
     pub fn key_of(&self, name: &str) -> Option<usize> {
-        match self.instances {
-            Instances::One => (name == self.name).then_some(0),
-            _ => name.strip_prefix(self.name)?.strip_prefix('/')?.parse().ok(),
-        }
+        self.info().key_of(name)
     }
 
     /// The topic as a plain value, for a program that walks the table.
@@ -317,6 +311,29 @@ pub struct TopicInfo {
     pub limits: fn(&RunSize) -> Limits,
 }
 
+impl TopicInfo {
+    /// The service name of instance `key` (ignored for a topic of one).
+    pub fn name_of(&self, key: usize) -> String {
+        match self.instances {
+            Instances::One => self.name.to_owned(),
+            _ => format!("{}/{key}", self.name),
+        }
+    }
+
+    /// The service names of this topic in a run of `size`.
+    pub fn names(&self, size: &RunSize) -> Vec<String> {
+        (0..size.count(self.instances)).map(|k| self.name_of(k)).collect()
+    }
+
+    /// The key of service `name` if it is an instance of this topic.
+    pub fn key_of(&self, name: &str) -> Option<usize> {
+        match self.instances {
+            Instances::One => (name == self.name).then_some(0),
+            _ => name.strip_prefix(self.name)?.strip_prefix('/')?.parse().ok(),
+        }
+    }
+}
+
 const fn topic<K>(
     name: &'static str,
     short: &'static str,
@@ -328,7 +345,7 @@ const fn topic<K>(
     Topic { name, short, instances, scope: Scope::Run, senders, receivers, limits, kind: PhantomData }
 }
 
-const CHILDREN: &[Role] = &[Role::Ledger, Role::Allocator, Role::Sink, Role::Uav];
+const CHILDREN: &[Role] = &Role::CHILDREN;
 
 /// The run's phase and clock epoch, from the supervisor to every child;
 /// its history holds the latest for a restarted child.
@@ -562,13 +579,7 @@ pub fn all() -> Vec<TopicInfo> {
 
 /// The topic a service name belongs to, with the instance's key.
 pub fn find(name: &str) -> Option<(TopicInfo, usize)> {
-    all().into_iter().find_map(|t| {
-        let key = match t.instances {
-            Instances::One => (name == t.name).then_some(0),
-            _ => name.strip_prefix(t.name)?.strip_prefix('/')?.parse().ok(),
-        }?;
-        Some((t, key))
-    })
+    all().into_iter().find_map(|t| Some((t, t.key_of(name)?)))
 }
 
 #[cfg(test)]
@@ -582,10 +593,7 @@ mod tests {
         let mut names: Vec<String> = Vec::new();
         for t in all() {
             for k in 0..SIZE.count(t.instances) {
-                let name = match t.instances {
-                    Instances::One => t.name.to_owned(),
-                    _ => format!("{}/{k}", t.name),
-                };
+                let name = t.name_of(k);
                 let (found, key) = find(&name).unwrap_or_else(|| panic!("{name} not found"));
                 assert_eq!((found.name, key), (t.name, k));
                 names.push(name);

@@ -414,7 +414,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
         *summary.uav_scheduling.entry(scheduling(dir.uav_scheduling(u))).or_default() += 1;
         for a in Arrivals::read(dir, u) {
             deviations.push(a.deviation);
-            lags.extend(Some(a.lag).filter(|l| !l.is_nan()));
+            lags.extend(a.lag);
         }
     }
     conf.arrival_deviation_min = Spread::of(deviations);

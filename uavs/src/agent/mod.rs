@@ -426,7 +426,7 @@ impl<'a> Agent<'a> {
     /// Append an arrival's deviation and lag to the run directory's
     /// record ([`Arrivals`]).
     fn log_arrival(&mut self, d: f64, lag: f64) {
-        if let Err(e) = self.arrivals.append(Arrival { deviation: d, lag }) {
+        if let Err(e) = self.arrivals.append(Arrival { deviation: d, lag: Some(lag) }) {
             tracing::warn!("cannot record an arrival: {e}");
         }
     }

@@ -112,7 +112,8 @@ impl MemoryPeak {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arrival {
     pub deviation: f64,
-    pub lag: f64,
+    /// None: a line cut short (the UAV was killed as it wrote it).
+    pub lag: Option<f64>,
 }
 
 /// A UAV's arrivals file, appended to one `deviation lag` line at a time
@@ -135,7 +136,10 @@ impl Arrivals {
             self.file = std::fs::OpenOptions::new().create(true).append(true).open(&self.path).ok();
         }
         match &mut self.file {
-            Some(f) => writeln!(f, "{} {}", a.deviation, a.lag),
+            Some(f) => match a.lag {
+                Some(lag) => writeln!(f, "{} {lag}", a.deviation),
+                None => writeln!(f, "{}", a.deviation),
+            },
             None => Ok(()),
         }
     }
@@ -148,7 +152,7 @@ impl Arrivals {
             .filter_map(|line| {
                 let mut it = line.split_whitespace().map(str::parse::<f64>);
                 let deviation = it.next()?.ok()?;
-                let lag = it.next().and_then(Result::ok).unwrap_or(f64::NAN);
+                let lag = it.next().and_then(Result::ok);
                 Some(Arrival { deviation, lag })
             })
             .collect()
@@ -174,14 +178,14 @@ mod tests {
         assert_eq!(UavSaved::read(&dir, 2), Some(saved));
         assert_eq!(UavSaved::read(&dir, 0), None);
         let mut a = Arrivals::of(&dir, 2);
-        a.append(Arrival { deviation: 0.5, lag: 0.01 }).unwrap();
-        a.append(Arrival { deviation: -0.25, lag: 0.0 }).unwrap();
+        a.append(Arrival { deviation: 0.5, lag: Some(0.01) }).unwrap();
+        a.append(Arrival { deviation: -0.25, lag: Some(0.0) }).unwrap();
         std::fs::OpenOptions::new().append(true).open(dir.uav_arrivals(2)).unwrap().write_all(b"0.7").unwrap();
         let read = Arrivals::read(&dir, 2);
         assert_eq!(read.len(), 3);
-        assert_eq!((read[0].deviation, read[0].lag), (0.5, 0.01));
+        assert_eq!((read[0].deviation, read[0].lag), (0.5, Some(0.01)));
         assert_eq!(read[1].deviation, -0.25);
-        assert!(read[2].lag.is_nan(), "a line cut short keeps its deviation");
+        assert_eq!((read[2].deviation, read[2].lag), (0.7, None), "a line cut short keeps its deviation");
         let _ = std::fs::remove_dir_all(&root);
     }
 }
