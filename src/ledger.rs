@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use datamule_abi::MAC_LEN;
-use datamule_ledger::db;
+use datamule_wire::files::ledger as db;
 use datamule_wire::rundir::RunDir;
 use datamule_wire::seal::Key;
 

@@ -8,9 +8,12 @@
 //! with every reading it had. A reading handed to a UAV and not in the
 //! ledger after the hand-over lease is handed out again (the UAV may have
 //! died); the ledger's key makes the repeat harmless. Overflow drops the
-//! oldest reading and counts it. [`process`] is the loop around the store.
+//! oldest reading and counts it. [`handover`] is the protocol (what is
+//! served, freed and cut into messages), [`process`] the loop around the
+//! store and the ports.
 
 pub mod checkpoint;
+pub mod handover;
 pub mod process;
 pub mod stage;
 pub mod store;

@@ -1,5 +1,6 @@
 //! The sink process's loop: production and watermarks at its tick,
-//! readiness published, hand-overs answered.
+//! readiness published, hand-overs answered (what to answer and free is
+//! [`crate::handover`]'s; here are the ports and the loans).
 
 use std::collections::HashSet;
 use std::time::Duration;
@@ -8,8 +9,8 @@ use datamule_abi::ledger_to_sink::Watermarks;
 use datamule_abi::sink_to_allocator::Readiness;
 use datamule_abi::supervisor_to_all::Phase;
 use datamule_abi::topic;
-use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, CollectStatus, STAGED};
-use datamule_abi::{starts_new_message, Header, ReadingKey, MAX_BATCH, MAX_BATCH_BYTES};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, STAGED};
+use datamule_abi::{Header, ReadingKey, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
@@ -20,8 +21,9 @@ use datamule_wire::seal::Key;
 use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
+use crate::handover::{self, Verdict};
 use crate::stage::Stage;
-use crate::store::{BatchLimits, Handed, Hosted, Pending, SinkStore};
+use crate::store::{BatchLimits, Handed, Hosted, SinkStore};
 
 /// How a hand-over is cut into messages.
 pub const LIMITS: BatchLimits =
@@ -63,23 +65,9 @@ impl Proc {
     }
 
     fn publish(&mut self, sink: u32) {
-        let now = self.clock.now();
-        let Pending { readings: pending, bytes: pending_bytes, held: buffered, oldest_at: oldest } =
-            self.store.pending(sink, now, self.lease);
+        let pending = self.store.pending(sink, self.clock.now(), self.lease);
         let c = self.store.counters.get(&sink).copied().unwrap_or_default();
-        let r = Readiness {
-            header: self.header(),
-            sink,
-            pending,
-            pending_bytes,
-            buffered,
-            produced: c.produced,
-            dropped: c.dropped,
-            oldest_pending_at: oldest,
-            last_collected_at: c.last_collected_at,
-            last_collected_by: c.last_collected_by,
-            _reserved: 0,
-        };
+        let r = handover::readiness(self.header(), sink, pending, c);
         let _ = self.readiness.send_copy(r);
     }
 
@@ -126,21 +114,13 @@ impl Proc {
         while let Ok(Some(req)) = server.receive() {
             let r: CollectRequest = *req.payload();
             let header = self.header();
-            // Only the UAV it names may take a sink's readings: anyone else
-            // would have them marked handed over for the whole lease.
-            let uav = r.uav as usize;
-            if !child.believe(&req.header().node_id(), Member::uav(uav), Some(r.header.incarnation)) {
-                let no = CollectBatch::answer(header, r.sink, CollectStatus::Refused);
-                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
-                    tracing::warn!("{e}");
+            let from_its_uav =
+                child.believe(&req.header().node_id(), Member::uav(r.uav as usize), Some(r.header.incarnation));
+            if let Verdict::Refuse { status, why } = handover::judge(&r, from_its_uav, &self.sinks) {
+                if let Some(why) = why {
+                    child.refuse_because(MALFORMED, || why);
                 }
-                continue;
-            }
-            if !self.sinks.contains(&r.sink) {
-                child.refuse_because(MALFORMED, || {
-                    format!("a hand-over request of UAV {uav} for sink {}, not hosted here", r.sink)
-                });
-                let no = CollectBatch::answer(header, r.sink, CollectStatus::NotHosted);
+                let no = CollectBatch::answer(header, r.sink, status);
                 if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
                     tracing::warn!("{e}");
                 }
@@ -196,17 +176,7 @@ pub fn send_batches(
     mut header: impl FnMut() -> Header,
 ) {
     let is_staged = |h: &Handed| staged.contains(&h.reading.key());
-    let mut parts: Vec<&[Handed]> = Vec::new();
-    let (mut from, mut bytes) = (0, 0u64);
-    for (i, h) in handed.iter().enumerate() {
-        let b = if is_staged(h) { 0 } else { h.reading.bytes as u64 };
-        if starts_new_message(i - from, bytes, b, LIMITS.readings, LIMITS.bytes) {
-            parts.push(&handed[from..i]);
-            (from, bytes) = (i, 0);
-        }
-        bytes += b;
-    }
-    parts.push(&handed[from..]);
+    let parts = handover::cut(handed, staged, LIMITS);
     let last = parts.len() - 1;
     for (i, part) in parts.into_iter().enumerate() {
         let b = CollectBatch {
@@ -314,20 +284,12 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                 if !child.believe(&sample.header().node_id(), Member::LEDGER, Some(w.header.incarnation)) {
                     continue;
                 }
-                let n = (w.count as usize).min(w.sink.len());
-                for k in 0..n {
-                    let produced = proc.store.counters.get(&w.sink[k]).map(|c| c.produced);
-                    match produced {
-                        // A watermark past what was ever produced is a lie.
-                        Some(p) if w.upto[k] > p => child.refuse_because(MALFORMED, || {
-                            format!("a watermark of sink {} at {}, past the {p} produced", w.sink[k], w.upto[k])
-                        }),
-                        Some(_) => marks.push((w.sink[k], w.upto[k])),
-                        None if w.sink[k] as usize >= p.sinks.len() => child
-                            .refuse_because(MALFORMED, || format!("a watermark of sink {}, no such sink", w.sink[k])),
-                        None => {}
-                    }
+                let counters = &proc.store.counters;
+                let m = handover::marks(&w, |s| counters.get(&s).map(|c| c.produced), p.sinks.len());
+                for why in m.refused {
+                    child.refuse_because(MALFORMED, || why);
                 }
+                marks.extend(m.free);
             }
             ticks += 1;
             proc.tick(&marks, ticks % READINESS_PERIOD_TICKS == 0).map_err(db_err)?;

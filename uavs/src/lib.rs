@@ -18,17 +18,19 @@
 //! one carried is lost with it and handed out again by the sinks after
 //! their lease.
 //!
-//! - [`agent`]: the state machine, without IPC;
-//! - [`link`]: its requests (collect, deliver) and telemetry;
+//! - [`agent`]: the state machine, pure (messages and times in, what to
+//!   do, send and save out);
+//! - [`onboard`]: what a hand-over puts on board, checked;
+//! - [`link`]: its ports, requests (collect, deliver) and telemetry;
 //! - [`process`]: the loop;
 //! - [`saver`]: its saved state, written off the loop.
 
 pub mod agent;
 pub mod link;
+pub mod onboard;
 pub mod process;
 pub mod saver;
 
-pub use agent::{Carried, Payload};
 pub use datamule_wire::files::uav::{MemoryPeak, UavSaved};
-pub use link::{take_answer, take_batch, take_staged, Hold};
+pub use onboard::{take_answer, take_batch, take_staged, Carried, Hold, Payload};
 pub use process::{run, UavRunError};

@@ -14,32 +14,38 @@
 //! and written in place, and the ledger reads it there. The UAV keeps what
 //! it carries until the ledger's ack, so a lost delivery is sent again.
 
+use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
 use datamule_abi::allocator_to_uav::Assignment;
 use datamule_abi::topic;
 use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_abi::uav_to_ledger::{Delivery, DeliveryStatus};
-use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, CollectStatus, Staged, STAGED};
+use datamule_abi::uav_to_sink::CollectRequest;
 use datamule_abi::{starts_new_message, Header, Reading, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Member;
 use datamule_wire::child::Child;
+use datamule_wire::clock::{mono_ns, SimClock, Stamper};
 use datamule_wire::ipc::{
     self, CollectClient, DeliverClient, IpcError, Notifier, PayloadSubscriber, Publisher, StagedSample, Subscriber,
     MAX_HELD_STAGED,
 };
 use iceoryx2::prelude::PayloadHeader;
 
-use crate::agent::{Agent, Carried, Payload};
+use crate::agent::{Agent, OnBoard};
+use crate::onboard::{drop_all, take_answer, take_staged, Carried, Hold, Payload, Pool};
+
+/// The agent the process flies: it carries shared-memory samples.
+pub type UavAgent<'p> = Agent<'p, Payload>;
 
 /// How long to wait for a sink's or the ledger's answer before retrying.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
 /// Telemetry goes on at this period while the UAV waits for an answer.
 const TELEMETRY_WHILE_WAITING: Duration = Duration::from_millis(100);
 
-/// The UAV's ports.
+/// The UAV's ports, opened before the start.
 #[derive(Debug)]
-pub struct Link<'c> {
+pub struct Ports<'c> {
     child: &'c Child,
     telemetry: Publisher<Telemetry>,
     assignments: Subscriber<Assignment>,
@@ -54,11 +60,28 @@ pub struct Link<'c> {
     /// sink whose readings are staged, [`ipc::stages`]): elsewhere no
     /// subscriber, and nothing to poll between hand-overs.
     staged: Vec<Option<PayloadSubscriber>>,
-    /// Buffers of delivered payloads, reused by the next collections.
-    pool: std::cell::RefCell<Pool>,
+    /// Sinks a sink process hosts ([`RuntimeConfig::sinks_per_process`]).
+    ///
+    /// [`RuntimeConfig::sinks_per_process`]: datamule_wire::config::RuntimeConfig::sinks_per_process
+    per_proc: usize,
+    memory: Option<u64>,
 }
 
-impl<'c> Link<'c> {
+/// The UAV's ports once the run has started: its messages stamped on the
+/// run's clock. It does the talking for the agent and changes it only
+/// through the agent's own methods.
+#[derive(Debug)]
+pub struct Link<'c> {
+    ports: Ports<'c>,
+    stamp: RefCell<Stamper>,
+    clock: SimClock,
+    /// When telemetry last went out.
+    sent_telemetry: Cell<Instant>,
+    /// Buffers of delivered payloads, reused by the next collections.
+    pool: RefCell<Pool>,
+}
+
+impl<'c> Ports<'c> {
     /// The ports of UAV `u`.
     pub fn open(child: &'c Child, u: usize) -> Result<Self, IpcError> {
         let node = child.node();
@@ -73,7 +96,7 @@ impl<'c> Link<'c> {
             let stages = hosted.any(|s| ipc::stages(cfg.reading_bytes_of(&p.sinks[s].id) as usize));
             staged.push(if stages { Some(ipc::payload_subscriber(node, k)?) } else { None });
         }
-        Ok(Link {
+        Ok(Ports {
             child,
             telemetry: ipc::publisher(node, &topic::TELEMETRY, 0)?,
             assignments: ipc::subscriber(node, &topic::ASSIGNMENT, u)?,
@@ -83,39 +106,61 @@ impl<'c> Link<'c> {
             collect,
             wake_sinks,
             staged,
-            pool: std::cell::RefCell::new(Pool::new(child.scenario.problem.uavs.get(u).and_then(|v| v.memory))),
+            per_proc: cfg.sinks_per_process,
+            memory: p.uavs.get(u).and_then(|v| v.memory),
         })
+    }
+
+    /// Started: messages go out under `stamp` (its clock the run's).
+    pub fn start(self, stamp: Stamper) -> Link<'c> {
+        let memory = self.memory;
+        Link {
+            ports: self,
+            clock: stamp.clock,
+            stamp: RefCell::new(stamp),
+            sent_telemetry: Cell::new(Instant::now()),
+            pool: RefCell::new(Pool::new(memory)),
+        }
+    }
+}
+
+impl Link<'_> {
+    /// The header of the next message.
+    fn header(&self) -> Header {
+        self.stamp.borrow_mut().stamp()
     }
 
     /// Read the assignments waiting (copied out of shared memory; the
     /// agent checks them when it takes them, [`Agent::take_heard`]).
-    pub fn read_assignments(&self, agent: &mut Agent<'_>) {
-        while let Ok(Some(sample)) = self.assignments.receive() {
+    pub fn read_assignments(&self, agent: &mut UavAgent<'_>) {
+        while let Ok(Some(sample)) = self.ports.assignments.receive() {
             let a: Assignment = *sample.payload();
             // Only the allocator's process plans.
-            if !self.child.believe(&sample.header().node_id(), Member::ALLOCATOR, Some(a.header.incarnation)) {
+            if !self.ports.child.believe(&sample.header().node_id(), Member::ALLOCATOR, Some(a.header.incarnation)) {
                 continue;
             }
-            // The service is this UAV's own: another UAV's assignment on it
-            // is malformed.
-            if a.uav as usize == agent.u {
-                agent.hear(&a);
-            } else {
-                agent.saved.dropped_messages += 1;
-            }
+            // (The service is this UAV's own: the agent refuses another
+            // UAV's assignment on it.)
+            agent.hear(&a, self.clock.now(), mono_ns());
         }
     }
 
     /// Publish the agent's telemetry and wake the allocator.
-    pub fn send_telemetry(&self, agent: &mut Agent<'_>) {
-        let _ = self.telemetry.send_copy(agent.telemetry());
-        let _ = self.wake_allocator.notify();
+    pub fn send_telemetry(&self, agent: &UavAgent<'_>) {
+        let _ = self.ports.telemetry.send_copy(agent.telemetry(self.header()));
+        let _ = self.ports.wake_allocator.notify();
+        self.sent_telemetry.set(Instant::now());
+    }
+
+    /// Whether telemetry last went out `period` ago or longer.
+    pub fn telemetry_due(&self, period: Duration) -> bool {
+        self.sent_telemetry.get().elapsed() >= period
     }
 
     /// Wait for the answers to one request, keeping telemetry going:
     /// `take` reads what has come and says whether the last answer is in.
     /// Whether it came before the timeout (or termination).
-    fn await_answers(&self, agent: &mut Agent<'_>, mut take: impl FnMut() -> bool) -> bool {
+    fn await_answers(&self, agent: &mut UavAgent<'_>, mut take: impl FnMut() -> bool) -> bool {
         let start = Instant::now();
         // A server that answers at once is caught spinning, without a wake-up
         // on either side (`datamule bench --only answer`).
@@ -129,12 +174,13 @@ impl<'c> Link<'c> {
             // Assignments are read while waiting (and taken once the answer
             // is in), so a slow answer does not delay a new plan.
             self.read_assignments(agent);
-            self.child.beat();
-            if self.child.node().wait(Duration::ZERO).is_err() {
+            let child = self.ports.child;
+            child.beat();
+            if child.node().wait(Duration::ZERO).is_err() {
                 return false;
             }
-            let _ = self.child.wake().timed_wait(|_| {}, Duration::from_millis(5));
-            if agent.last_telemetry.elapsed() >= TELEMETRY_WHILE_WAITING {
+            let _ = child.wake().timed_wait(|_| {}, Duration::from_millis(5));
+            if self.telemetry_due(TELEMETRY_WHILE_WAITING) {
                 self.send_telemetry(agent);
             }
         }
@@ -146,35 +192,36 @@ impl<'c> Link<'c> {
     /// a timed-out one's. Called between hand-overs, so each sample's
     /// slot goes back to its sink soon.
     pub fn drop_stale_staged(&self) {
-        for sub in self.staged.iter().flatten() {
+        for sub in self.ports.staged.iter().flatten() {
             drop_all(sub);
         }
     }
 
     /// Collect `sink`'s pending readings (as many as the memory left
     /// allows); whether the sink answered.
-    pub fn collect(&self, agent: &mut Agent<'_>, sink: usize) -> bool {
-        let k = sink / agent.per_proc;
-        let (Some(client), Some(wake)) = (self.collect.get(k), self.wake_sinks.get(k)) else { return false };
-        let staged = self.staged.get(k).and_then(Option::as_ref);
+    pub fn collect(&self, agent: &mut UavAgent<'_>, sink: usize) -> bool {
+        let Ports { child, per_proc, .. } = self.ports;
+        let k = sink / per_proc;
+        let (Some(client), Some(wake)) = (self.ports.collect.get(k), self.ports.wake_sinks.get(k)) else {
+            return false;
+        };
+        let staged = self.ports.staged.get(k).and_then(Option::as_ref);
         let max_staged = match staged {
             Some(sub) => {
                 drop_all(sub);
                 let held = agent
-                    .carried
+                    .carried()
                     .iter()
-                    .filter(|c| {
-                        matches!(c.payload, Payload::Staged(_)) && c.reading.sink as usize / agent.per_proc == k
-                    })
+                    .filter(|c| c.payload.staged() && c.reading.sink as usize / per_proc == k)
                     .count();
                 MAX_HELD_STAGED.saturating_sub(held) as u32
             }
             None => 0,
         };
-        let room = agent.p.uavs[agent.u].memory.map_or(u64::MAX, |m| m.saturating_sub(agent.carried_bytes()));
+        let room = agent.room();
         let req = CollectRequest {
-            header: agent.header(),
-            uav: agent.u as u32,
+            header: self.header(),
+            uav: agent.uav() as u32,
             sink: sink as u32,
             max_bytes: room,
             max_staged,
@@ -189,7 +236,7 @@ impl<'c> Link<'c> {
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
                 // Only the sink process's own answer counts.
-                if !self.child.believe(&answer.header().node_id(), Member::sink(k), None) {
+                if !child.believe(&answer.header().node_id(), Member::sink(k), None) {
                     continue;
                 }
                 // The header is copied out of shared memory before it is
@@ -207,21 +254,20 @@ impl<'c> Link<'c> {
             // Sent before the batches that list them: here by now, unless
             // this UAV's buffer was full (the sink hands them again after
             // the lease).
-            let from_sink = |s: &StagedSample| self.child.believe(&s.header().node_id(), Member::sink(k), None);
+            let from_sink = |s: &StagedSample| child.believe(&s.header().node_id(), Member::sink(k), None);
             refused += take_staged(staged, &req, &from_sink, &mut expect, &mut got);
         }
-        agent.saved.dropped_messages += refused;
-        agent.carried.extend(got);
+        agent.took(got, refused);
         answered
     }
 
     /// Deliver everything carried to the ledger at `base`, batch by batch;
     /// a batch is dropped only after its ack. Whether all were acked.
-    pub fn deliver(&self, agent: &mut Agent<'_>, base: usize) -> bool {
-        while !agent.carried.is_empty() {
-            let n = batch_len(&agent.carried);
-            let bytes: usize = agent.carried[..n].iter().map(|c| c.payload.len()).sum();
-            let mut msg = match self.deliver.loan_slice_uninit(bytes.max(1)) {
+    pub fn deliver(&self, agent: &mut UavAgent<'_>, base: usize) -> bool {
+        while !agent.carried().is_empty() {
+            let n = batch_len(agent.carried());
+            let bytes: usize = agent.carried()[..n].iter().map(|c| c.payload.len()).sum();
+            let mut msg = match self.ports.deliver.loan_slice_uninit(bytes.max(1)) {
                 Ok(m) => m,
                 Err(e) => {
                     tracing::warn!("cannot loan {bytes} bytes for a delivery: {e:?}");
@@ -229,15 +275,15 @@ impl<'c> Link<'c> {
                 }
             };
             let mut d = Delivery {
-                header: agent.header(),
-                uav: agent.u as u32,
+                header: self.header(),
+                uav: agent.uav() as u32,
                 base: base as u32,
                 count: n as u32,
                 ..Delivery::default()
             };
             let buf = msg.payload_mut();
             let mut at = 0;
-            for (k, c) in agent.carried[..n].iter().enumerate() {
+            for (k, c) in agent.carried()[..n].iter().enumerate() {
                 write_bytes(&mut buf[at..at + c.payload.len()], &c.payload);
                 d.readings[k] = Reading { offset: at as u64, bytes: c.payload.len() as u32, ..c.reading };
                 at += c.payload.len();
@@ -258,12 +304,12 @@ impl<'c> Link<'c> {
                     return false;
                 }
             };
-            let _ = self.wake_ledger.notify();
+            let _ = self.ports.wake_ledger.notify();
             let mut ack = None;
             let answered = self.await_answers(agent, || {
                 if let Ok(Some(a)) = pending.receive() {
                     // Only the ledger's ack lets the UAV drop its copies.
-                    if self.child.believe(&a.header().node_id(), Member::LEDGER, None) {
+                    if self.ports.child.believe(&a.header().node_id(), Member::LEDGER, None) {
                         ack = Some(*a.payload());
                     }
                 }
@@ -271,12 +317,10 @@ impl<'c> Link<'c> {
             });
             match ack {
                 Some(a) if answered && a.status() == Some(DeliveryStatus::Committed) => {
-                    agent.saved.delivered += a.accepted as u64;
-                    agent.saved.duplicates += a.duplicates as u64;
                     if a.forged + a.rejected > 0 {
                         tracing::warn!("the ledger refused {} readings (MAC) and {} (malformed)", a.forged, a.rejected);
                     }
-                    let delivered: Vec<Carried> = agent.carried.drain(..n).collect();
+                    let delivered = agent.acked(n, a.accepted as u64, a.duplicates as u64);
                     let on_board = agent.own_carried_bytes();
                     let mut pool = self.pool.borrow_mut();
                     for c in delivered {
@@ -298,65 +342,6 @@ impl<'c> Link<'c> {
             }
         }
         true
-    }
-}
-
-/// Payload buffers the UAV has delivered, kept for its next collections
-/// (readings of a sink have one size): a fresh buffer costs a page fault
-/// per 4 KiB and its release gives the pages back, which made a 4 MiB
-/// hand-over 3x slower (`datamule bench --only handover`). Spare and
-/// carried bytes together stay within the most the UAV has carried at
-/// once (and its memory): the pool never takes it beyond a peak it had.
-#[derive(Debug, Default)]
-pub struct Pool {
-    spare: std::collections::HashMap<usize, Vec<Box<[u8]>>>,
-    bytes: u64,
-    memory: Option<u64>,
-    /// The most payload bytes carried at once so far.
-    peak: u64,
-}
-
-impl Pool {
-    pub fn new(memory: Option<u64>) -> Pool {
-        Pool { memory, ..Pool::default() }
-    }
-
-    /// What spare and carried bytes stay within.
-    fn cap(&self) -> u64 {
-        self.memory.map_or(self.peak, |m| m.min(self.peak))
-    }
-
-    /// A copy of `src` in a spare buffer of its length if there is one;
-    /// `carried`: payload bytes on board now.
-    pub fn copy_of(&mut self, src: &[u8], carried: u64) -> Box<[u8]> {
-        let len = src.len();
-        self.peak = self.peak.max(carried + len as u64);
-        if let Some(mut b) = self.spare.get_mut(&len).and_then(Vec::pop) {
-            self.bytes -= len as u64;
-            b.copy_from_slice(src);
-            return b;
-        }
-        // A fresh one: spares of other sizes go first if it would not fit.
-        while self.bytes + carried + len as u64 > self.cap() {
-            let Some(k) = self.spare.iter().find(|(_, v)| !v.is_empty()).map(|(&k, _)| k) else { break };
-            if self.spare.get_mut(&k).and_then(Vec::pop).is_some() {
-                self.bytes -= k as u64;
-            }
-        }
-        src.into()
-    }
-
-    /// Keep a delivered payload's buffer if it fits beside `carried`.
-    pub fn give(&mut self, b: Box<[u8]>, carried: u64) {
-        if self.bytes + carried + b.len() as u64 <= self.cap() {
-            self.bytes += b.len() as u64;
-            self.spare.entry(b.len()).or_default().push(b);
-        }
-    }
-
-    /// Bytes held spare.
-    pub fn bytes(&self) -> u64 {
-        self.bytes
     }
 }
 
@@ -385,225 +370,9 @@ fn batch_len(carried: &[Carried]) -> usize {
     n
 }
 
-/// [`take_batch`] of a batch received (its header copied out first), whose
-/// pages the UAV then gives back ([`ipc::give_back_read_pages`]): what it
-/// carries is its own copy, and the sinks' segments it has read stay out
-/// of its RSS. Returns the header and the readings refused.
-pub fn take_answer(
-    answer: &ipc::CollectAnswer,
-    sink: usize,
-    hold: &mut Hold,
-    pool: &mut Pool,
-    got: &mut Vec<Carried>,
-    expect: &mut Vec<Reading>,
-) -> (CollectBatch, u64) {
-    let b: CollectBatch = *answer.user_header();
-    let refused = take_batch(&b, answer.payload(), sink, hold, pool, got, expect);
-    ipc::give_back_read_pages(answer);
-    (b, refused)
-}
-
-/// What a UAV can still take in a hand-over, and what it holds already:
-/// payload bytes. Each reading taken moves its bytes from one to the other.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hold {
-    /// Bytes it can still carry (u64::MAX: no limit).
-    pub room: u64,
-    /// Bytes on board in its own memory (copies, not staged samples): what
-    /// the payload pool counts its peak from.
-    pub on_board: u64,
-}
-
-/// Take the readings of one hand-over batch of `sink` (its header `b`,
-/// copied out; its payload slice `slice`) into `got`, copying each payload
-/// out, as far as `hold.room` allows; a staged reading (at [`STAGED`])
-/// goes into `expect`, its room kept for its sample ([`take_staged`]).
-/// Returns how many readings were refused as malformed (not this sink's,
-/// seq 0, a time that is not finite, a payload outside the slice).
-pub fn take_batch(
-    b: &CollectBatch,
-    slice: &[u8],
-    sink: usize,
-    hold: &mut Hold,
-    pool: &mut Pool,
-    got: &mut Vec<Carried>,
-    expect: &mut Vec<Reading>,
-) -> u64 {
-    let ok = b.status() == Some(CollectStatus::Ok);
-    if !ok || b.sink as usize != sink {
-        return u64::from(ok);
-    }
-    let n = (b.count as usize).min(MAX_BATCH);
-    let mut refused = (b.count as usize).saturating_sub(MAX_BATCH) as u64;
-    for r in &b.readings[..n] {
-        let staged = r.offset == STAGED;
-        let payload = if staged { None } else { r.payload_in(slice) };
-        let ok = r.sink as usize == sink && r.seq > 0 && r.produced_at.is_finite();
-        if !ok || !(staged || payload.is_some()) {
-            refused += 1;
-            continue;
-        }
-        let len = r.bytes as u64;
-        if len > hold.room {
-            // More than asked for: left at the sink, which hands it again.
-            continue;
-        }
-        match payload {
-            Some(p) => {
-                let own = Payload::Own(pool.copy_of(p, hold.on_board));
-                got.push(Carried { reading: Reading { offset: 0, ..*r }, payload: own });
-                hold.on_board += len;
-            }
-            None => expect.push(*r),
-        }
-        hold.room -= len;
-    }
-    refused
-}
-
-/// Drop every staged sample waiting on `sub`, and the pages reading it
-/// mapped ([`ipc::give_back_read_pages`]).
-fn drop_all(sub: &ipc::PayloadSubscriber) {
-    while let Ok(Some(s)) = sub.receive() {
-        ipc::give_back_read_pages(&s);
-    }
-}
-
-/// Take the staged samples of request `req` waiting on `sub` into `got`:
-/// each must come from the sink process (`from_sink`, on its header), be
-/// addressed to this request, and match a reading its batches listed
-/// (`expect`: sink, seq, size, time and MAC), its payload that size.
-/// Samples addressed elsewhere are dropped (every UAV hears them); a
-/// listed reading whose sample is missing stays with the sink. Returns
-/// how many were refused as malformed.
-pub fn take_staged(
-    sub: &ipc::PayloadSubscriber,
-    req: &CollectRequest,
-    from_sink: &impl Fn(&StagedSample) -> bool,
-    expect: &mut Vec<Reading>,
-    got: &mut Vec<Carried>,
-) -> u64 {
-    let mut refused = 0;
-    let Header { incarnation, seq, .. } = req.header;
-    while let Ok(Some(s)) = sub.receive() {
-        // Copied out of shared memory before it is checked.
-        let tag: Staged = *s.user_header();
-        let r = Reading { offset: STAGED, ..tag.reading };
-        let listed = expect.iter().position(|e| *e == r).filter(|_| s.payload().len() == r.bytes as usize);
-        match listed {
-            _ if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) => {}
-            Some(i) if from_sink(&s) => {
-                expect.swap_remove(i);
-                got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
-                continue;
-            }
-            _ => refused += 1,
-        }
-        // Not kept: another's, or malformed.
-        ipc::give_back_read_pages(&s);
-    }
-    if !expect.is_empty() {
-        tracing::debug!("{} staged readings listed but not received (left to the lease)", expect.len());
-        expect.clear();
-    }
-    refused
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn reading(seq: u64, offset: u64, bytes: u32) -> Reading {
-        Reading { sink: 3, seq, produced_at: 1.0, offset, bytes, ..Reading::default() }
-    }
-
-    #[test]
-    fn a_batch_is_taken_only_where_it_is_well_formed_and_fits() {
-        let slice: Vec<u8> = (0..100).collect();
-        let mut b = CollectBatch { sink: 3, count: 7, ..CollectBatch::default() };
-        b.readings[0] = reading(1, 0, 10);
-        b.readings[1] = reading(2, 95, 10); // past the slice's end
-        b.readings[2] = Reading { sink: 4, ..reading(3, 10, 10) }; // another sink's
-        b.readings[3] = reading(4, 10, 30);
-        b.readings[4] = reading(6, STAGED, 3); // staged: its sample follows
-        b.readings[5] = reading(5, 40, 30); // does not fit the room left
-        b.readings[6] = reading(7, STAGED, 30); // staged, does not fit either
-        let mut got = Vec::new();
-        let mut expect = Vec::new();
-        let mut pool = Pool::new(Some(45));
-        let mut hold = Hold { room: 45, on_board: 0 };
-        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got, &mut expect), 2);
-        assert_eq!(hold, Hold { room: 2, on_board: 40 }, "the three taken left the room, the two copied are on board");
-        assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 4]);
-        assert_eq!(expect, vec![reading(6, STAGED, 3)], "the staged one is expected, its room kept");
-        assert_eq!(&got[1].payload[..], &slice[10..40]);
-        // A count beyond the batch's capacity: the excess is refused.
-        b.count = u32::MAX;
-        let free = || Hold { room: u64::MAX, on_board: 0 };
-        assert!(
-            take_batch(&b, &slice, 3, &mut free(), &mut pool, &mut Vec::new(), &mut Vec::new())
-                >= u32::MAX as u64 - MAX_BATCH as u64
-        );
-        // Another sink's answer is not ours.
-        let other = CollectBatch { sink: 9, ..b };
-        assert_eq!(take_batch(&other, &slice, 3, &mut free(), &mut pool, &mut got, &mut expect), 1);
-    }
-
-    #[test]
-    fn a_uav_without_a_memory_limit_keeps_a_buffer_for_every_reading_it_carried() {
-        // Four readings of 10 bytes in one batch, taken by a UAV with no
-        // limit: the pool's peak is the 40 bytes carried, so all four
-        // buffers are kept for the next hand-over (before, its peak counted
-        // only the reading being copied, and three of four were freed).
-        let slice = vec![7u8; 40];
-        let mut b = CollectBatch { sink: 3, count: 4, ..CollectBatch::default() };
-        for k in 0..4 {
-            b.readings[k] = reading(k as u64 + 1, 10 * k as u64, 10);
-        }
-        let mut pool = Pool::new(None);
-        let mut got = Vec::new();
-        let mut hold = Hold { room: u64::MAX, on_board: 0 };
-        assert_eq!(take_batch(&b, &slice, 3, &mut hold, &mut pool, &mut got, &mut Vec::new()), 0);
-        assert_eq!(hold.on_board, 40);
-        for c in got.drain(..) {
-            let Payload::Own(b) = c.payload else { panic!("a batch's payload is copied") };
-            pool.give(b, 0);
-        }
-        assert_eq!(pool.bytes(), 40);
-    }
-
-    #[test]
-    fn the_pool_reuses_buffers_and_keeps_within_its_peak_and_the_memory() {
-        let mut pool = Pool::new(Some(100));
-        let a = pool.copy_of(&[1; 30], 0);
-        let ptr = a.as_ptr();
-        pool.give(a, 0);
-        assert_eq!(pool.bytes(), 30);
-        // The same size again: the same buffer, with the new bytes.
-        let b = pool.copy_of(&[2; 30], 0);
-        assert_eq!((b.as_ptr(), &b[..]), (ptr, &[2u8; 30][..]));
-        assert_eq!(pool.bytes(), 0);
-        // Kept only while spare + carried stay within the peak (30 so far).
-        pool.give(b, 10);
-        assert_eq!(pool.bytes(), 0, "30 spare beside 10 carried is over the peak of 30");
-        // A peak of 150 carried (beyond the memory: the cap is 100).
-        let big = [pool.copy_of(&[0; 40], 0), pool.copy_of(&[0; 50], 40), pool.copy_of(&[0; 60], 90)];
-        let [x, y, z] = big;
-        pool.give(x, 110);
-        assert_eq!(pool.bytes(), 0, "40 beside 110 carried is over the memory");
-        pool.give(y, 0);
-        pool.give(z, 0);
-        assert_eq!(pool.bytes(), 50, "60 more beside 50 spare is over the memory");
-        // A fresh 70 beside 0 carried: spares go until it fits.
-        let _ = pool.copy_of(&[3; 70], 0);
-        assert!(pool.bytes() + 70 <= 100, "spare {}", pool.bytes());
-        // Without a memory limit, the peak alone bounds it.
-        let mut free = Pool::new(None);
-        let one = free.copy_of(&[0; 10], 0);
-        free.give(one, 0);
-        free.give(vec![0; 10].into(), 0);
-        assert_eq!(free.bytes(), 10);
-    }
 
     #[test]
     fn deliveries_are_cut_by_count_and_bytes() {

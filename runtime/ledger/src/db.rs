@@ -2,19 +2,20 @@
 //! reading, keyed by (sink, seq), with its payload and the MAC it was
 //! sealed with at its sink, verified before the row is written) and its
 //! counters, and the contiguous
-//! delivered prefix per sink that the watermarks publish. Readers for the
-//! summary and the soak are here too, so the schema is written down once.
+//! delivered prefix per sink that the watermarks publish. The schema and
+//! the readers of the summary, the soak and `datamule ledger` are
+//! [`datamule_wire::files::ledger`]'s, so they are written down once.
 //!
 //! SQLite runs in WAL mode with `synchronous = NORMAL`: a commit survives
 //! the death of any process; a power failure may lose the last commits.
 
 use std::collections::BTreeSet;
-use std::path::Path;
 
 use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_planner::Problem;
+use datamule_wire::files::ledger as ledger_file;
 use datamule_wire::seal::Key;
-use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
+use rusqlite::{params, Connection};
 
 /// Open (or create) the ledger database with its schema.
 pub fn open_db(path: &std::path::Path) -> Result<Connection, rusqlite::Error> {
@@ -26,13 +27,7 @@ pub fn open_db(path: &std::path::Path) -> Result<Connection, rusqlite::Error> {
     // a stopping ledger checkpoints it within its stop timeout.
     db.pragma_update(None, "wal_autocheckpoint", 64)?;
     db.pragma_update(None, "synchronous", "NORMAL")?;
-    db.execute_batch(
-        "CREATE TABLE IF NOT EXISTS readings (
-             sink TEXT NOT NULL, seq INTEGER NOT NULL, produced_at REAL NOT NULL,
-             delivered_at REAL NOT NULL, uav TEXT NOT NULL, base TEXT NOT NULL,
-             payload BLOB, mac BLOB, PRIMARY KEY (sink, seq));
-         CREATE TABLE IF NOT EXISTS counters (name TEXT PRIMARY KEY, value INTEGER NOT NULL);",
-    )?;
+    db.execute_batch(ledger_file::SCHEMA)?;
     Ok(db)
 }
 
@@ -166,95 +161,10 @@ pub fn marks(db: &Connection, p: &Problem) -> Result<Vec<Mark>, rusqlite::Error>
     Ok(marks)
 }
 
-/// One row of the `readings` table (its payload's length, not the payload).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Row {
-    pub sink: String,
-    pub seq: u64,
-    pub produced_at: f64,
-    pub delivered_at: f64,
-    pub bytes: u64,
-}
-
-/// One reading as the ledger holds it, payload included.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Stored {
-    pub row: Row,
-    pub uav: String,
-    pub base: String,
-    pub payload: Vec<u8>,
-    pub mac: Vec<u8>,
-}
-
-/// Reading `seq` of sink `sink` (its scenario id), if delivered.
-pub fn get(db: &Connection, sink: &str, seq: u64) -> Result<Option<Stored>, rusqlite::Error> {
-    db.query_row(
-        "SELECT produced_at, delivered_at, uav, base, payload, mac FROM readings WHERE sink = ?1 AND seq = ?2",
-        params![sink, seq as i64],
-        |r| {
-            let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(4)?.unwrap_or_default();
-            Ok(Stored {
-                row: Row {
-                    sink: sink.to_owned(),
-                    seq,
-                    produced_at: r.get(0)?,
-                    delivered_at: r.get(1)?,
-                    bytes: payload.len() as u64,
-                },
-                uav: r.get(2)?,
-                base: r.get(3)?,
-                payload,
-                mac: r.get::<_, Option<Vec<u8>>>(5)?.unwrap_or_default(),
-            })
-        },
-    )
-    .optional()
-}
-
-/// Open a ledger for reading only (the summary, the soak's checks, the
-/// supervisor's progress line): it never takes a write lock.
-pub fn open_read_only(path: &Path) -> Result<Connection, rusqlite::Error> {
-    Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
-}
-
-/// Every row of the ledger.
-pub fn rows(db: &Connection) -> Result<Vec<Row>, rusqlite::Error> {
-    let mut q =
-        db.prepare("SELECT sink, seq, produced_at, delivered_at, COALESCE(length(payload), 0) FROM readings")?;
-    let it = q.query_map([], |r| {
-        Ok(Row {
-            sink: r.get(0)?,
-            seq: r.get::<_, i64>(1)? as u64,
-            produced_at: r.get(2)?,
-            delivered_at: r.get(3)?,
-            bytes: r.get::<_, i64>(4)? as u64,
-        })
-    })?;
-    it.collect()
-}
-
-/// How many rows the ledger has.
-pub fn row_count(db: &Connection) -> Result<u64, rusqlite::Error> {
-    db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get::<_, i64>(0)).map(|n| n as u64)
-}
-
-/// Rows of `sink` delivered after scenario time `after`.
-pub fn delivered_after(db: &Connection, sink: &str, after: f64) -> Result<u64, rusqlite::Error> {
-    db.query_row("SELECT COUNT(*) FROM readings WHERE sink = ?1 AND delivered_at > ?2", params![sink, after], |r| {
-        r.get::<_, i64>(0)
-    })
-    .map(|n| n as u64)
-}
-
-/// A counter of refused readings: `duplicates`, `rejected` or `forged`
-/// (0 if none).
-pub fn counter(db: &Connection, name: &str) -> u64 {
-    db.query_row("SELECT value FROM counters WHERE name = ?1", [name], |r| r.get::<_, i64>(0)).unwrap_or(0) as u64
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use datamule_wire::files::ledger::counter;
 
     #[test]
     fn watermark_is_the_contiguous_prefix() {

@@ -12,9 +12,9 @@
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::PathBuf;
 
-use datamule_ledger::db as ledger;
 use datamule_planner::Problem;
-use datamule_sinks::store::{self, Held};
+use datamule_wire::files::ledger;
+use datamule_wire::files::sink::{self as sink_file, Held};
 use datamule_wire::files::uav::{Arrivals, MemoryPeak, UavSaved};
 use datamule_wire::rundir::RunDir;
 use serde::{Deserialize, Serialize};
@@ -346,7 +346,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
         if !path.exists() {
             continue;
         }
-        for (s, h) in store::read_held(&path).map_err(db_error(&path))? {
+        for (s, h) in sink_file::read_held(&path).map_err(db_error(&path))? {
             if let Some(slot) = held.get_mut(s as usize) {
                 *slot = h;
             }

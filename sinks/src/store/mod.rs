@@ -5,18 +5,19 @@
 //! scenario time (reading n of a sink is produced at n / rate minutes,
 //! its payload by [`seal::generate_payload`], sealed with the run's key),
 //! so a restarted process first produces what came due while it was down.
-//! Readers for the summary and the soak are here too, so the schema is
-//! written down once.
+//! The schema, and the reader the summary and the soak use, are
+//! [`datamule_wire::files::sink`]'s, so they are written down once.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::mem::MaybeUninit;
 use std::path::Path;
 
 use datamule_abi::{starts_new_message, Reading, MAC_LEN};
+use datamule_wire::files::sink as sink_file;
 use datamule_wire::seal::{self, Key};
 
 use crate::checkpoint::{self, Checkpointer};
-use rusqlite::{params, Connection, OpenFlags, MAIN_DB};
+use rusqlite::{params, Connection, MAIN_DB};
 
 /// A hosted sink: its scenario id (sealed into each MAC) and the payload
 /// size of its readings.
@@ -122,22 +123,7 @@ impl SinkStore {
                 None
             }
         };
-        db.execute_batch(
-            "CREATE TABLE IF NOT EXISTS buffer (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
-                 produced_at REAL NOT NULL, bytes INTEGER NOT NULL, handed_at REAL,
-                 mac BLOB NOT NULL, PRIMARY KEY (sink, seq));
-             -- Payloads apart: marking a reading handed must not rewrite it.
-             CREATE TABLE IF NOT EXISTS payloads (sink INTEGER NOT NULL, seq INTEGER NOT NULL,
-                 payload BLOB NOT NULL, PRIMARY KEY (sink, seq));
-             CREATE TRIGGER IF NOT EXISTS free_payload AFTER DELETE ON buffer BEGIN
-                 DELETE FROM payloads WHERE sink = old.sink AND seq = old.seq; END;
-             CREATE TABLE IF NOT EXISTS counters (sink INTEGER PRIMARY KEY, produced INTEGER NOT NULL,
-                 dropped INTEGER NOT NULL, last_collected_at REAL NOT NULL, last_collected_by INTEGER NOT NULL,
-                 produced_bytes INTEGER NOT NULL, dropped_bytes INTEGER NOT NULL,
-                 handed INTEGER NOT NULL, handed_staged INTEGER NOT NULL);
-             CREATE TABLE IF NOT EXISTS dropped (sink INTEGER NOT NULL, seq INTEGER NOT NULL, bytes INTEGER NOT NULL,
-                 PRIMARY KEY (sink, seq));",
-        )?;
+        db.execute_batch(sink_file::SCHEMA)?;
         let mut counters = HashMap::new();
         for h in hosted {
             let s = h.index;
@@ -488,59 +474,6 @@ pub struct Pending {
     pub held: u64,
     /// When the oldest pending one was produced (NaN: none).
     pub oldest_at: f64,
-}
-
-/// What a sink process's store holds for one sink, read by the summary
-/// and the soak's checks.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Held {
-    pub produced: u64,
-    pub buffered: HashSet<u64>,
-    pub dropped: HashSet<u64>,
-    /// Payload bytes produced, and of each reading buffered and dropped.
-    pub produced_bytes: u64,
-    pub buffered_bytes: HashMap<u64, u64>,
-    pub dropped_bytes: HashMap<u64, u64>,
-    /// Readings handed over (each time: a reading handed again after its
-    /// lease counts again), and those of them handed as staged samples.
-    pub handed: u64,
-    pub handed_staged: u64,
-}
-
-/// Read a store without writing to it: every sink's counters and the
-/// sequence numbers buffered and dropped, in one read transaction (a
-/// reading freed meanwhile by a watermark is then consistently absent).
-pub fn read_held(path: &Path) -> Result<HashMap<u32, Held>, rusqlite::Error> {
-    let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
-    let tx = db.unchecked_transaction()?;
-    let mut out: HashMap<u32, Held> = HashMap::new();
-    {
-        let mut q = tx.prepare("SELECT sink, produced, produced_bytes, handed, handed_staged FROM counters")?;
-        let int = |r: &rusqlite::Row<'_>, i| r.get::<_, i64>(i).map(|v| v as u64);
-        for row in q.query_map([], |r| Ok([int(r, 0)?, int(r, 1)?, int(r, 2)?, int(r, 3)?, int(r, 4)?]))? {
-            let [s, n, b, handed, staged] = row?;
-            let held = out.entry(s as u32).or_default();
-            held.produced = n;
-            held.produced_bytes = b;
-            held.handed = handed;
-            held.handed_staged = staged;
-        }
-        for table in ["buffer", "dropped"] {
-            let mut q = tx.prepare(&format!("SELECT sink, seq, bytes FROM {table}"))?;
-            for row in q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))? {
-                let (s, seq, bytes) = row?;
-                let held = out.entry(s as u32).or_default();
-                let (set, sizes) = if table == "buffer" {
-                    (&mut held.buffered, &mut held.buffered_bytes)
-                } else {
-                    (&mut held.dropped, &mut held.dropped_bytes)
-                };
-                set.insert(seq as u64);
-                sizes.insert(seq as u64, bytes as u64);
-            }
-        }
-    }
-    Ok(out)
 }
 
 #[cfg(test)]

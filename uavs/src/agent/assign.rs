@@ -5,10 +5,10 @@ use std::collections::VecDeque;
 
 use datamule_abi::allocator_to_uav::{Assignment, Stop, StopAction};
 use datamule_planner::model::Node;
-use datamule_wire::clock::{epoch_possible, mono_ns};
+use datamule_wire::clock::epoch_possible;
 use datamule_wire::nodes::node_from_wire;
 
-use super::{Agent, AtStop, Waypoint, EPS};
+use super::{Agent, AtStop, OnBoard, Waypoint, EPS};
 
 /// Where a UAV is in a committed prefix (`Assignment::n_prefix`) of the
 /// path it flies.
@@ -23,7 +23,7 @@ enum Joined {
     Off,
 }
 
-impl Agent<'_> {
+impl<B: OnBoard> Agent<'_, B> {
     /// Where it is in a committed prefix of `n` stops of `a`.
     fn joined(&self, a: &Assignment, n: usize) -> Joined {
         match self.join(a, n) {
@@ -110,12 +110,14 @@ impl Agent<'_> {
         Some(out)
     }
 
-    /// An assignment read while the UAV cannot act on it (waiting for a
-    /// hand-over's answer).
-    pub fn hear(&mut self, a: &Assignment) {
-        // (Every UAV's assignments come on one service: keep only its own.)
+    /// An assignment read at scenario time `now`, monotonic time
+    /// `read_ns`, taken at [`Agent::take_heard`] (at once, or once the
+    /// hand-over being answered ends). Another UAV's is refused.
+    pub fn hear(&mut self, a: &Assignment, now: f64, read_ns: u64) {
         if a.uav as usize == self.u {
-            self.heard.push_back((Box::new(*a), self.clock.now(), mono_ns()));
+            self.heard.push_back((Box::new(*a), now, read_ns));
+        } else {
+            self.refused(1);
         }
     }
 
@@ -125,19 +127,14 @@ impl Agent<'_> {
     pub fn take_heard(&mut self) {
         while let Some((a, t, wall)) = self.heard.pop_front() {
             let _ = self.advance(t);
-            self.assign_read(&a, t, wall);
+            self.assign(&a, t, wall);
         }
     }
 
-    /// Take a newer assignment, received now at scenario time `now` (the
-    /// model has run up to about then).
-    pub fn assign(&mut self, a: &Assignment, now: f64) {
-        self.assign_read(a, now, mono_ns());
-    }
-
-    /// Take a newer assignment, read at scenario time `now`, monotonic
-    /// time `read_ns`.
-    fn assign_read(&mut self, a: &Assignment, now: f64, read_ns: u64) {
+    /// Take a newer assignment, read at scenario time `now` (the model has
+    /// run up to about then), monotonic time `read_ns` (what its epoch is
+    /// checked against: an epoch names when it was made).
+    pub fn assign(&mut self, a: &Assignment, now: f64, read_ns: u64) {
         if a.uav as usize != self.u {
             return;
         }

@@ -1,14 +1,22 @@
-//! The UAV agent's flight model, without IPC: it flies the node path of its
+//! The UAV agent's state machine, pure: it flies the node path of its
 //! assignment over P in scenario time, exactly (a tick's time left after
 //! reaching a node is carried into the next leg), waits for data no longer
 //! than the plan allows, spends the transfer time at each collection,
 //! keeps its battery and memory, and keeps the books of what it flew
-//! against what was planned. The process loop ([`crate::process`]) does
-//! the talking: [`Agent::advance`] says when a collection or a delivery is
-//! due, and the loop reports back how it went.
+//! against what was planned.
+//!
+//! It takes messages and times and returns what to do, send and save; it
+//! reads no clock, no file and no `/proc`, and holds no port. The process
+//! ([`crate::process`]) and its ports ([`crate::link`]) do that:
+//! [`Agent::advance`] says when a collection or a delivery is due, the
+//! loop does it and reports back ([`Agent::took`], [`Agent::collected`],
+//! [`Agent::acked`], [`Agent::delivered`]); [`Agent::telemetry`] is the
+//! message to send, [`Agent::to_save`] the state to save,
+//! [`Agent::take_arrivals`] the arrivals to record. What it carries is
+//! generic ([`OnBoard`]): the process holds shared-memory samples, the
+//! tests plain bytes.
 
 use std::collections::VecDeque;
-use std::time::Instant;
 
 use datamule_abi::allocator_to_uav::{Assignment, StopAction};
 use datamule_abi::uav_to_allocator::{
@@ -16,50 +24,46 @@ use datamule_abi::uav_to_allocator::{
 };
 use datamule_abi::{Header, Reading, NO_NODE};
 use datamule_planner::model::{Node, Pos, Problem};
-use datamule_wire::clock::{SimClock, Stamper};
-use datamule_wire::files::uav::{Arrival, Arrivals, CarriedReading, UavSaved};
-use datamule_wire::ipc::StagedSample;
+use datamule_wire::files::uav::{CarriedReading, UavSaved};
 use datamule_wire::nodes::node_to_wire;
-use datamule_wire::rundir::RunDir;
+use datamule_wire::resident::Resident;
 
-/// Slack on bound checks, scenario minutes (the planner's own tolerance).
 mod assign;
 
-use crate::saver::Saver;
-
+/// Slack on bound checks, scenario minutes (the planner's own tolerance).
 const EPS: f64 = 1e-6;
+
+/// A payload on board, as the agent sees it: its bytes, and whether it is
+/// a sink's staged sample (its bytes in the sink's segment) rather than a
+/// copy in the UAV's own memory.
+pub trait OnBoard: std::ops::Deref<Target = [u8]> {
+    fn staged(&self) -> bool;
+}
+
+/// Plain bytes: a copy of the UAV's own.
+impl OnBoard for Vec<u8> {
+    fn staged(&self) -> bool {
+        false
+    }
+}
 
 /// A reading on board: its metadata (as the sink sealed it) and its
 /// payload.
 #[derive(Debug)]
-pub struct Carried {
+pub struct Carried<B> {
     pub reading: Reading,
-    pub payload: Payload,
+    pub payload: B,
 }
 
-/// A payload on board: copied out of the sink's batch into the UAV's own
-/// memory, or the sink's staged sample itself, held until it is delivered
-/// (its bytes stay in the sink process's segment).
-#[derive(Debug)]
-pub enum Payload {
-    Own(Box<[u8]>),
-    Staged(StagedSample),
-}
-
-impl std::ops::Deref for Payload {
-    type Target = [u8];
-    fn deref(&self) -> &[u8] {
-        match self {
-            Payload::Own(b) => b,
-            Payload::Staged(s) => s.payload(),
-        }
-    }
-}
-
-impl From<Vec<u8>> for Payload {
-    fn from(v: Vec<u8>) -> Self {
-        Payload::Own(v.into())
-    }
+/// An arrival at a stop (not a pass) the agent made: how far from the
+/// planned time, and when in scenario time (the process records it with
+/// how far its clock was ahead, [`datamule_wire::files::uav::Arrival`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arrived {
+    /// Arrival minus the planned arrival, scenario minutes.
+    pub deviation: f64,
+    /// The arrival's scenario time.
+    pub at: f64,
 }
 
 /// A stop of the path being flown (an assignment's [`Stop`], checked).
@@ -121,78 +125,63 @@ struct AtStop {
 
 /// One UAV in flight.
 #[derive(Debug)]
-pub struct Agent<'a> {
-    pub u: usize,
-    pub p: &'a Problem,
-    pub clock: SimClock,
-    pub per_proc: usize,
-    pub dir: RunDir,
-    pub pos: Pos,
-    pub at: Option<Node>,
+pub struct Agent<'a, B> {
+    u: usize,
+    p: &'a Problem,
+    pos: Pos,
+    at: Option<Node>,
     /// The leg flown: from, to.
-    pub leg: Option<(Node, Node)>,
+    leg: Option<(Node, Node)>,
     /// Scenario time up to which the flight model has run.
-    pub t: f64,
-    pub waypoints: VecDeque<Waypoint>,
+    t: f64,
+    waypoints: VecDeque<Waypoint>,
     stop: Option<AtStop>,
     /// After a collection the UAV stays until then, whatever it is assigned.
     hold_until: f64,
     /// Planned length of the leg being flown.
     leg_planned_m: f64,
-    pub epoch: u64,
-    pub round: u32,
+    epoch: u64,
+    round: u32,
     /// Stops in the path of `epoch`.
     path_len: u32,
     /// Flown on time so far under `epoch`: every arrival the planned one
     /// (telemetry's `path_index` says so, and the allocator then plans from
     /// the plan's own timeline).
-    pub on_time: bool,
+    on_time: bool,
     /// When the assignment of `epoch` arrived (wall ns).
-    pub epoch_recv_ns: u64,
-    pub done: u32,
-    pub last_collected: i32,
-    pub energy_used: f64,
-    pub carried: Vec<Carried>,
-    pub phase: UavPhase,
-    pub stamp: Stamper,
-    pub saved: UavSaved,
+    epoch_recv_ns: u64,
+    done: u32,
+    last_collected: i32,
+    energy_used: f64,
+    carried: Vec<Carried<B>>,
+    phase: UavPhase,
+    /// The books kept across incarnations (what is on board is built
+    /// from `carried` when saved, [`Agent::to_save`]).
+    saved: UavSaved,
     /// This incarnation's violations, for telemetry.
-    pub violations: [u32; 4],
+    violations: [u32; 4],
     /// Every node reached, in order, when set (tests and debugging).
-    pub trace: Option<Vec<Node>>,
-    /// Where arrival deviations are appended.
-    arrivals: Arrivals,
-    /// Writes `saved` off the loop ([`crate::saver`]).
-    saver: Saver,
+    trace: Option<Vec<Node>>,
+    /// Arrivals not yet taken by the process ([`Agent::take_arrivals`]).
+    arrivals: Vec<Arrived>,
     /// Assignments read while a hand-over was being answered, with the
     /// scenario and wall time they were read: taken in order once it ends
     /// ([`Agent::take_heard`]).
     heard: VecDeque<(Box<Assignment>, f64, u64)>,
-    pub last_telemetry: Instant,
 }
 
-impl<'a> Agent<'a> {
-    /// A UAV standing at `at` at scenario time `t`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        u: usize,
-        p: &'a Problem,
-        clock: SimClock,
-        per_proc: usize,
-        dir: RunDir,
-        at: Node,
-        stamp: Stamper,
-        saved: UavSaved,
-    ) -> Self {
+impl<'a, B: OnBoard> Agent<'a, B> {
+    /// UAV `u` of `p` standing at `at` at scenario time `t`, with the
+    /// books its predecessor saved (what that one carried is not on
+    /// board: it was lost with it).
+    pub fn new(u: usize, p: &'a Problem, at: Node, t: f64, saved: UavSaved) -> Self {
         Agent {
             u,
             p,
-            clock,
-            per_proc,
             pos: p.pos(at),
             at: Some(at),
             leg: None,
-            t: clock.now(),
+            t,
             waypoints: VecDeque::new(),
             stop: None,
             hold_until: f64::NEG_INFINITY,
@@ -207,20 +196,47 @@ impl<'a> Agent<'a> {
             energy_used: saved.energy_used,
             carried: Vec::new(),
             phase: if matches!(at, Node::Base(_)) { UavPhase::Idle } else { UavPhase::Waiting },
-            stamp,
             saved: UavSaved { carried: Vec::new(), ..saved },
             violations: [0; 4],
             trace: None,
-            arrivals: Arrivals::of(&dir, u),
-            saver: Saver::spawn(dir.uav_state(u)),
+            arrivals: Vec::new(),
             heard: VecDeque::new(),
-            last_telemetry: Instant::now(),
-            dir,
         }
     }
 
-    pub fn header(&mut self) -> Header {
-        self.stamp.stamp()
+    /// Which UAV it is.
+    pub fn uav(&self) -> usize {
+        self.u
+    }
+
+    /// The epoch of the assignment it flies (0: none yet).
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    /// The node it stands at (None in flight).
+    pub fn at(&self) -> Option<Node> {
+        self.at
+    }
+
+    /// What it carries, in the order collected.
+    pub fn carried(&self) -> &[Carried<B>] {
+        &self.carried
+    }
+
+    /// Messages it refused so far (kept across incarnations).
+    pub fn refusals(&self) -> u64 {
+        self.saved.dropped_messages
+    }
+
+    /// Count `n` refused messages (malformed, or not its own).
+    pub fn refused(&mut self, n: u64) {
+        self.saved.dropped_messages += n;
+    }
+
+    /// Payload bytes it may still take on board (its memory left).
+    pub fn room(&self) -> u64 {
+        self.p.uavs[self.u].memory.map_or(u64::MAX, |m| m.saturating_sub(self.carried_bytes()))
     }
 
     /// Payload bytes on board: what its memory limit counts.
@@ -230,7 +246,7 @@ impl<'a> Agent<'a> {
 
     /// Of those, the bytes of staged readings (held as their samples).
     pub fn carried_staged_bytes(&self) -> u64 {
-        self.carried.iter().filter(|c| matches!(c.payload, Payload::Staged(_))).map(|c| c.payload.len() as u64).sum()
+        self.carried.iter().filter(|c| c.payload.staged()).map(|c| c.payload.len() as u64).sum()
     }
 
     /// The rest: copies in the UAV's own memory (what its payload pool
@@ -265,17 +281,16 @@ impl<'a> Agent<'a> {
         (self.at.is_some() && self.at != Some(w.node)).then(|| w.arrive - w.leg_m / self.p.uavs[self.u].speed)
     }
 
-    /// The telemetry message of now (stamped: call it only to send it).
-    pub fn telemetry(&mut self) -> Telemetry {
+    /// The telemetry message of now, under `header`.
+    pub fn telemetry(&self, header: Header) -> Telemetry {
         let (from, to, remaining) = match (self.at, self.leg) {
             (None, Some((a, b))) => {
                 (node_to_wire(self.p, a), node_to_wire(self.p, b), (self.p.pos(b) - self.pos).norm())
             }
             _ => (NO_NODE, NO_NODE, 0.0),
         };
-        self.last_telemetry = Instant::now();
         Telemetry {
-            header: self.header(),
+            header,
             uav: self.u as u32,
             phase: self.phase as u32,
             pos: [self.pos.x, self.pos.y, self.pos.z],
@@ -319,22 +334,21 @@ impl<'a> Agent<'a> {
         }
     }
 
-    /// Sample this process's memory into the peak it keeps.
-    pub fn note_memory(&mut self) {
-        if let Some(now) = datamule_wire::resident::of(std::process::id()) {
-            let carried = self.carried_bytes();
-            self.saved.memory.note(now, carried);
-        }
+    /// Keep a sample of its process's memory (with what it carries now)
+    /// in the peak it keeps.
+    pub fn note_memory(&mut self, sample: Resident) {
+        let carried = self.carried_bytes();
+        self.saved.memory.note(sample, carried);
     }
 
-    /// Hand the state to the writer ([`crate::saver`]): what is on board
-    /// and the books, built once for the file (not kept in `saved`, nor
-    /// the in-memory deviations copied).
-    pub fn save(&mut self) {
+    /// The state to save: what is on board and the books, built once for
+    /// the file (not kept in `saved`, nor the in-memory deviations
+    /// copied). A restarted agent resumes from it.
+    pub fn to_save(&mut self) -> UavSaved {
         self.saved.at = self.at.map_or(self.saved.at, |n| node_to_wire(self.p, n));
         self.saved.energy_used = self.energy_used;
         let s = &self.saved;
-        self.saver.post(UavSaved {
+        UavSaved {
             carried: self
                 .carried
                 .iter()
@@ -342,7 +356,28 @@ impl<'a> Agent<'a> {
                 .collect(),
             conformance: s.conformance.on_disk(),
             ..*s
-        });
+        }
+    }
+
+    /// The arrivals made since the last call, in order.
+    pub fn take_arrivals(&mut self) -> Vec<Arrived> {
+        std::mem::take(&mut self.arrivals)
+    }
+
+    /// A collection's answer: `got` taken on board, `refused` of its
+    /// messages refused (malformed, or not the sink's).
+    pub fn took(&mut self, got: Vec<Carried<B>>, refused: u64) {
+        self.refused(refused);
+        self.carried.extend(got);
+    }
+
+    /// The ledger acknowledged the first `n` readings on board, `accepted`
+    /// new and `duplicates` it had: they leave the UAV (returned, so their
+    /// buffers can be reused).
+    pub fn acked(&mut self, n: usize, accepted: u64, duplicates: u64) -> Vec<Carried<B>> {
+        self.saved.delivered += accepted;
+        self.saved.duplicates += duplicates;
+        self.carried.drain(..n.min(self.carried.len())).collect()
     }
 
     /// Energy for the path up to the next collection and from it to the
@@ -414,20 +449,7 @@ impl<'a> Agent<'a> {
         if w.action != StopAction::Pass {
             let d = t - w.arrive;
             self.saved.conformance.arrival_deviation.push(d);
-            // How far the flight model is behind the scenario clock as it
-            // takes this arrival: hand-overs take wall time the plan does
-            // not count, and the model catches up after them in scenario
-            // time, so a UAV can fly its plan exactly and still late.
-            let lag = (self.clock.now() - t).max(0.0);
-            self.log_arrival(d, lag);
-        }
-    }
-
-    /// Append an arrival's deviation and lag to the run directory's
-    /// record ([`Arrivals`]).
-    fn log_arrival(&mut self, d: f64, lag: f64) {
-        if let Err(e) = self.arrivals.append(Arrival { deviation: d, lag: Some(lag) }) {
-            tracing::warn!("cannot record an arrival: {e}");
+            self.arrivals.push(Arrived { deviation: d, at: t });
         }
     }
 

@@ -28,18 +28,25 @@ fn assignments(p: &Problem) -> Vec<Assignment> {
     pic.plan(0.0, 1_000_000).expect("a round start plans").sent
 }
 
-fn agent<'a>(p: &'a Problem, u: usize, dir: &std::path::Path) -> Agent<'a> {
-    let clock = SimClock { epoch_ns: mono_ns(), scale: 10.0 };
-    let at = Node::Base(p.uavs[u].base);
-    let mut a = Agent::new(u, p, clock, 1, RunDir::new(dir), at, Stamper::new(u as u32, 0, clock), UavSaved::default());
-    a.t = 0.0;
-    a
+/// The agent under test: it carries plain bytes.
+type Uav<'a> = Agent<'a, Vec<u8>>;
+
+fn agent(p: &Problem, u: usize) -> Uav<'_> {
+    Agent::new(u, p, Node::Base(p.uavs[u].base), 0.0, UavSaved::default())
+}
+
+/// `ag`'s telemetry now, stamped as a process stamps it: a seq that
+/// grows (the allocator drops one that does not), the model's time.
+fn telemetry(ag: &Uav<'_>) -> Telemetry {
+    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    let seq = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    ag.telemetry(Header { sender: ag.u as u32, seq, sim_time: ag.t, mono_ns: mono_ns(), ..Header::default() })
 }
 
 /// Fly `a` in ticks of `tick` scenario minutes, every hand-over answered
 /// at once; the nodes reached, in order.
-fn fly(agent: &mut Agent<'_>, a: &Assignment, tick: f64) -> Vec<Node> {
-    agent.assign(a, 0.0);
+fn fly(agent: &mut Uav<'_>, a: &Assignment, tick: f64) -> Vec<Node> {
+    agent.assign(a, 0.0, mono_ns());
     agent.trace = Some(Vec::new());
     let mut now = 0.0;
     while !agent.waypoints.is_empty() && now < 10_000.0 {
@@ -50,7 +57,7 @@ fn fly(agent: &mut Agent<'_>, a: &Assignment, tick: f64) -> Vec<Node> {
 }
 
 /// On time to the end, the energy and every arrival the planned ones.
-fn assert_flew_as_planned(ag: &Agent<'_>) {
+fn assert_flew_as_planned(ag: &Uav<'_>) {
     let c = &ag.saved.conformance;
     assert!(ag.on_time, "UAV {} kept to the plans it was sent", ag.u);
     assert!((c.energy_planned - c.energy_flown).abs() <= 1e-9 * (1.0 + c.energy_flown), "UAV {}", ag.u);
@@ -58,7 +65,7 @@ fn assert_flew_as_planned(ag: &Agent<'_>) {
 }
 
 /// Run the flight model up to `now`, every hand-over answered at once.
-fn run_to(agent: &mut Agent<'_>, now: f64) {
+fn run_to(agent: &mut Uav<'_>, now: f64) {
     loop {
         match agent.advance(now) {
             None => break,
@@ -68,45 +75,69 @@ fn run_to(agent: &mut Agent<'_>, now: f64) {
     }
 }
 
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("datamule-agent-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("a temporary directory");
-    d
-}
-
 #[test]
 fn readings_on_board_at_a_base_without_a_plan_are_delivered_there() {
     let s = sparse_tiny("");
     let p = &s.problem;
-    let dir = temp_dir("idle");
-    let mut ag = agent(p, 0, &dir);
+    let mut ag = agent(p, 0);
     assert_eq!(ag.advance(0.5), None, "nothing on board: it stands idle");
     assert_eq!(ag.phase, UavPhase::Idle);
-    ag.carried.push(Carried { reading: Reading { sink: 0, seq: 1, ..Reading::default() }, payload: vec![7; 8].into() });
+    let reading = |seq| Reading { sink: 0, seq, ..Reading::default() };
+    let got =
+        vec![Carried { reading: reading(1), payload: vec![7; 8] }, Carried { reading: reading(2), payload: vec![] }];
+    ag.took(got, 3);
+    assert_eq!((ag.carried_bytes(), ag.refusals()), (8, 3));
+    let saved = ag.to_save();
+    assert_eq!(saved.carried.iter().map(|c| (c.seq, c.bytes)).collect::<Vec<_>>(), vec![(1, 8), (2, 0)]);
     let base = p.uavs[0].base;
     assert_eq!(ag.advance(1.0), Some(Need::Deliver(base)));
     assert_eq!(ag.phase, UavPhase::Delivering, "not idle while it carries readings");
     // A failed delivery is tried again; a done one leaves it idle.
     ag.delivered(false, 1.0);
     assert_eq!(ag.advance(1.5), Some(Need::Deliver(base)));
-    ag.carried.clear();
+    let first = ag.acked(1, 1, 0);
+    assert_eq!((first.len(), first[0].reading.seq, ag.carried().len()), (1, 1, 1), "the acked one leaves");
+    assert_eq!(ag.acked(5, 0, 1).len(), 1, "no more than it carries");
     ag.delivered(true, 1.5);
     assert_eq!(ag.advance(2.0), None);
     assert_eq!(ag.phase, UavPhase::Idle);
-    let _ = std::fs::remove_dir_all(dir);
+    let saved = ag.to_save();
+    assert_eq!((saved.delivered, saved.duplicates, saved.carried.len()), (1, 1, 0));
+}
+
+#[test]
+fn another_uavs_assignment_is_refused_and_its_arrivals_are_taken_once() {
+    let s = sparse_tiny("");
+    let p = &s.problem;
+    let plans = assignments(p);
+    let a = plans.iter().find(|a| a.n_stops > 0).expect("a UAV with a route");
+    let mut other = agent(p, (a.uav as usize + 1) % p.uavs.len());
+    other.hear(a, 0.0, mono_ns());
+    other.take_heard();
+    assert_eq!((other.epoch(), other.refusals()), (0, 1), "not its own: refused, not flown");
+    let mut ag = agent(p, a.uav as usize);
+    ag.hear(a, 0.0, mono_ns());
+    assert_eq!(ag.epoch(), 0, "heard, not yet taken");
+    ag.take_heard();
+    assert_eq!(ag.epoch(), a.epoch);
+    run_to(&mut ag, 10_000.0);
+    let stops = a.stops().iter().filter(|s| s.action != StopAction::Pass as u32).count();
+    let arrived = ag.take_arrivals();
+    assert_eq!(arrived.len(), stops, "one arrival per stop that is not a pass");
+    assert!(arrived.iter().all(|x| x.deviation.abs() < 1e-6 && x.at.is_finite()), "{arrived:?}");
+    assert!(ag.take_arrivals().is_empty(), "taken once");
 }
 
 #[test]
 fn flies_the_assignment_path_exactly_over_a_sparse_p() {
     let s = sparse_tiny("");
     let p = &s.problem;
-    let dir = temp_dir("path");
     let mut passes = 0;
     for a in assignments(p) {
         let stops: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
         passes += a.stops().iter().filter(|s| s.action == StopAction::Pass as u32).count();
         // Coarse ticks: reaching a node mid-tick carries the rest on.
-        let mut ag = agent(p, a.uav as usize, &dir);
+        let mut ag = agent(p, a.uav as usize);
         let flown = fly(&mut ag, &a, 0.37);
         assert_eq!(flown, stops, "UAV {}: flown path against the assignment's", a.uav);
         let c = &ag.saved.conformance;
@@ -116,7 +147,6 @@ fn flies_the_assignment_path_exactly_over_a_sparse_p() {
         assert_eq!(c.violations, [0; 4]);
     }
     assert!(passes > 0, "a sparse P makes some UAV pass over sinks");
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -127,12 +157,11 @@ fn woken_only_at_its_next_events_it_flies_the_plan_exactly() {
         sink.service = 0.25 * (k % 3) as f64;
     }
     let p = &s.problem;
-    let dir = temp_dir("events");
     let mut waits = 0;
     for a in assignments(p) {
         let stops: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
-        let mut ag = agent(p, a.uav as usize, &dir);
-        ag.assign(&a, 0.0);
+        let mut ag = agent(p, a.uav as usize);
+        ag.assign(&a, 0.0, mono_ns());
         ag.trace = Some(Vec::new());
         run_to(&mut ag, 0.0);
         let mut wakes = 0;
@@ -158,16 +187,14 @@ fn woken_only_at_its_next_events_it_flies_the_plan_exactly() {
         assert_flew_as_planned(&ag);
     }
     assert!(waits > 0, "some event was in the future");
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn keeps_w_zero_and_says_so_when_it_cannot() {
     let s = sparse_tiny("[bounds]\nmax_wait = 0.0\n");
     let p = &s.problem;
-    let dir = temp_dir("wait");
     for a in assignments(p) {
-        let mut ag = agent(p, a.uav as usize, &dir);
+        let mut ag = agent(p, a.uav as usize);
         fly(&mut ag, &a, 0.05);
         assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 0, "UAV {}", a.uav);
     }
@@ -177,27 +204,24 @@ fn keeps_w_zero_and_says_so_when_it_cannot() {
     let mut a = assignments(p).into_iter().find(|a| a.n_collect > 0).expect("someone collects");
     let k = a.stops().iter().position(|s| s.action == StopAction::Collect as u32).unwrap();
     a.path[k].ready_at = a.path[k].arrive + 1.0;
-    let mut ag = agent(p, a.uav as usize, &dir);
+    let mut ag = agent(p, a.uav as usize);
     fly(&mut ag, &a, 0.05);
     assert_eq!(ag.saved.conformance.violations[VIOLATION_WAITING], 1);
     assert!(ag.saved.conformance.arrival_deviation.iter().all(|d| d.abs() < 1e-9));
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn refuses_a_path_that_leaves_p() {
     let s = sparse_tiny("");
     let p = &s.problem;
-    let dir = temp_dir("refuse");
     let mut a = assignments(p).into_iter().find(|a| a.n_stops > 2).expect("a route of some length");
     // Skip a node: the hop is no longer a link of P.
     let n = a.n_stops as usize;
     a.path.copy_within(2..n, 1);
     a.n_stops -= 1;
-    let mut ag = agent(p, a.uav as usize, &dir);
-    ag.assign(&a, 0.0);
+    let mut ag = agent(p, a.uav as usize);
+    ag.assign(&a, 0.0, mono_ns());
     assert!(ag.waypoints.is_empty() && ag.saved.dropped_messages == 1 && ag.epoch == 0);
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -208,14 +232,12 @@ fn a_battery_short_of_the_next_collection_flies_home_and_says_so() {
     let u = a.uav as usize;
     // Enough to fly home from the base, not to go collecting.
     p.uavs[u].battery = Some(1.0);
-    let dir = temp_dir("battery");
-    let mut ag = agent(&p, u, &dir);
+    let mut ag = agent(&p, u);
     let flown = fly(&mut ag, &a, 0.1);
     assert_eq!(ag.saved.conformance.violations[VIOLATION_BATTERY], 1);
     assert!(ag.waypoints.is_empty(), "it ends its way home");
     assert!(matches!(ag.at, Some(Node::Base(_))), "at a base: {flown:?}");
     assert_eq!(ag.done, 0, "nothing collected");
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -227,7 +249,6 @@ fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() 
     )))
     .expect("the shipped scenario loads");
     let p = &s.problem;
-    let dir = temp_dir("join");
     // A long dispatch lead (20 scenario minutes): the prefix runs through
     // several collections and the landing, and the new route leaves the
     // base when the plan says.
@@ -238,14 +259,14 @@ fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() 
         ..RuntimeConfig::default()
     };
     let mut pic = Picture::new(p, 60.0, &cfg);
-    let mut agents: Vec<Agent<'_>> = (0..p.uavs.len()).map(|u| agent(p, u, &dir)).collect();
+    let mut agents: Vec<Uav<'_>> = (0..p.uavs.len()).map(|u| agent(p, u)).collect();
     for ag in &mut agents {
-        pic.on_telemetry(&ag.telemetry(), 0);
+        pic.on_telemetry(&telemetry(ag), 0);
     }
     pic.on_tick(0.0, 0);
     let first = pic.plan(0.0, 1_000_000).expect("a round start plans").sent;
     for a in &first {
-        agents[a.uav as usize].assign(a, 0.0);
+        agents[a.uav as usize].assign(a, 0.0, mono_ns());
     }
     // Fly until every route is under way, reporting as a UAV does.
     let tick = 0.37;
@@ -259,7 +280,7 @@ fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() 
     }
     let wall = 2_000_000_000;
     for ag in agents.iter_mut().skip(1) {
-        let t = ag.telemetry();
+        let t = telemetry(ag);
         assert!(t.path_index >= 0 || ag.waypoints.is_empty(), "UAV {} flies its plan on time", ag.u);
         pic.on_telemetry(&t, wall);
     }
@@ -269,7 +290,7 @@ fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() 
     let again = pic.plan(now, wall).expect("a lost UAV re-plans").sent;
     assert!(again.iter().any(|a| a.n_prefix > 0), "a re-plan in flight keeps a committed prefix");
     for a in &again {
-        agents[a.uav as usize].assign(a, now);
+        agents[a.uav as usize].assign(a, now, mono_ns());
         assert_eq!(agents[a.uav as usize].epoch, a.epoch, "UAV {} takes it", a.uav);
     }
     while agents.iter().skip(1).any(|ag| !ag.waypoints.is_empty()) && now < 10_000.0 {
@@ -281,17 +302,15 @@ fn a_replan_in_flight_joins_the_committed_prefix_and_flies_exactly_as_planned() 
     for ag in agents.iter().skip(1) {
         assert_flew_as_planned(ag);
     }
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
     let s = sparse_tiny("");
     let p = &s.problem;
-    let dir = temp_dir("missed");
     let a = assignments(p).into_iter().max_by_key(|a| a.n_stops).expect("some route");
-    let mut ag = agent(p, a.uav as usize, &dir);
-    ag.assign(&a, 0.0);
+    let mut ag = agent(p, a.uav as usize);
+    ag.assign(&a, 0.0, mono_ns());
     ag.trace = Some(Vec::new());
     // Fly until two stops are behind it.
     let mut now = 0.0;
@@ -309,7 +328,7 @@ fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
     c.n_stops = rest.len() as u32;
     c.n_prefix = rest.len() as u32;
     c.prefix_from = 7;
-    ag.assign(&c, now);
+    ag.assign(&c, now, mono_ns());
     assert_eq!(ag.epoch, c.epoch, "it takes the plan");
     assert_eq!(ag.waypoints.front().and_then(|w| w.index), Some(1), "joined at the stop it flies to");
     while !ag.waypoints.is_empty() && now < 10_000.0 {
@@ -320,7 +339,6 @@ fn a_prefix_from_an_epoch_it_missed_is_joined_at_the_stop_it_is_at() {
     let planned: Vec<Node> = a.stops().iter().map(|s| node_from_wire(p, s.node).unwrap()).collect();
     assert_eq!(flown, planned, "the path as first planned, nothing flown twice");
     assert_flew_as_planned(&ag);
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -332,7 +350,6 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
     let s = Scenario::parse(one, "fresh-one-uav", Format::Toml).expect("the one-UAV variant loads");
     assert_eq!(s.problem.uavs.len(), 1);
     let p = &s.problem;
-    let dir = temp_dir("round");
     let cfg = RuntimeConfig { uav_silence_ms: 1_000_000, resend_margin: 1.0, ..RuntimeConfig::default() };
     // The round ends in the middle of the longest route: between its
     // second collection and its landing (a round's first plan is the same
@@ -343,15 +360,15 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
     let land = longest.stops().last().unwrap().arrive;
     let round = 0.5 * (second.departure() + land);
     let mut pic = Picture::new(p, round, &cfg);
-    let mut agents: Vec<Agent<'_>> = (0..p.uavs.len()).map(|u| agent(p, u, &dir)).collect();
+    let mut agents: Vec<Uav<'_>> = (0..p.uavs.len()).map(|u| agent(p, u)).collect();
     for ag in &mut agents {
-        pic.on_telemetry(&ag.telemetry(), 0);
+        pic.on_telemetry(&telemetry(ag), 0);
     }
     pic.on_tick(0.0, 0);
     // (Each assignment is read at the wall time it was sent, on the test's
     // clock: the dispatch lead stays the configured one.)
     for a in pic.plan(0.0, 1_000_000).expect("a round start plans").sent {
-        agents[a.uav as usize].assign(&a, 0.0);
+        agents[a.uav as usize].assign(&a, 0.0, mono_ns());
         agents[a.uav as usize].epoch_recv_ns = 1_000_000;
     }
     // Fly, reporting as a UAV does, answering every hand-over at once and
@@ -372,7 +389,7 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
                 }
                 done[u].push(need);
             }
-            pic.on_telemetry(&ag.telemetry(), wall);
+            pic.on_telemetry(&telemetry(ag), wall);
         }
         if at_boundary.is_empty() && now >= round {
             // Under way in round 0: the collections still to do before it lands.
@@ -398,7 +415,7 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
         pic.on_tick(now, wall);
         if let Some(planned) = pic.plan(now, wall) {
             for a in &planned.sent {
-                agents[a.uav as usize].assign(a, now);
+                agents[a.uav as usize].assign(a, now, mono_ns());
                 agents[a.uav as usize].epoch_recv_ns = wall;
             }
         }
@@ -432,7 +449,6 @@ fn a_route_caught_by_the_next_round_lands_before_the_new_rounds_collections() {
     for ag in &agents {
         assert_flew_as_planned(ag);
     }
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]

@@ -214,7 +214,7 @@ pub(crate) fn answer_pingpong(
         let mut rtts = Vec::with_capacity(iters);
         let mut cpu = 0.0;
         let mut carried = Vec::new();
-        let mut pool = datamule_uavs::link::Pool::new(None);
+        let mut pool = datamule_uavs::onboard::Pool::new(None);
         for i in 0..iters + warm {
             if i == warm {
                 cpu = thread_cpu_ns();

@@ -7,8 +7,8 @@
 
 use std::collections::{HashMap, HashSet};
 
-use datamule_ledger::db as ledger;
-use datamule_sinks::store::{self, Held};
+use datamule_wire::files::ledger;
+use datamule_wire::files::sink::{self as sink_file, Held};
 use datamule_wire::rundir::RunDir;
 
 /// The violations found now (none where a store or the ledger cannot be
@@ -16,7 +16,7 @@ use datamule_wire::rundir::RunDir;
 pub fn accounting(dir: &RunDir, sink_procs: usize, sink_ids: &[String]) -> Vec<String> {
     let mut held: HashMap<u32, Held> = HashMap::new();
     for k in 0..sink_procs {
-        if let Ok(h) = store::read_held(&dir.sink_db(k)) {
+        if let Ok(h) = sink_file::read_held(&dir.sink_db(k)) {
             held.extend(h);
         }
     }

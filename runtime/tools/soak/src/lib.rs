@@ -30,9 +30,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use datamule_ledger::db as ledger;
 use datamule_supervisor::{Console, RunOptions, Spread, SupervisorError, Until};
 use datamule_wire::config::RuntimeConfig;
+use datamule_wire::files::ledger;
 use datamule_wire::rundir::{write_json, RunDir};
 
 use crate::monitor::Monitor;

@@ -74,7 +74,7 @@ impl RssPair {
     /// End over warm-up of the RSS less what its payload peak grew by in
     /// between: memory beyond the payload it carries. A UAV's payload
     /// buffers are its own copies of the readings on board, kept for reuse
-    /// up to the most it has carried at once (`uavs::link::Pool`), so a
+    /// up to the most it has carried at once (`uavs::onboard::Pool`), so a
     /// UAV that meets a longer tour after the warm-up holds more, and that
     /// is data, not a leak; anything else that grows still shows.
     pub fn growth(&self) -> f64 {
