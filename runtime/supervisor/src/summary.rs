@@ -9,7 +9,7 @@
 //! nothing is lost, and the summary says whether it does rather than
 //! assuming it.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
 use datamule_planner::Problem;
@@ -287,40 +287,122 @@ fn db_error(path: &std::path::Path) -> impl Fn(rusqlite::Error) -> SummaryError 
 
 /// Compute the summary of a finished run.
 pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, SummaryError> {
-    let ns = p.sinks.len();
-    let mut delivered: Vec<HashSet<u64>> = vec![HashSet::new(); ns];
-    let mut ages = Vec::new();
-    let mut delivered_bytes: Vec<HashMap<u64, u64>> = vec![HashMap::new(); ns];
-    let (mut rows, mut duplicates, mut rejected, mut forged) = (0u64, 0u64, 0u64, 0u64);
-    let ledger_path = dir.ledger_db();
-    if ledger_path.exists() {
-        let e = db_error(&ledger_path);
-        let db = ledger::open_read_only(&ledger_path).map_err(&e)?;
+    let ledger = Delivered::read(dir, p)?;
+    let uavs = UavBooks::read(dir, p);
+    let held = held_at_sinks(dir, p, sink_procs)?;
+    let mut summary = Summary {
+        scenario: p.name.clone(),
+        ledger_rows: ledger.rows,
+        ledger_duplicates_refused: ledger.duplicates,
+        ledger_rejected: ledger.rejected,
+        ledger_forged_refused: ledger.forged,
+        messages_refused: refusals(dir, p, sink_procs),
+        ..Summary::default()
+    };
+    let mut holds = true;
+    for (i, sink) in p.sinks.iter().enumerate() {
+        let h = &held[i];
+        summary.handed_over.readings += h.handed;
+        summary.handed_over.staged += h.handed_staged;
+        let (c, b, sound) = account(h, &ledger.bytes[i], &uavs.carried[i]);
+        holds &= sound;
+        summary.totals.add(&c);
+        summary.bytes.add(&b);
+        summary.sinks.insert(sink.id.clone(), c);
+    }
+    summary.accounting_holds = holds && ledger.rows == summary.totals.delivered;
+    summary.age_of_information_min = Spread::of(ledger.ages);
+    let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
+    let lat = replan_latencies(&lat);
+    summary.replan_latency_us = lat.all;
+    summary.replan_latency_by_trigger_us = lat.by_trigger;
+    summary.event_read_delay_by_trigger_us = lat.read_by_trigger;
+    // How a process was scheduled, as its last incarnation wrote it.
+    let scheduling =
+        |path: PathBuf| std::fs::read_to_string(path).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
+    summary.allocator_scheduling = scheduling(dir.allocator_scheduling());
+    let mut conf = uavs.conformance;
+    let (mut deviations, mut lags) = (Vec::new(), Vec::new());
+    for u in 0..p.uavs.len() {
+        *summary.uav_scheduling.entry(scheduling(dir.uav_scheduling(u))).or_default() += 1;
+        for a in Arrivals::read(dir, u) {
+            deviations.push(a.deviation);
+            lags.extend(a.lag);
+        }
+    }
+    conf.arrival_deviation_min = Spread::of(deviations);
+    conf.model_lag_min = Spread::of(lags);
+    conf.rounds = planned_rounds(dir)
+        .into_iter()
+        .map(|(round, planned_z)| RoundConformance {
+            round,
+            planned_z,
+            realised_z: uavs.realised.get(&round).copied().unwrap_or(0.0),
+        })
+        .collect();
+    summary.conformance = conf;
+    summary.uav_memory = uavs.memory;
+    Ok(summary)
+}
+
+/// What the ledger holds: each sink's readings (seq -> payload bytes),
+/// their ages, and its refusal counters.
+#[derive(Debug, Default)]
+struct Delivered {
+    bytes: Vec<HashMap<u64, u64>>,
+    ages: Vec<f64>,
+    rows: u64,
+    duplicates: u64,
+    rejected: u64,
+    forged: u64,
+}
+
+impl Delivered {
+    /// Read the run's ledger (none yet: nothing delivered).
+    fn read(dir: &RunDir, p: &Problem) -> Result<Self, SummaryError> {
+        let mut out = Delivered { bytes: vec![HashMap::new(); p.sinks.len()], ..Delivered::default() };
+        let path = dir.ledger_db();
+        if !path.exists() {
+            return Ok(out);
+        }
+        let e = db_error(&path);
+        let db = ledger::open_read_only(&path).map_err(&e)?;
         let index: HashMap<&str, usize> = p.sinks.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
         for row in ledger::rows(&db).map_err(&e)? {
-            rows += 1;
+            out.rows += 1;
             if let Some(&i) = index.get(row.sink.as_str()) {
-                delivered[i].insert(row.seq);
-                delivered_bytes[i].insert(row.seq, row.bytes);
+                out.bytes[i].insert(row.seq, row.bytes);
             }
-            ages.push(row.delivered_at - row.produced_at);
+            out.ages.push(row.delivered_at - row.produced_at);
         }
-        duplicates = ledger::counter(&db, "duplicates");
-        rejected = ledger::counter(&db, "rejected");
-        forged = ledger::counter(&db, "forged");
+        out.duplicates = ledger::counter(&db, "duplicates");
+        out.rejected = ledger::counter(&db, "rejected");
+        out.forged = ledger::counter(&db, "forged");
+        Ok(out)
     }
-    let mut carried: Vec<HashMap<u64, u64>> = vec![HashMap::new(); ns];
-    let mut conf = Conformance::default();
-    let mut deviations = Vec::new();
-    let mut realised: BTreeMap<u32, f64> = BTreeMap::new();
-    let mut uav_memory = BTreeMap::new();
-    for u in 0..p.uavs.len() {
-        if let Some(saved) = UavSaved::read(dir, u) {
+}
+
+/// The UAVs' saved books: what each sink's readings are on board (seq ->
+/// bytes), energy and violations, realised cost per round, memory.
+#[derive(Debug, Default)]
+struct UavBooks {
+    carried: Vec<HashMap<u64, u64>>,
+    conformance: Conformance,
+    realised: BTreeMap<u32, f64>,
+    memory: BTreeMap<String, UavMemory>,
+}
+
+impl UavBooks {
+    fn read(dir: &RunDir, p: &Problem) -> Self {
+        let mut out = UavBooks { carried: vec![HashMap::new(); p.sinks.len()], ..UavBooks::default() };
+        for (u, uav) in p.uavs.iter().enumerate() {
+            let Some(saved) = UavSaved::read(dir, u) else { continue };
             let c = &saved.conformance;
+            let conf = &mut out.conformance;
             conf.energy_planned += c.energy_planned;
             conf.energy_flown += c.energy_flown;
             conf.uavs.insert(
-                p.uavs[u].id.clone(),
+                uav.id.clone(),
                 UavConformance { energy_planned: c.energy_planned, energy_flown: c.energy_flown },
             );
             let [waiting, lateness, battery, memory] = c.violations;
@@ -330,17 +412,23 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             v.battery += battery;
             v.memory += memory;
             for (&r, &z) in &c.realised {
-                *realised.entry(r).or_default() += z;
+                *out.realised.entry(r).or_default() += z;
             }
-            uav_memory.insert(p.uavs[u].id.clone(), UavMemory { limit_bytes: p.uavs[u].memory, peak: saved.memory });
+            out.memory.insert(uav.id.clone(), UavMemory { limit_bytes: uav.memory, peak: saved.memory });
             for c in saved.carried {
-                if let Some(on_board) = carried.get_mut(c.sink as usize) {
+                if let Some(on_board) = out.carried.get_mut(c.sink as usize) {
                     on_board.insert(c.seq, c.bytes);
                 }
             }
         }
+        out
     }
-    let mut held: Vec<Held> = vec![Held::default(); ns];
+}
+
+/// What every sink process's buffer holds, per sink (a process that never
+/// opened its buffer holds nothing).
+fn held_at_sinks(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Vec<Held>, SummaryError> {
+    let mut held: Vec<Held> = vec![Held::default(); p.sinks.len()];
     for k in 0..sink_procs {
         let path = dir.sink_db(k);
         if !path.exists() {
@@ -352,75 +440,47 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             }
         }
     }
-    let mut summary = Summary {
-        scenario: p.name.clone(),
-        uav_memory,
-        ledger_rows: rows,
-        ledger_duplicates_refused: duplicates,
-        ledger_rejected: rejected,
-        ledger_forged_refused: forged,
-        messages_refused: refusals(dir, p, sink_procs),
-        ..Summary::default()
-    };
-    let mut holds = true;
-    for (i, sink) in p.sinks.iter().enumerate() {
-        let h = &held[i];
-        summary.handed_over.readings += h.handed;
-        summary.handed_over.staged += h.handed_staged;
-        let mut c = Counts { produced: h.produced, ..Counts::default() };
-        let mut b = Counts { produced: h.produced_bytes, ..Counts::default() };
-        let size = |m: &HashMap<u64, u64>, seq| m.get(&seq).copied().unwrap_or(0);
-        for seq in 1..=h.produced {
-            if delivered[i].contains(&seq) {
-                c.delivered += 1;
-                b.delivered += size(&delivered_bytes[i], seq);
-            } else if let Some(&bytes) = carried[i].get(&seq) {
-                c.carried += 1;
-                b.carried += bytes;
-            } else if h.buffered.contains(&seq) {
-                c.buffered += 1;
-                b.buffered += size(&h.buffered_bytes, seq);
-            } else if h.dropped.contains(&seq) {
-                c.dropped += 1;
-                b.dropped += size(&h.dropped_bytes, seq);
-            } else {
-                c.lost += 1;
-            }
-        }
-        // Bytes in no place (or more in places than were produced) break
-        // the accounting as a lost reading does.
-        let placed = b.delivered + b.carried + b.buffered + b.dropped;
-        b.lost = b.produced.saturating_sub(placed);
-        // A ledger row outside 1..=produced would be a reading nobody made.
-        let phantom = delivered[i].iter().filter(|&&s| s == 0 || s > h.produced).count() as u64;
-        holds &= c.lost == 0 && phantom == 0 && placed == b.produced;
-        summary.totals.add(&c);
-        summary.bytes.add(&b);
-        summary.sinks.insert(sink.id.clone(), c);
-    }
-    summary.accounting_holds = holds && rows == summary.totals.delivered;
-    summary.age_of_information_min = Spread::of(ages);
-    let lat = std::fs::read_to_string(dir.allocator_stats()).unwrap_or_default();
-    let lat = replan_latencies(&lat);
-    summary.replan_latency_us = lat.all;
-    summary.replan_latency_by_trigger_us = lat.by_trigger;
-    summary.event_read_delay_by_trigger_us = lat.read_by_trigger;
-    // How a process was scheduled, as its last incarnation wrote it.
-    let scheduling =
-        |path: PathBuf| std::fs::read_to_string(path).map_or_else(|_| "unknown".into(), |t| t.trim().to_owned());
-    summary.allocator_scheduling = scheduling(dir.allocator_scheduling());
-    let mut lags = Vec::new();
-    for u in 0..p.uavs.len() {
-        *summary.uav_scheduling.entry(scheduling(dir.uav_scheduling(u))).or_default() += 1;
-        for a in Arrivals::read(dir, u) {
-            deviations.push(a.deviation);
-            lags.extend(a.lag);
+    Ok(held)
+}
+
+/// One sink's readings, each in the first place it is found (delivered,
+/// on board, buffered, dropped; else lost), counted and in bytes; and
+/// whether its accounting holds: nothing lost, no bytes out of place, no
+/// ledger row of a reading it never made.
+fn account(h: &Held, delivered: &HashMap<u64, u64>, carried: &HashMap<u64, u64>) -> (Counts, Counts, bool) {
+    let mut c = Counts { produced: h.produced, ..Counts::default() };
+    let mut b = Counts { produced: h.produced_bytes, ..Counts::default() };
+    let size = |m: &HashMap<u64, u64>, seq| m.get(&seq).copied().unwrap_or(0);
+    for seq in 1..=h.produced {
+        if let Some(&bytes) = delivered.get(&seq) {
+            c.delivered += 1;
+            b.delivered += bytes;
+        } else if let Some(&bytes) = carried.get(&seq) {
+            c.carried += 1;
+            b.carried += bytes;
+        } else if h.buffered.contains(&seq) {
+            c.buffered += 1;
+            b.buffered += size(&h.buffered_bytes, seq);
+        } else if h.dropped.contains(&seq) {
+            c.dropped += 1;
+            b.dropped += size(&h.dropped_bytes, seq);
+        } else {
+            c.lost += 1;
         }
     }
-    conf.arrival_deviation_min = Spread::of(deviations);
-    conf.model_lag_min = Spread::of(lags);
-    // The first event plan of each round is what the round was planned to
-    // cost (later lines are re-plans and background improvements).
+    // Bytes in no place (or more in places than were produced) break the
+    // accounting as a lost reading does.
+    let placed = b.delivered + b.carried + b.buffered + b.dropped;
+    b.lost = b.produced.saturating_sub(placed);
+    // A ledger row outside 1..=produced would be a reading nobody made.
+    let phantom = delivered.keys().filter(|&&s| s == 0 || s > h.produced).count() as u64;
+    let sound = c.lost == 0 && phantom == 0 && placed == b.produced;
+    (c, b, sound)
+}
+
+/// What each round was planned to cost: its first event plan (later lines
+/// are re-plans and background improvements).
+fn planned_rounds(dir: &RunDir) -> BTreeMap<u32, f64> {
     let plans = std::fs::read_to_string(dir.allocator_plans()).unwrap_or_default();
     let mut planned: BTreeMap<u32, f64> = BTreeMap::new();
     for line in plans.lines().filter_map(|l| serde_json::from_str::<PlanLine>(l).ok()) {
@@ -428,16 +488,7 @@ pub fn compute(dir: &RunDir, p: &Problem, sink_procs: usize) -> Result<Summary, 
             planned.entry(line.round).or_insert(line.z);
         }
     }
-    conf.rounds = planned
-        .iter()
-        .map(|(&round, &planned_z)| RoundConformance {
-            round,
-            planned_z,
-            realised_z: realised.get(&round).copied().unwrap_or(0.0),
-        })
-        .collect();
-    summary.conformance = conf;
-    Ok(summary)
+    planned
 }
 
 /// `1.50 MiB`, `312 B`.

@@ -3,10 +3,10 @@
 //! wake-up at once, spinning briefly first (what the UAVs do), or both
 //! sides busy-polling.
 
-use std::sync::{Arc, Barrier};
+use std::sync::Barrier;
 use std::time::{Duration, Instant};
 
-use datamule_abi::topic;
+use datamule_abi::topic::{self, Topic, Wake};
 use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest};
 use datamule_abi::{Header, Reading, MAC_LEN, MAX_BATCH};
@@ -86,226 +86,300 @@ pub(crate) fn answer_pingpong(
     iters: usize,
 ) -> Result<(Vec<f64>, f64), IpcError> {
     let (service, server_wake) = match path {
-        "collect" => (topic::COLLECT.name_of(0), (&topic::WAKE_SINK, 0)),
-        _ => (topic::DELIVER.name_of(0), (&topic::WAKE_LEDGER, 0)),
+        "collect" => (topic::COLLECT.name_of(0), &topic::WAKE_SINK),
+        _ => (topic::DELIVER.name_of(0), &topic::WAKE_LEDGER),
     };
-    // Named in every error of both threads (a few bytes, once per run).
-    let service: &'static str = Box::leak(service.into_boxed_str());
     let prefix = format!("dmbench{:x}_", wall_ns() & 0xffff_ffff);
     let config = ipc::run_config(&prefix)?;
     let owner = ipc::node(&config, "bench")?;
     let services = ipc::create_all(&owner, &ipc::RunSize { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
-    let warm = iters / 10 + 5;
-    let barrier = Arc::new(Barrier::new(2));
+    let trial = Trial { collect: path == "collect", load, wait, iters, warm: iters / 10 + 5, service, server_wake };
+    let barrier = Barrier::new(2);
     // A store's hand-over: the UAV says when it has dropped what it took,
     // the sink when it has written its next staged samples.
     let (done_tx, done_rx) = crossbeam_channel::unbounded::<()>();
     let (ready_tx, ready_rx) = crossbeam_channel::unbounded::<()>();
-    let fail = move |action: &'static str| move |e: &dyn std::fmt::Debug| IpcError::described(action, service, e);
-    let (c2, b2, l2) = (config.clone(), barrier.clone(), load.clone());
-    let server = std::thread::spawn(move || -> Result<f64, IpcError> {
-        pin(cores.1);
-        let node = ipc::node(&c2, "server")?;
-        let listener = ipc::listener(&node, server_wake.0, server_wake.1)?;
+    let (client, server) = std::thread::scope(|scope| {
+        let server = scope.spawn(|| {
+            pin(cores.1);
+            trial.serve(&config, &barrier, &done_rx, &ready_tx)
+        });
+        let client = scope.spawn(|| {
+            pin(cores.0);
+            trial.ask(&config, &barrier, &done_tx, &ready_rx)
+        });
+        (client.join(), server.join())
+    });
+    let (rtts, client_cpu) = client.map_err(|_| trial.fail("join")(&"client thread panicked"))??;
+    let server_cpu = server.map_err(|_| trial.fail("join")(&"server thread panicked"))??;
+    drop(services);
+    drop(owner);
+    domain::remove_shm(&prefix);
+    Ok((rtts, (client_cpu + server_cpu) / iters as f64))
+}
+
+/// One answer-wait trial: what both its threads share.
+struct Trial {
+    /// The collect path (else deliver).
+    collect: bool,
+    load: Load,
+    wait: AnswerWait,
+    iters: usize,
+    /// Round trips before the measured ones.
+    warm: usize,
+    /// The service asked, named in every error.
+    service: String,
+    /// The server's wake-up (instance 0).
+    server_wake: &'static Topic<Wake>,
+}
+
+/// The server's ports: a sink's or the ledger's.
+enum Port {
+    Collect(ipc::CollectServer),
+    Deliver(ipc::DeliverServer),
+}
+
+/// What a store-backed server keeps between hand-overs.
+struct Sink {
+    store: SinkStore,
+    stage: datamule_sinks::Stage,
+}
+
+impl Trial {
+    fn fail(&self, action: &'static str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError + '_ {
+        move |e| IpcError::described(action, &self.service, e)
+    }
+
+    /// The server thread: answer every request as the sink process (or
+    /// the ledger) does. Its CPU ns over the measured round trips.
+    fn serve(
+        &self,
+        config: &iceoryx2::config::Config,
+        barrier: &Barrier,
+        done: &crossbeam_channel::Receiver<()>,
+        ready: &crossbeam_channel::Sender<()>,
+    ) -> Result<f64, IpcError> {
+        let node = ipc::node(config, "server")?;
+        let listener = ipc::listener(&node, self.server_wake, 0)?;
         let notifier = ipc::notifier(&node, &topic::WAKE_UAV, 0)?;
-        let mut store = match &l2 {
-            Load::Store { path, .. } => Some(open_store(path).map_err(|e| fail("open the sink buffer")(&e))?),
+        let mut sink = match &self.load {
+            Load::Store { path, reading_bytes, staged } => {
+                let store = open_store(path).map_err(|e| self.fail("open the sink buffer")(&e))?;
+                let stage = if *staged {
+                    let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: *reading_bytes }];
+                    datamule_sinks::Stage::open(&node, 0, &hosted)?
+                } else {
+                    datamule_sinks::Stage::off()
+                };
+                let mut sink = Sink { store, stage };
+                stage_all(&mut sink.store, &mut sink.stage, -1.0).map_err(|e| self.fail("stage")(&e))?;
+                Some(sink)
+            }
             Load::Synthetic { .. } => None,
         };
-        let mut stage = match &l2 {
-            Load::Store { reading_bytes, staged: true, .. } => {
-                let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: *reading_bytes }];
-                datamule_sinks::Stage::open(&node, 0, &hosted)?
-            }
-            _ => datamule_sinks::Stage::off(),
+        let port = if self.collect {
+            Port::Collect(ipc::collect_server(&node, 0)?)
+        } else {
+            Port::Deliver(ipc::deliver_server(&node)?)
         };
-        let collect = if path == "collect" { Some(ipc::collect_server(&node, 0)?) } else { None };
-        let deliver = if path == "deliver" { Some(ipc::deliver_server(&node)?) } else { None };
-        if let Some(st) = store.as_mut() {
-            stage_all(st, &mut stage, -1.0).map_err(|e| fail("stage")(&e))?;
-        }
-        b2.wait();
+        barrier.wait();
         let mut cpu = 0.0;
-        for i in 0..iters + warm {
-            if i == warm {
+        for i in 0..self.iters + self.warm {
+            if i == self.warm {
                 cpu = thread_cpu_ns();
             }
-            loop {
-                let served = match (&collect, &deliver) {
-                    (Some(port), _) => match port.receive() {
-                        Ok(Some(req)) => {
-                            match (&mut store, &l2) {
-                                (Some(st), _) => {
-                                    // The sink's hand-over: rows chosen and
-                                    // marked (an infinitely negative lease
-                                    // hands them every time), staged
-                                    // samples sent, payloads read into the
-                                    // batches.
-                                    let r: CollectRequest = *req.payload();
-                                    let now = i as f64;
-                                    let handed =
-                                        st.choose(0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS).concat();
-                                    if handed.is_empty() {
-                                        return Err(fail("hand over")(&"nothing to hand over"));
-                                    }
-                                    let staged = stage.send(&handed, &r, Header::default());
-                                    datamule_sinks::send_batches(st, &req, 0, &handed, &staged, Header::default);
-                                    drop(req);
-                                    if wait != AnswerWait::BusyPoll {
-                                        let _ = notifier.notify();
-                                    }
-                                    st.mark_handed(0, 0, now, handed.iter(), staged.len())
-                                        .map_err(|e| fail("mark")(&e))?;
-                                    // Once the UAV has dropped them, the
-                                    // next staged samples are written.
-                                    let _ = done_rx.recv();
-                                    stage_all(st, &mut stage, i as f64 + 0.5).map_err(|e| fail("stage")(&e))?;
-                                    let _ = ready_tx.send(());
-                                }
-                                (None, Load::Synthetic { readings, bytes }) => {
-                                    synthetic_answer(&req, *readings, *bytes).map_err(|e| fail("answer")(&e))?
-                                }
-                                (None, Load::Store { .. }) => unreachable!("a store load has a store"),
-                            }
-                            true
-                        }
-                        _ => false,
-                    },
-                    (None, Some(port)) => match port.receive() {
-                        Ok(Some(req)) => {
-                            // As the ledger does: copied out first.
-                            let d: Delivery = *req.user_header();
-                            let body = req.payload().to_vec();
-                            ipc::give_back_read_pages(&req);
-                            std::hint::black_box((&d, &body));
-                            let _ = req.send_copy(DeliveryAck { accepted: d.count, ..DeliveryAck::default() });
-                            true
-                        }
-                        _ => false,
-                    },
-                    (None, None) => unreachable!("one path is served"),
-                };
-                if served {
-                    break;
-                }
-                if wait == AnswerWait::BusyPoll {
+            while !self.serve_one(&port, sink.as_mut(), i, &notifier, done, ready)? {
+                if self.wait == AnswerWait::BusyPoll {
                     std::hint::spin_loop();
                 } else {
                     let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
                 }
             }
             // (A store's answer has woken the UAV already.)
-            if wait != AnswerWait::BusyPoll && store.is_none() {
+            if self.wait != AnswerWait::BusyPoll && sink.is_none() {
                 let _ = notifier.notify();
             }
         }
         Ok(thread_cpu_ns() - cpu)
-    });
-    let client = std::thread::spawn(move || -> Result<(Vec<f64>, f64), IpcError> {
-        pin(cores.0);
-        let node = ipc::node(&config, "client")?;
+    }
+
+    /// Answer the request waiting, if one is; whether one was.
+    fn serve_one(
+        &self,
+        port: &Port,
+        sink: Option<&mut Sink>,
+        i: usize,
+        notifier: &ipc::Notifier,
+        done: &crossbeam_channel::Receiver<()>,
+        ready: &crossbeam_channel::Sender<()>,
+    ) -> Result<bool, IpcError> {
+        match port {
+            Port::Collect(port) => {
+                let Ok(Some(req)) = port.receive() else { return Ok(false) };
+                match (sink, &self.load) {
+                    (Some(Sink { store: st, stage }), _) => {
+                        // The sink's hand-over: rows chosen and marked (an
+                        // infinitely negative lease hands them every
+                        // time), staged samples sent, payloads read into
+                        // the batches.
+                        let r: CollectRequest = *req.payload();
+                        let now = i as f64;
+                        let handed = st.choose(0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS).concat();
+                        if handed.is_empty() {
+                            return Err(self.fail("hand over")(&"nothing to hand over"));
+                        }
+                        let staged = stage.send(&handed, &r, Header::default());
+                        datamule_sinks::send_batches(st, &req, 0, &handed, &staged, Header::default);
+                        drop(req);
+                        if self.wait != AnswerWait::BusyPoll {
+                            let _ = notifier.notify();
+                        }
+                        st.mark_handed(0, 0, now, handed.iter(), staged.len()).map_err(|e| self.fail("mark")(&e))?;
+                        // Once the UAV has dropped them, the next staged
+                        // samples are written.
+                        let _ = done.recv();
+                        stage_all(st, stage, i as f64 + 0.5).map_err(|e| self.fail("stage")(&e))?;
+                        let _ = ready.send(());
+                    }
+                    (None, Load::Synthetic { readings, bytes }) => {
+                        synthetic_answer(&req, *readings, *bytes).map_err(|e| self.fail("answer")(&e))?
+                    }
+                    (None, Load::Store { .. }) => unreachable!("a store load has a store"),
+                }
+            }
+            Port::Deliver(port) => {
+                let Ok(Some(req)) = port.receive() else { return Ok(false) };
+                // As the ledger does: copied out first.
+                let d: Delivery = *req.user_header();
+                let body = req.payload().to_vec();
+                ipc::give_back_read_pages(&req);
+                std::hint::black_box((&d, &body));
+                let _ = req.send_copy(DeliveryAck { accepted: d.count, ..DeliveryAck::default() });
+            }
+        }
+        Ok(true)
+    }
+
+    /// The client thread: ask as the UAV does and time each round trip.
+    /// The round trips (ns) and its CPU ns over them.
+    fn ask(
+        &self,
+        config: &iceoryx2::config::Config,
+        barrier: &Barrier,
+        done: &crossbeam_channel::Sender<()>,
+        ready: &crossbeam_channel::Receiver<()>,
+    ) -> Result<(Vec<f64>, f64), IpcError> {
+        let node = ipc::node(config, "client")?;
         let listener = ipc::listener(&node, &topic::WAKE_UAV, 0)?;
-        let notifier = ipc::notifier(&node, server_wake.0, server_wake.1)?;
-        let collect = if path == "collect" { Some(ipc::collect_client(&node, 0)?) } else { None };
-        let deliver = if path == "deliver" { Some(ipc::deliver_client(&node)?) } else { None };
-        let staged_in = if path == "collect" { Some(ipc::payload_subscriber(&node, 0)?) } else { None };
+        let notifier = ipc::notifier(&node, self.server_wake, 0)?;
+        let (collect, deliver, staged_in) = if self.collect {
+            (Some(ipc::collect_client(&node, 0)?), None, Some(ipc::payload_subscriber(&node, 0)?))
+        } else {
+            (None, Some(ipc::deliver_client(&node)?), None)
+        };
         barrier.wait();
         std::thread::sleep(Duration::from_millis(10));
-        let mut rtts = Vec::with_capacity(iters);
+        let mut rtts = Vec::with_capacity(self.iters);
         let mut cpu = 0.0;
-        let mut carried = Vec::new();
         let mut pool = datamule_uavs::onboard::Pool::new(None);
-        for i in 0..iters + warm {
-            if i == warm {
+        for i in 0..self.iters + self.warm {
+            if i == self.warm {
                 cpu = thread_cpu_ns();
             }
             let start = Instant::now();
-            let mut done = false;
+            let wake = || {
+                if self.wait != AnswerWait::BusyPoll {
+                    let _ = notifier.notify();
+                }
+            };
             match (&collect, &deliver) {
                 (Some(port), _) => {
-                    let req = CollectRequest {
-                        uav: 0,
-                        sink: 0,
-                        max_bytes: u64::MAX,
-                        max_staged: ipc::MAX_HELD_STAGED as u32,
-                        header: Header { seq: i as u64, ..Header::default() },
-                        _reserved: 0,
-                    };
-                    let pending = port.send_copy(req).map_err(|e| fail("send")(&e))?;
-                    if wait != AnswerWait::BusyPoll {
-                        let _ = notifier.notify();
-                    }
-                    // As the UAV does: the header copied out, each payload
-                    // checked and copied into its own memory.
-                    let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
-                    let mut expect = Vec::new();
-                    let mut poll = || {
-                        while let Ok(Some(r)) = pending.receive() {
-                            let (b, _) =
-                                datamule_uavs::take_answer(&r, 0, &mut hold, &mut pool, &mut carried, &mut expect);
-                            if b.more == 0 {
-                                done = true;
-                            }
-                        }
-                        done
-                    };
-                    wait_for(wait, &mut poll, &listener);
-                    // As the UAV does: staged samples taken once their
-                    // batches are in.
-                    let listed = carried.len() + expect.len();
-                    if let (Some(sub), false) = (&staged_in, expect.is_empty()) {
-                        datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, &mut carried);
-                    }
-                    if carried.len() < listed {
-                        return Err(fail("take")(&"a reading listed was not taken"));
-                    }
-                    if i >= warm {
+                    self.collect_once(port, staged_in.as_ref(), i, &mut pool, wake, &listener)?;
+                    if i >= self.warm {
                         rtts.push(start.elapsed().as_nanos() as f64);
                     }
-                    std::hint::black_box(&carried);
-                    // Delivered at once: the buffers go back to the pool,
-                    // the staged samples to the sink.
-                    for c in carried.drain(..) {
-                        if let datamule_uavs::Payload::Own(b) = c.payload {
-                            pool.give(b, 0);
-                        }
+                    if matches!(self.load, Load::Store { .. }) {
+                        let _ = done.send(());
+                        let _ = ready.recv();
                     }
-                    if matches!(load, Load::Store { .. }) {
-                        let _ = done_tx.send(());
-                        let _ = ready_rx.recv();
-                    }
-                    continue;
                 }
                 (None, Some(port)) => {
-                    let Load::Synthetic { readings, bytes } = load else { unreachable!("deliveries are synthetic") };
-                    let pending = synthetic_delivery(port, readings, bytes).map_err(|e| fail("send")(&e))?;
-                    if wait != AnswerWait::BusyPoll {
-                        let _ = notifier.notify();
-                    }
+                    let Load::Synthetic { readings, bytes } = self.load else {
+                        unreachable!("deliveries are synthetic")
+                    };
+                    let pending = synthetic_delivery(port, readings, bytes).map_err(|e| self.fail("send")(&e))?;
+                    wake();
+                    let mut answered = false;
                     let mut poll = || {
                         if let Ok(Some(a)) = pending.receive() {
                             std::hint::black_box(*a.payload());
-                            done = true;
+                            answered = true;
                         }
-                        done
+                        answered
                     };
-                    wait_for(wait, &mut poll, &listener);
+                    wait_for(self.wait, &mut poll, &listener);
+                    if i >= self.warm {
+                        rtts.push(start.elapsed().as_nanos() as f64);
+                    }
                 }
                 (None, None) => unreachable!("one path is asked"),
             }
-            if i >= warm {
-                rtts.push(start.elapsed().as_nanos() as f64);
+        }
+        Ok((rtts, thread_cpu_ns() - cpu))
+    }
+
+    /// One hand-over asked and taken as the UAV takes it (the header
+    /// copied out, each payload checked and copied into its own memory,
+    /// staged samples once their batches are in), then delivered at once:
+    /// the buffers go back to the pool, the staged samples to the sink.
+    fn collect_once(
+        &self,
+        port: &ipc::CollectClient,
+        staged_in: Option<&ipc::PayloadSubscriber>,
+        i: usize,
+        pool: &mut datamule_uavs::onboard::Pool,
+        wake: impl Fn(),
+        listener: &ipc::Listener,
+    ) -> Result<(), IpcError> {
+        let req = CollectRequest {
+            uav: 0,
+            sink: 0,
+            max_bytes: u64::MAX,
+            max_staged: ipc::MAX_HELD_STAGED as u32,
+            header: Header { seq: i as u64, ..Header::default() },
+            _reserved: 0,
+        };
+        let pending = port.send_copy(req).map_err(|e| self.fail("send")(&e))?;
+        wake();
+        let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
+        let mut carried = Vec::new();
+        let mut expect = Vec::new();
+        let mut done = false;
+        let mut poll = || {
+            while let Ok(Some(r)) = pending.receive() {
+                let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, pool, &mut carried, &mut expect);
+                if b.more == 0 {
+                    done = true;
+                }
+            }
+            done
+        };
+        wait_for(self.wait, &mut poll, listener);
+        let listed = carried.len() + expect.len();
+        if let (Some(sub), false) = (staged_in, expect.is_empty()) {
+            datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, &mut carried);
+        }
+        if carried.len() < listed {
+            return Err(self.fail("take")(&"a reading listed was not taken"));
+        }
+        std::hint::black_box(&carried);
+        for c in carried {
+            if let datamule_uavs::Payload::Own(b) = c.payload {
+                pool.give(b, 0);
             }
         }
-        let client_cpu = thread_cpu_ns() - cpu;
-        Ok((rtts, client_cpu))
-    });
-    let (rtts, client_cpu) = client.join().map_err(|_| fail("join")(&"client thread panicked"))??;
-    let server_cpu = server.join().map_err(|_| fail("join")(&"server thread panicked"))??;
-    drop(services);
-    drop(owner);
-    domain::remove_shm(&prefix);
-    Ok((rtts, (client_cpu + server_cpu) / iters as f64))
+        Ok(())
+    }
 }
 
 /// Stage every reading of sink 0 in `st` (read from the buffer, as the
