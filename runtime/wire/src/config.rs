@@ -145,6 +145,11 @@ pub struct Rule {
 pub struct Place(String);
 
 impl Place {
+    /// A file without a line (one written by the runtime, `run.json`).
+    pub fn named(file: String) -> Place {
+        Place(file)
+    }
+
     fn of(scenario: &Scenario, field: Option<&str>) -> Place {
         let keys: Vec<&str> = std::iter::once("runtime").chain(field).collect();
         match scenario.locate(&keys) {

@@ -20,7 +20,7 @@ use thiserror::Error;
 
 use crate::authority::Member;
 use crate::clock::SimClock;
-use crate::config::{RuntimeConfig, RuntimeConfigError};
+use crate::config::{Place, Rule, RuntimeConfig, RuntimeConfigError};
 
 /// Facts every child needs, written once by the supervisor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -221,7 +221,13 @@ impl RunDir {
     pub fn scenario(&self, info: &RunInfo) -> Result<(Scenario, RuntimeConfig), RunDirError> {
         let path = self.root.join(&info.scenario_file);
         let s = Scenario::load(&path)?;
-        Ok((s, info.runtime.clone()))
+        // The supervisor checked it before it wrote it; a child checks it
+        // again, as it checks every message: the file is the user's.
+        let cfg = info.runtime.clone();
+        cfg.validate().and_then(|()| cfg.check_sinks(&s.problem)).map_err(|Rule { field, rule }| {
+            RuntimeConfigError::Invalid { at: Place::named(self.info_path().display().to_string()), field, rule }
+        })?;
+        Ok((s, cfg))
     }
 
     /// Write the scenario text into the run directory; returns its file name.
@@ -250,4 +256,25 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirErro
         serde_json::to_string_pretty(value).map_err(|source| RunDirError::Json { path: path.to_owned(), source })?;
     std::fs::write(&tmp, text).map_err(|source| RunDirError::Io { path: tmp.clone(), source })?;
     std::fs::rename(&tmp, path).map_err(|source| RunDirError::Io { path: path.to_owned(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_child_refuses_a_run_whose_runtime_table_breaks_a_rule() {
+        let root = std::env::temp_dir().join(format!("datamule-rundir-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        let dir = RunDir::new(&root);
+        let text = include_str!("../../../scenarios/tiny.toml");
+        let file = dir.write_scenario(text, Format::Toml).unwrap();
+        let good = RunInfo { scenario_file: file, ..RunInfo::example(std::process::id()) };
+        assert!(dir.scenario(&good).is_ok(), "the run as the supervisor wrote it");
+        let mut bad = good.clone();
+        bad.runtime.time_scale = -1.0;
+        let e = dir.scenario(&bad).expect_err("a time scale below 0 is refused").to_string();
+        assert!(e.contains("run.json") && e.contains("runtime.time_scale"), "{e}");
+        let _ = std::fs::remove_dir_all(&root);
+    }
 }
