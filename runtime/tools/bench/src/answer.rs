@@ -282,6 +282,7 @@ impl Trial {
         let mut rtts = Vec::with_capacity(self.iters);
         let mut cpu = 0.0;
         let mut pool = datamule_uavs::onboard::Pool::new(None);
+        let mut carried = Vec::new();
         for i in 0..self.iters + self.warm {
             if i == self.warm {
                 cpu = thread_cpu_ns();
@@ -294,9 +295,17 @@ impl Trial {
             };
             match (&collect, &deliver) {
                 (Some(port), _) => {
-                    self.collect_once(port, staged_in.as_ref(), i, &mut pool, wake, &listener)?;
+                    self.collect_once(port, staged_in.as_ref(), i, (&mut pool, &mut carried), wake, &listener)?;
                     if i >= self.warm {
                         rtts.push(start.elapsed().as_nanos() as f64);
+                    }
+                    // Delivered at once (after the clock): the buffers go
+                    // back to the pool, the staged samples to the sink.
+                    std::hint::black_box(&carried);
+                    for c in carried.drain(..) {
+                        if let datamule_uavs::Payload::Own(b) = c.payload {
+                            pool.give(b, 0);
+                        }
                     }
                     if matches!(self.load, Load::Store { .. }) {
                         let _ = done.send(());
@@ -328,16 +337,15 @@ impl Trial {
         Ok((rtts, thread_cpu_ns() - cpu))
     }
 
-    /// One hand-over asked and taken as the UAV takes it (the header
-    /// copied out, each payload checked and copied into its own memory,
-    /// staged samples once their batches are in), then delivered at once:
-    /// the buffers go back to the pool, the staged samples to the sink.
+    /// One hand-over asked and taken into `carried` as the UAV takes it
+    /// (the header copied out, each payload checked and copied into its
+    /// own memory, staged samples once their batches are in).
     fn collect_once(
         &self,
         port: &ipc::CollectClient,
         staged_in: Option<&ipc::PayloadSubscriber>,
         i: usize,
-        pool: &mut datamule_uavs::onboard::Pool,
+        (pool, carried): (&mut datamule_uavs::onboard::Pool, &mut Vec<datamule_uavs::Carried>),
         wake: impl Fn(),
         listener: &ipc::Listener,
     ) -> Result<(), IpcError> {
@@ -352,12 +360,11 @@ impl Trial {
         let pending = port.send_copy(req).map_err(|e| self.fail("send")(&e))?;
         wake();
         let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
-        let mut carried = Vec::new();
         let mut expect = Vec::new();
         let mut done = false;
         let mut poll = || {
             while let Ok(Some(r)) = pending.receive() {
-                let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, pool, &mut carried, &mut expect);
+                let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, pool, carried, &mut expect);
                 if b.more == 0 {
                     done = true;
                 }
@@ -367,16 +374,10 @@ impl Trial {
         wait_for(self.wait, &mut poll, listener);
         let listed = carried.len() + expect.len();
         if let (Some(sub), false) = (staged_in, expect.is_empty()) {
-            datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, &mut carried);
+            datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, carried);
         }
         if carried.len() < listed {
             return Err(self.fail("take")(&"a reading listed was not taken"));
-        }
-        std::hint::black_box(&carried);
-        for c in carried {
-            if let datamule_uavs::Payload::Own(b) = c.payload {
-                pool.give(b, 0);
-            }
         }
         Ok(())
     }

@@ -13,6 +13,20 @@ pub(crate) fn pin(core: usize) {
     }
 }
 
+/// `f` run on `core`, in a thread of its own: the pinning does not stick
+/// to the caller (a pinned main thread would see one core, and place every
+/// later part on it).
+pub(crate) fn on_core<T: Send>(core: usize, f: impl FnOnce() -> T + Send) -> T {
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            pin(core);
+            f()
+        })
+        .join()
+        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })
+}
+
 pub(crate) fn thread_cpu_ns() -> f64 {
     nix::time::clock_gettime(nix::time::ClockId::CLOCK_THREAD_CPUTIME_ID)
         .map_or(0.0, |t| t.tv_sec() as f64 * 1e9 + t.tv_nsec() as f64)

@@ -25,7 +25,7 @@ use datamule_sinks::LIMITS;
 use serde::Serialize;
 
 use crate::answer::{answer_pingpong, make_store, open_store, AnswerWait, Load};
-use crate::cpu::{pin, CROSS_CORE};
+use crate::cpu::{on_core, pin, CROSS_CORE};
 use crate::stats::{combine, spread_us, TRIALS};
 use crate::BenchError;
 use datamule_supervisor::Spread;
@@ -65,9 +65,12 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
             let (rtts, _) = answer_pingpong("collect", load, AnswerWait::Adaptive, CROSS_CORE, ITERS)?;
             out.push(spread_us(rtts, false));
         }
-        ux.push(spread_us(unix_handover(&store, true).map_err(BenchError::Io)?, false));
-        ux_buffer.push(spread_us(unix_handover(&store, false).map_err(BenchError::Io)?, false));
-        let (r, c) = work_alone(&store).map_err(BenchError::Io)?;
+        // The caller's side of each on its core, in a thread of its own.
+        let ux_memory = on_core(CROSS_CORE.0, || unix_handover(&store, true));
+        ux.push(spread_us(ux_memory.map_err(BenchError::Io)?, false));
+        let ux_from_buffer = on_core(CROSS_CORE.0, || unix_handover(&store, false));
+        ux_buffer.push(spread_us(ux_from_buffer.map_err(BenchError::Io)?, false));
+        let (r, c) = on_core(CROSS_CORE.0, || work_alone(&store)).map_err(BenchError::Io)?;
         read.push(spread_us(r, false));
         copy.push(spread_us(c, false));
     }
@@ -94,7 +97,6 @@ pub(crate) fn handover(progress: &mut impl FnMut(&str)) -> Result<Vec<HandoverCa
 /// a hand-over the bytes come from the other core). A fresh buffer is made
 /// only at the first pass, which the warm-up leaves out.
 fn work_alone(store: &Path) -> std::io::Result<(Vec<f64>, Vec<f64>)> {
-    pin(CROSS_CORE.0);
     let mut st = open_store(store).map_err(std::io::Error::other)?;
     let warm = ITERS / 10 + 5;
     let (mut read, mut copy) = (Vec::with_capacity(ITERS), Vec::with_capacity(ITERS));
@@ -176,7 +178,6 @@ fn unix_handover(store: &Path, from_memory: bool) -> std::io::Result<Vec<f64>> {
         }
         Ok(())
     });
-    pin(CROSS_CORE.0);
     let mut rtts = Vec::with_capacity(ITERS);
     // The UAV's memory reused as in the run (`Pool`): buffers of the last
     // hand-over are read into again.

@@ -139,6 +139,8 @@ impl Part {
 /// Run the cases of `parts`; `progress` is told each case as it starts.
 pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
     let io = BenchError::Io;
+    // Before any part runs (a part pins its own threads only).
+    let machine = machine();
     let has = |p: Part| parts.contains(&p);
     let mut hop = Vec::new();
     for bytes in [64, 256, 4_096, 65_536].into_iter().filter(|_| has(Part::Hop)) {
@@ -247,16 +249,5 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         Default::default()
     };
     ratios.retain(|_, v| v.is_finite());
-    Ok(BenchReport {
-        machine: machine(),
-        hop,
-        bulk,
-        floor,
-        answer,
-        handover,
-        payload,
-        replan,
-        ratios,
-        idle_cpu_percent,
-    })
+    Ok(BenchReport { machine, hop, bulk, floor, answer, handover, payload, replan, ratios, idle_cpu_percent })
 }
