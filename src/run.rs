@@ -144,6 +144,13 @@ pub fn run(args: RunArgs) -> Result<()> {
     if !summary.accounting_holds {
         anyhow::bail!("the accounting does not hold: readings were lost (see summary.json)");
     }
+    if summary.ledger_never_produced + summary.ledger_conflicts > 0 {
+        anyhow::bail!(
+            "the ledger holds readings forged with the run's key: {} no sink produced, {} in doubt (see summary.json)",
+            summary.ledger_never_produced,
+            summary.ledger_conflicts
+        );
+    }
     Ok(())
 }
 

@@ -60,7 +60,11 @@ pub type Answer = (DeliveryAck, Vec<(usize, u64)>);
 /// transaction; returns each one's ack and the (sink, seq) it newly
 /// stored. A reading is stored only if its MAC verifies under `key`; one
 /// delivered twice (in two deliveries, even of one transaction) is a
-/// duplicate the second time.
+/// duplicate the second time if it is the stored one byte for byte (time,
+/// payload, MAC), and forged otherwise: two readings under one (sink, seq)
+/// that both verify mean the key has leaked, and the stored one is in
+/// doubt, so it is also counted as a conflict (`counters.conflicts`),
+/// which the summary raises.
 pub fn commit_all(
     db: &Connection,
     p: &Problem,
@@ -75,15 +79,24 @@ pub fn commit_all(
             "INSERT OR IGNORE INTO readings (sink, seq, produced_at, delivered_at, uav, base, payload, mac)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
         )?;
+        let mut stored_row =
+            tx.prepare_cached("SELECT produced_at, payload, mac FROM readings WHERE sink = ?1 AND seq = ?2")?;
         let mut total = DeliveryAck::default();
+        let mut conflicts = 0u32;
         for (d, slice) in deliveries {
-            let stored = store(&mut ins, p, key, d, slice, now)?;
+            let stored = store(&mut ins, &mut stored_row, p, key, d, slice, now, &mut conflicts)?;
             total.duplicates += stored.0.duplicates;
             total.rejected += stored.0.rejected;
             total.forged += stored.0.forged;
             out.push(stored);
         }
-        for (name, v) in [("duplicates", total.duplicates), ("rejected", total.rejected), ("forged", total.forged)] {
+        let counts = [
+            ("duplicates", total.duplicates),
+            ("rejected", total.rejected),
+            ("forged", total.forged),
+            ("conflicts", conflicts),
+        ];
+        for (name, v) in counts {
             if v > 0 {
                 tx.execute(
                     "INSERT INTO counters (name, value) VALUES (?1, ?2) ON CONFLICT(name) DO UPDATE SET value = value + ?2",
@@ -97,14 +110,18 @@ pub fn commit_all(
 }
 
 /// Store one delivery's readings with `ins` (inside the caller's
-/// transaction).
+/// transaction); a repeat is compared with its row (`stored_row`), and one
+/// that differs is counted in `conflicts`.
+#[allow(clippy::too_many_arguments)]
 fn store(
     ins: &mut rusqlite::CachedStatement<'_>,
+    stored_row: &mut rusqlite::CachedStatement<'_>,
     p: &Problem,
     key: &Key,
     d: &Delivery,
     slice: &[u8],
     now: f64,
+    conflicts: &mut u32,
 ) -> Result<Answer, rusqlite::Error> {
     let uav = p.uavs.get(d.uav as usize).map_or("?", |u| u.id.as_str());
     let base = p.bases.get(d.base as usize).map_or("?", |b| b.id.as_str());
@@ -137,8 +154,19 @@ fn store(
         if ins.execute(row)? == 1 {
             ack.accepted += 1;
             stored.push((r.sink as usize, r.seq));
-        } else {
+            continue;
+        }
+        let (at, held, mac): (f64, Option<Vec<u8>>, Option<Vec<u8>>) =
+            stored_row.query_row(params![sink.id, r.seq as i64], |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)))?;
+        let same = at.to_bits() == r.produced_at.to_bits()
+            && held.as_deref().unwrap_or_default() == payload
+            && mac.as_deref() == Some(&r.mac[..]);
+        if same {
             ack.duplicates += 1;
+        } else {
+            tracing::warn!(sink = %sink.id, seq = r.seq, "a repeat that differs from the stored reading: counted as forged");
+            ack.forged += 1;
+            *conflicts += 1;
         }
     }
     Ok((ack, stored))
@@ -236,6 +264,16 @@ mod tests {
         assert_eq!(counter(&db, "duplicates"), 3);
         let rows: i64 = db.query_row("SELECT COUNT(*) FROM readings", [], |r| r.get(0)).unwrap();
         assert_eq!(rows, 2);
+        // Sealed with the key, but not the stored reading: a forgery by
+        // someone who has the key, not a duplicate.
+        let other = b"another".to_vec();
+        let twin = Reading { mac: key.mac(sink, 1, 1.0, &other), ..good };
+        let a = one(twin, &other);
+        assert_eq!((a.accepted, a.duplicates, a.forged), (0, 0, 1));
+        let later = Reading { produced_at: 1.5, mac: key.mac(sink, 1, 1.5, &payload), ..good };
+        assert_eq!(one(later, &payload).forged, 1, "the same bytes at another time");
+        assert_eq!((counter(&db, "conflicts"), counter(&db, "forged")), (2, 5));
+        assert_eq!(one(good, &payload).duplicates, 1, "the stored one is still a duplicate");
         drop(db);
         let _ = std::fs::remove_file(&path);
     }
