@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use datamule_wire::authority::Role;
 use datamule_wire::rundir::RunDir;
 
 #[derive(Debug, clap::Args)]
@@ -19,26 +20,6 @@ pub struct ChildArgs {
     pub replay: bool,
 }
 
-/// Which child.
-#[derive(Debug, Clone, Copy)]
-pub enum Role {
-    Ledger,
-    Allocator,
-    Sink,
-    Uav,
-}
-
-impl Role {
-    fn name(self) -> &'static str {
-        match self {
-            Role::Ledger => "ledger",
-            Role::Allocator => "allocator",
-            Role::Sink => "sink",
-            Role::Uav => "uav",
-        }
-    }
-}
-
 /// Run a child until SIGTERM.
 pub fn child(role: Role, a: ChildArgs) -> Result<()> {
     let Some(run_dir) = &a.run_dir else {
@@ -50,6 +31,7 @@ pub fn child(role: Role, a: ChildArgs) -> Result<()> {
         Role::Allocator => datamule_allocator::run(&dir, a.incarnation, a.replay)?,
         Role::Sink => datamule_sinks::run(&dir, a.index, a.incarnation)?,
         Role::Uav => datamule_uavs::run(&dir, a.index, a.incarnation)?,
+        other => anyhow::bail!("{} is not a child the supervisor starts", other.name()),
     }
     Ok(())
 }

@@ -80,13 +80,16 @@ fn main() -> ExitCode {
             command: Some(ledger::LedgerCommand::Get { run_dir, sink, seq, out }),
             ..
         }) => ledger::get(run_dir, sink, seq, out),
+        Command::Ledger(ledger::LedgerArgs { command: Some(ledger::LedgerCommand::Verify { run_dir }), .. }) => {
+            ledger::verify(run_dir)
+        }
         Command::Ledger(a) if a.child.run_dir.is_none() => Err(anyhow::anyhow!(
-            "usage: datamule ledger get RUN_DIR SINK SEQ [--out FILE] (the ledger process itself is started by `datamule run`)"
+            "usage: datamule ledger get RUN_DIR SINK SEQ [--out FILE] | datamule ledger verify RUN_DIR (the ledger process itself is started by `datamule run`)"
         )),
-        Command::Ledger(a) => child::child(child::Role::Ledger, a.child),
-        Command::Allocator(a) => child::child(child::Role::Allocator, a),
-        Command::Sink(a) => child::child(child::Role::Sink, a),
-        Command::Uav(a) => child::child(child::Role::Uav, a),
+        Command::Ledger(a) => child::child(datamule_wire::authority::Role::Ledger, a.child),
+        Command::Allocator(a) => child::child(datamule_wire::authority::Role::Allocator, a),
+        Command::Sink(a) => child::child(datamule_wire::authority::Role::Sink, a),
+        Command::Uav(a) => child::child(datamule_wire::authority::Role::Uav, a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

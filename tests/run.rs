@@ -58,6 +58,10 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
     assert_eq!(n(b, "lost"), 0, "{s}");
     assert_eq!(n(b, "produced"), n(b, "delivered") + n(b, "buffered") + n(b, "carried") + n(b, "dropped"), "{s}");
     assert_eq!(verify_ledger(dir), n(t, "delivered"), "every row's MAC verifies");
+    let verified = Command::new(env!("CARGO_BIN_EXE_datamule")).args(["ledger", "verify"]).arg(dir).output().unwrap();
+    let said = String::from_utf8_lossy(&verified.stdout);
+    assert!(verified.status.success() && said.contains("every MAC verifies"), "{said}");
+    assert_eq!((s["ledger_never_produced"].as_u64(), s["ledger_conflicts"].as_u64()), (Some(0), Some(0)), "{s}");
     // Each arrival has its deviation and the flight model's lag behind the
     // clock, which is never negative.
     let c = &s["conformance"];
@@ -323,6 +327,9 @@ fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
     for name in ["ledger", "allocator", "sink-0", "uav-0", "uav-1"] {
         wait_ready(&dir, name, deadline);
     }
+    // (Children are non-dumpable: `datamule_wire::child::private_memory`'s
+    // test; from root, as CI runs, /proc/PID/mem opens anyway.)
+    assert!(!dir.join("key").exists(), "the readings' key is on disk during the run");
     let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
         .args(["--run-dir", dir.to_str().unwrap(), "--attack", "messages"])
         .stdin(Stdio::piped())

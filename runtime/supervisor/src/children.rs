@@ -41,8 +41,10 @@ impl Children {
     /// The children of a run of `problem`: ledger, allocator, the sink
     /// processes, the UAVs, in start order. `launch_prefix`: programs to
     /// start named children (or every child of a role) under.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         dir: &RunDir,
+        key: &Key,
         cfg: &RuntimeConfig,
         sink_procs: usize,
         uavs: usize,
@@ -55,7 +57,6 @@ impl Children {
         list.extend((0..uavs).map(|u| Supervised::new(Role::Uav, u)));
         // Only the sinks (which seal readings) and the ledger (which
         // verifies them) are given the run's key.
-        let key = Key::load(&dir.key())?;
         for c in list.iter_mut().filter(|c| matches!(c.role, Role::Sink | Role::Ledger)) {
             c.key = Some(key.clone());
         }

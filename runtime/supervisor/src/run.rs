@@ -46,7 +46,7 @@ pub fn run_watched<'w>(
     mut watcher: Option<&mut (dyn Watcher + 'w)>,
 ) -> Result<Summary, SupervisorError> {
     let started = Instant::now();
-    let Setup { scenario, cfg, dir, mut info } = Setup::prepare(opts)?;
+    let Setup { scenario, cfg, dir, mut info, key } = Setup::prepare(opts)?;
     let p = &scenario.problem;
     let mut domain = Domain::open(
         &info,
@@ -59,6 +59,7 @@ pub fn run_watched<'w>(
     )?;
     let mut children = Children::new(
         &dir,
+        &key,
         &cfg,
         info.sink_procs,
         p.uavs.len(),
@@ -87,6 +88,9 @@ pub fn run_watched<'w>(
         w.before_stop(&children.list);
     }
     children.stop();
+    // Every process that held the key has stopped: it goes on disk now,
+    // for `datamule ledger verify` (however the flight ended).
+    key.write_new(&dir.key())?;
     let leftover = domain.close(&info.prefix);
     if let (true, Some(c)) = (leftover > 0, &opts.console) {
         let s = if leftover == 1 { "y" } else { "ies" };
@@ -130,6 +134,8 @@ struct Setup {
     cfg: RuntimeConfig,
     dir: RunDir,
     info: RunInfo,
+    /// The readings' MAC key, in memory until the run ends.
+    key: datamule_wire::seal::Key,
 }
 
 impl Setup {
@@ -150,6 +156,11 @@ impl Setup {
             solver: opts.solver,
             reading_bytes: opts.reading_bytes,
         })?;
+        // The supervisor holds the readings' key in memory: not readable
+        // through /proc by another process of the same user.
+        if let Err(e) = datamule_wire::child::private_memory() {
+            tracing::warn!("cannot make the supervisor non-dumpable: {e}");
+        }
         // The run directory, its logs, ledger and buffers are the user's
         // alone: children inherit the mask.
         nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077));
@@ -162,9 +173,9 @@ impl Setup {
             return Err(SupervisorError::RunDirInUse(root));
         }
         dir.create()?;
-        // The MAC key of the run's readings (sinks and ledger get it on
-        // their standard input, `Children`).
-        datamule_wire::seal::Key::create(&dir.key())?;
+        // The MAC key of the run's readings: sinks and ledger get it on
+        // their standard input (`Children`); on disk only once the run ends.
+        let key = datamule_wire::seal::Key::generate()?;
         let scenario_file = dir.write_scenario(&text, format)?;
         let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
         let info = RunInfo {
@@ -181,7 +192,7 @@ impl Setup {
             runtime: cfg.clone(),
         };
         write_json(&dir.info_path(), &info)?;
-        Ok(Setup { scenario, cfg, dir, info })
+        Ok(Setup { scenario, cfg, dir, info, key })
     }
 }
 

@@ -83,6 +83,14 @@ pub struct Child {
     refusals: RefCell<Refusals>,
 }
 
+/// Make this process non-dumpable: nothing of its memory (the keys it is
+/// given) is readable through `/proc/PID/mem` by another process of the
+/// same user (root still can), and no core file is written. The flag does
+/// not survive `exec`: each child sets it itself.
+pub fn private_memory() -> nix::Result<()> {
+    nix::sys::prctl::set_dumpable(false)
+}
+
 impl Child {
     /// Read the run directory and its scenario, make the node of `role` on
     /// the run's prefix, subscribe to run control, listen on the role's own
@@ -91,6 +99,9 @@ impl Child {
     /// started ([`crate::authority`]).
     pub fn open(dir: &RunDir, role: Member, incarnation: u32) -> Result<Child, ChildSetupError> {
         let Some((wake_topic, wake_key)) = role.wake() else { return Err(ChildSetupError::NotAChild) };
+        if let Err(e) = private_memory() {
+            tracing::warn!("cannot make this process non-dumpable: {e}");
+        }
         let node_name = role.node_name(incarnation);
         let child_name = role.name();
         let info = dir.read_info()?;
@@ -340,5 +351,14 @@ fn await_listed(dir: &RunDir, name: &str, incarnation: u32, timeout: Duration) -
             });
         }
         std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn private_memory_makes_the_process_non_dumpable() {
+        super::private_memory().unwrap();
+        assert!(!nix::sys::prctl::get_dumpable().unwrap());
     }
 }

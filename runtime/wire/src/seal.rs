@@ -2,9 +2,12 @@
 //! and the payload generator of the sinks.
 //!
 //! The layout is a contract (an independent script can verify a ledger):
-//! - the key is the 32 raw bytes of `RUN_DIR/key` (mode 0600, made by the
-//!   supervisor, which hands it to the sinks and the ledger only, on their
-//!   standard input);
+//! - the key is 32 random bytes made by the supervisor, which hands it to
+//!   the sinks and the ledger only, on their standard input, and keeps it
+//!   off the disk while the run goes on (a process of the same user could
+//!   read a file, and seal forgeries); when the run ends the supervisor
+//!   writes it to `RUN_DIR/key` (mode 0600), so the ledger can be checked
+//!   afterwards (`datamule ledger verify`);
 //! - a reading's MAC is BLAKE3's keyed hash of the sink id as UTF-8, one
 //!   zero byte, seq as u64 little-endian, produced_at as f64 little-endian,
 //!   then the payload.
@@ -47,16 +50,21 @@ impl Key {
         &self.0
     }
 
-    /// A fresh key from the system's random source, written to `path`
-    /// (created, mode 0600; an existing file is an error).
-    pub fn create(path: &Path) -> Result<Key, KeyError> {
-        let io = |source| KeyError::Io { path: path.display().to_string(), source };
+    /// A fresh key from the system's random source, in memory only.
+    pub fn generate() -> Result<Key, KeyError> {
+        let io = |source| KeyError::Io { path: "/dev/urandom".into(), source };
         let mut bytes = [0u8; MAC_LEN];
         std::fs::File::open("/dev/urandom").and_then(|mut f| f.read_exact(&mut bytes)).map_err(io)?;
+        Ok(Key(bytes))
+    }
+
+    /// Write the key to `path` (created, mode 0600; an existing file is an
+    /// error: a key is never replaced).
+    pub fn write_new(&self, path: &Path) -> Result<(), KeyError> {
+        let io = |source| KeyError::Io { path: path.display().to_string(), source };
         use std::os::unix::fs::OpenOptionsExt;
         let mut f = std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).open(path).map_err(io)?;
-        f.write_all(&bytes).and_then(|()| f.sync_all()).map_err(io)?;
-        Ok(Key(bytes))
+        f.write_all(&self.0).and_then(|()| f.sync_all()).map_err(io)
     }
 
     /// Read a key: exactly its 32 bytes.
@@ -74,7 +82,8 @@ impl Key {
         )
     }
 
-    /// Read `RUN_DIR/key` (the summary and `datamule ledger get`).
+    /// Read `RUN_DIR/key` once the run has ended (`datamule ledger get`
+    /// and `verify`).
     pub fn load(path: &Path) -> Result<Key, KeyError> {
         let f =
             std::fs::File::open(path).map_err(|source| KeyError::Io { path: path.display().to_string(), source })?;
@@ -136,10 +145,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("key");
         let _ = std::fs::remove_file(&path);
-        let key = Key::create(&path).unwrap();
+        let key = Key::generate().unwrap();
+        assert!(!path.exists(), "made in memory");
+        key.write_new(&path).unwrap();
         assert_eq!(std::fs::metadata(&path).unwrap().permissions().mode() & 0o777, 0o600);
         assert_eq!(Key::load(&path).unwrap(), key);
-        assert!(Key::create(&path).is_err(), "an existing key is never replaced");
+        assert!(Key::generate().unwrap().write_new(&path).is_err(), "an existing key is never replaced");
         assert!(Key::read_from(&b"short"[..], "stdin").is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -61,6 +61,32 @@ pub fn get(db: &Connection, sink: &str, seq: u64) -> Result<Option<Stored>, rusq
     .optional()
 }
 
+/// Every reading the ledger holds, payload included, one at a time
+/// (`datamule ledger verify`); how many.
+pub fn each_stored(db: &Connection, mut f: impl FnMut(Stored)) -> Result<u64, rusqlite::Error> {
+    let mut q = db.prepare("SELECT sink, seq, produced_at, delivered_at, uav, base, payload, mac FROM readings")?;
+    let mut rows = q.query([])?;
+    let mut n = 0;
+    while let Some(r) = rows.next()? {
+        let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(6)?.unwrap_or_default();
+        f(Stored {
+            row: Row {
+                sink: r.get(0)?,
+                seq: r.get::<_, i64>(1)? as u64,
+                produced_at: r.get(2)?,
+                delivered_at: r.get(3)?,
+                bytes: payload.len() as u64,
+            },
+            uav: r.get(4)?,
+            base: r.get(5)?,
+            payload,
+            mac: r.get::<_, Option<Vec<u8>>>(7)?.unwrap_or_default(),
+        });
+        n += 1;
+    }
+    Ok(n)
+}
+
 /// Open a ledger for reading only (the summary, the soak's checks, the
 /// supervisor's progress line): it never takes a write lock.
 pub fn open_read_only(path: &Path) -> Result<Connection, rusqlite::Error> {
