@@ -338,11 +338,13 @@ fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
         .spawn()
         .unwrap();
     // Each receiver has counted what it refused: two telemetry messages
-    // and a readiness at the allocator, the collect request at sink 0, the
-    // delivery at the ledger.
+    // and a readiness at the allocator, the telemetry and a heartbeat at
+    // the supervisor, the collect request at sink 0, the delivery at the
+    // ledger.
     let state = dir.join("state");
     common::wait_on_files(&state, deadline, "the refusals counted", || {
         (refused(&dir, "allocator", "unauthorised") >= 3
+            && refused(&dir, "supervisor", "unauthorised") >= 3
             && refused(&dir, "sink-0", "unauthorised") >= 1
             && refused(&dir, "ledger", "unauthorised") >= 1)
             .then_some(())
@@ -390,6 +392,49 @@ fn forgeries_from_another_process_are_refused_counted_and_change_nothing() {
         )
         .unwrap();
     assert_eq!(bad, 0);
+}
+
+#[test]
+fn messages_with_a_spoofed_node_id_are_refused_by_what_lies_behind_it() {
+    let dir = run_dir("spoof");
+    let child = start_small(&dir, "6s");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    for name in ["ledger", "allocator", "sink-0", "uav-0", "uav-1"] {
+        wait_ready(&dir, name, deadline);
+    }
+    // The allocator has UAV 0's genuine telemetry before the push.
+    let state = dir.join("state");
+    common::wait_on_files(&state, deadline, "UAV 0 saved", || state.join("uav-0.json").exists().then_some(()));
+    let before = refused(&dir, "allocator", "malformed");
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "spoofed"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Taken for UAV 0's, the pushed telemetry is refused by its seq, at
+    // the allocator and at the supervisor; so is the replayed heartbeat
+    // (the rogue stays, and its samples with it, until its stdin closes).
+    common::wait_on_files(&state, deadline, "the pushed telemetry and heartbeats refused", || {
+        (refused(&dir, "allocator", "malformed") > before && refused(&dir, "supervisor", "unauthorised") >= 3)
+            .then_some(())
+    });
+    drop(rogue.stdin.take());
+    let out = rogue.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    // Taken for UAV 0's, the delivery is stopped by the MAC (no key on
+    // disk to seal one with); the ledger says so in its ack.
+    assert!(stdout.contains("delivery-spoofed: status 0, accepted 0, forged 1"), "{stdout}");
+    let s = check_run(&dir, &finish(child));
+    // The genuine telemetry went on: the drain ended on it, nothing
+    // restarted, and the supervisor refused the push and the replayed
+    // heartbeat.
+    assert_eq!(s["drained"], true, "{s}");
+    assert_eq!(s["restarts"]["total"], 0, "{s}");
+    assert!(s["messages_refused"]["supervisor"]["unauthorised"].as_u64().unwrap() >= 3, "{s}");
+    assert_eq!(s["ledger_forged_refused"], 1, "{s}");
 }
 
 #[test]

@@ -61,6 +61,9 @@ pub struct Supervised {
     pub key: Option<Key>,
     /// When it last beat (or became ready): the watchdog's reference.
     pub last_beat: Option<Instant>,
+    /// Its latest heartbeat's (incarnation, seq): a replayed or pushed
+    /// one does not count.
+    pub beat_mark: Option<datamule_wire::authority::SeqMark>,
     /// Times the watchdog killed it (counted in `restarts` too).
     pub watchdog_kills: u32,
     /// Its earlier processes, (pid, incarnation), latest last.
@@ -85,6 +88,7 @@ impl Supervised {
             extra_args: Vec::new(),
             key: None,
             last_beat: None,
+            beat_mark: None,
             watchdog_kills: 0,
             former: Vec::new(),
         }
@@ -218,6 +222,7 @@ impl Supervised {
         self.spawned_at = Instant::now();
         self.restart_at = None;
         self.last_beat = None;
+        self.beat_mark = None;
         Ok(())
     }
 }

@@ -3,6 +3,9 @@
 //! within the restart intensity, stopping them all, and `children.json`
 //! (their pids, for tests and tools).
 
+use datamule_abi::Header;
+use datamule_wire::authority::{SeqMark, SeqVerdict};
+use datamule_wire::clock::mono_ns;
 use datamule_wire::seal::Key;
 use std::path::PathBuf;
 use std::process::Child;
@@ -94,13 +97,21 @@ impl Children {
     }
 
     /// A heartbeat from process `pid`; whether it is one of the children.
-    pub(crate) fn beat(&mut self, pid: u32) -> bool {
+    pub(crate) fn beat(&mut self, pid: u32, h: &Header) -> bool {
+        let now = mono_ns();
         match self.slot_of(pid).map(|slot| &mut self.list[slot]) {
-            Some(c) => {
+            // Its own incarnation's, newer than its last, and not pushed
+            // far ahead: a beat (a replayed one must not keep a hung child
+            // alive).
+            Some(c)
+                if h.incarnation == c.incarnation
+                    && SeqMark::judge(c.beat_mark.as_ref(), h, now) == SeqVerdict::New =>
+            {
                 c.last_beat = Some(Instant::now());
+                c.beat_mark = Some(SeqMark::of(h, now));
                 true
             }
-            None => false,
+            _ => false,
         }
     }
 

@@ -13,10 +13,12 @@ use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_abi::Header;
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
+use datamule_wire::authority::{SeqMark, SeqVerdict};
 use datamule_wire::clock::{mono_ns, wall_ns};
 use datamule_wire::config::{Overrides, RuntimeConfig};
 use datamule_wire::files::ledger;
 use datamule_wire::ipc::{self, topic, Ipc, Notifier, Publisher, RunServices, RunSize, Subscriber};
+use datamule_wire::refusals::{Refusals, UNAUTHORISED};
 use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::{Node, PayloadHeader};
@@ -79,11 +81,12 @@ pub fn run_watched<'w>(
         domain: &mut domain,
         watcher: watcher.as_deref_mut(),
         latest: vec![None; p.uavs.len()],
-        refused: 0,
+        refusals: Refusals::open(&dir, "supervisor"),
         drain_timeout,
     };
     let result = flight.fly();
-    let refused = flight.refused;
+    flight.refusals.flush();
+    let refused = flight.refusals.get(UNAUTHORISED);
     if let Some(w) = watcher {
         w.before_stop(&children.list);
     }
@@ -106,7 +109,7 @@ pub fn run_watched<'w>(
     summary.watchdog_restarts = children.watchdog_kills();
     if refused > 0 {
         let own = summary.messages_refused.entry("supervisor".into()).or_default();
-        own.insert(datamule_wire::refusals::UNAUTHORISED.into(), refused);
+        own.insert(UNAUTHORISED.into(), refused);
     }
     summary.conformance.solver = cfg.solver.to_string();
     // The drain round is planned but not flown.
@@ -281,11 +284,11 @@ struct Flight<'a, 'w> {
     children: &'a mut Children,
     domain: &'a mut Domain,
     watcher: Option<&'a mut (dyn Watcher + 'w)>,
-    /// Each UAV's latest telemetry, and when it came.
-    latest: Vec<Option<(Telemetry, Instant)>>,
+    /// Each UAV's latest telemetry, and when it came (and in monotonic ns).
+    latest: Vec<Option<(Telemetry, Instant, u64)>>,
     /// Telemetry and heartbeats not from the child they name (counted,
     /// dropped).
-    refused: u64,
+    refusals: Refusals,
     drain_timeout: Duration,
 }
 
@@ -316,6 +319,8 @@ impl Flight<'_, '_> {
             // new connections: there are no background threads to do it.
             let _ = self.domain.control.update_connections();
             self.read_telemetry();
+            // Counted as they happen, as every child counts.
+            self.refusals.flush();
             let now_min = self.info.clock().now();
             let round = (now_min / self.info.round_minutes).floor().max(0.0) as u32;
             self.watch(now_min, t0.elapsed(), draining.is_some())?;
@@ -359,9 +364,10 @@ impl Flight<'_, '_> {
     fn read_heartbeats(&mut self) {
         while let Ok(Some(b)) = self.domain.heartbeat.receive() {
             let pid = sender_pid(&b.header().node_id());
-            let known = pid.is_some_and(|p| self.children.beat(p) || self.children.was_child(p));
+            let h = b.payload().header;
+            let known = pid.is_some_and(|p| self.children.beat(p, &h) || self.children.was_child(p));
             if !known {
-                self.refused += 1;
+                self.refusals.add(UNAUTHORISED, 1);
             }
         }
     }
@@ -374,13 +380,24 @@ impl Flight<'_, '_> {
             let pid = sender_pid(&s.header().node_id());
             let from_it = pid.and_then(|p| self.children.slot_of(p)).is_some_and(|slot| {
                 let c = &self.children.list[slot];
-                c.role == Role::Uav && c.index == t.uav as usize
+                c.role == Role::Uav && c.index == t.uav as usize && c.incarnation == t.header.incarnation
             });
+            let now = mono_ns();
             match self.latest.get_mut(t.uav as usize) {
-                Some(slot) if from_it => *slot = Some((t, Instant::now())),
+                // Newer than the UAV's last, not pushed far ahead: the
+                // drain ends on what it says, so a replay must not count.
+                Some(slot) if from_it => {
+                    let mark =
+                        slot.as_ref().map(|(last, _, at_ns)| SeqMark { at_ns: *at_ns, ..SeqMark::of(&last.header, 0) });
+                    if SeqMark::judge(mark.as_ref(), &t.header, now) == SeqVerdict::New {
+                        *slot = Some((t, Instant::now(), now));
+                    } else {
+                        self.refusals.add(UNAUTHORISED, 1);
+                    }
+                }
                 // A dead UAV's last words, read after its restart: stale.
                 _ if pid.is_some_and(|p| self.children.was_child(p)) => {}
-                _ => self.refused += 1,
+                _ => self.refusals.add(UNAUTHORISED, 1),
             }
         }
     }
@@ -408,7 +425,7 @@ impl Flight<'_, '_> {
     /// at a base with nothing on board.
     fn all_home(&self, since: Instant) -> bool {
         self.latest.iter().all(|t| {
-            t.is_some_and(|(t, at)| {
+            t.is_some_and(|(t, at, _)| {
                 UavPhase::from_wire(t.phase) == Some(UavPhase::Idle) && t.carried_readings == 0 && at > since
             })
         })

@@ -196,9 +196,95 @@ pub fn lists_me(file: &ChildrenFile, name: &str, incarnation: u32) -> bool {
         .any(|c| c.name == name && c.incarnation == incarnation && c.pid.is_some_and(|p| mine.contains(&p)))
 }
 
+/// Sequence numbers a sender's message may carry beyond its previous one
+/// at once, besides what it could have sent since (a sink process stamps a
+/// few hundred messages at a readiness round).
+pub const SEQ_SLACK: u64 = 4_096;
+/// The most a first message (or a new incarnation's) may carry: far more
+/// than any sender sends in a run (a million a second for 12 days), far
+/// less than a seq meant to make every later message look old (2^62).
+pub const SEQ_FIRST_MAX: u64 = 1 << 40;
+/// A sender sends at most one message a microsecond.
+const SEQ_NS_PER_MESSAGE: u64 = 1_000;
+
+/// The newest message taken from one sender: its incarnation and seq, and
+/// when it was taken (monotonic ns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SeqMark {
+    pub incarnation: u32,
+    pub seq: u64,
+    pub at_ns: u64,
+}
+
+/// What a message's (incarnation, seq) is against the sender's mark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SeqVerdict {
+    /// Newer, and within what the sender could have sent: take it (and
+    /// mark it).
+    New,
+    /// Not newer: a repeat or a replay.
+    Old,
+    /// Further ahead than the sender could have sent since its last
+    /// message: a seq meant to push every genuine one away.
+    TooFar,
+}
+
+impl SeqMark {
+    /// The mark of message `h`, taken at `now_ns`.
+    pub fn of(h: &datamule_abi::Header, now_ns: u64) -> SeqMark {
+        SeqMark { incarnation: h.incarnation, seq: h.seq, at_ns: now_ns }
+    }
+
+    /// Judge `h` at `now_ns` against the sender's mark (None: nothing
+    /// taken from it yet). (The incarnation itself is checked against the
+    /// supervisor's count by [`Roster`].)
+    pub fn judge(mark: Option<&SeqMark>, h: &datamule_abi::Header, now_ns: u64) -> SeqVerdict {
+        match mark {
+            // Every sender counts from 1.
+            _ if h.seq == 0 => SeqVerdict::Old,
+            Some(m) if h.incarnation < m.incarnation => SeqVerdict::Old,
+            Some(m) if h.incarnation == m.incarnation => {
+                let could = now_ns.saturating_sub(m.at_ns) / SEQ_NS_PER_MESSAGE + SEQ_SLACK;
+                if h.seq <= m.seq {
+                    SeqVerdict::Old
+                } else if h.seq - m.seq > could {
+                    SeqVerdict::TooFar
+                } else {
+                    SeqVerdict::New
+                }
+            }
+            _ if h.seq > SEQ_FIRST_MAX => SeqVerdict::TooFar,
+            _ => SeqVerdict::New,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_seq_is_taken_only_newer_and_within_what_its_sender_could_send() {
+        let h = |incarnation, seq| datamule_abi::Header { incarnation, seq, ..datamule_abi::Header::default() };
+        let judge = SeqMark::judge;
+        assert_eq!(judge(None, &h(0, 1), 0), SeqVerdict::New);
+        assert_eq!(judge(None, &h(0, 0), 0), SeqVerdict::Old, "no sender sends seq 0");
+        assert_eq!(judge(None, &h(0, 1 << 62), 0), SeqVerdict::TooFar, "a first message cannot push");
+        let m = SeqMark::of(&h(0, 100), 1_000_000);
+        assert_eq!(judge(Some(&m), &h(0, 100), 2_000_000), SeqVerdict::Old, "a repeat");
+        assert_eq!(judge(Some(&m), &h(0, 99), 2_000_000), SeqVerdict::Old);
+        assert_eq!(judge(Some(&m), &h(0, 101), 1_000_000), SeqVerdict::New);
+        assert_eq!(judge(Some(&m), &h(0, 100 + SEQ_SLACK), 1_000_000), SeqVerdict::New, "a burst");
+        assert_eq!(judge(Some(&m), &h(0, 101 + SEQ_SLACK), 1_000_000), SeqVerdict::TooFar);
+        // A second later, a million more could have been sent.
+        assert_eq!(judge(Some(&m), &h(0, 100 + SEQ_SLACK + 1_000_000), 1_001_000_000), SeqVerdict::New);
+        assert_eq!(judge(Some(&m), &h(0, 1 << 62), 1_001_000_000), SeqVerdict::TooFar);
+        // A restart counts from 1 again; an older incarnation is stale.
+        let later = SeqMark::of(&h(2, 50), 0);
+        assert_eq!(judge(Some(&later), &h(3, 1), 0), SeqVerdict::New);
+        assert_eq!(judge(Some(&later), &h(3, 1 << 62), 0), SeqVerdict::TooFar);
+        assert_eq!(judge(Some(&later), &h(1, 1_000), 0), SeqVerdict::Old);
+    }
 
     fn child(name: &str, pid: u32, incarnation: u32) -> ChildRecord {
         ChildRecord {

@@ -28,6 +28,11 @@
 //! closes it once the receivers have counted), so that the samples stay
 //! readable.
 //!
+//! `spoofed` goes around the library: it writes the node id of the child
+//! it speaks for into its own sample's iceoryx2 header (one raw write in
+//! its loaned chunk), so the receivers' first filter believes it; what stops
+//! each message is behind that filter ([`spoofed`]).
+//!
 //! Deliveries sent by `deliveries` (well-formed requests naming UAV 0,
 //! from a process that is not the run's UAV and has no key), built from a
 //! real reading the ledger already holds (`ledger.sqlite`) and one a sink
@@ -38,6 +43,8 @@
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
@@ -47,7 +54,7 @@ use datamule_abi::ledger_to_sink::Watermarks;
 use datamule_abi::service::Kind;
 use datamule_abi::sink_to_allocator::Readiness;
 use datamule_abi::supervisor_to_all::{Control, Phase};
-use datamule_abi::topic::{self, Msg, Topic};
+use datamule_abi::topic::{self, Member, Msg, Topic};
 use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
 use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest};
@@ -112,6 +119,7 @@ pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
         }
         "messages" => messages(&node, &info),
         "deliveries" => deliveries(&node, dir),
+        "spoofed" => spoofed(&node, dir, &info, &config),
         "squat" => squat(&node, dir, &config),
         other => Err(RogueError::Unknown(other.to_owned())),
     }
@@ -207,6 +215,165 @@ fn messages(node: &Node<ipc::Ipc>, info: &RunInfo) -> Result<RogueReport, RogueE
         None => "no answer".into(),
     };
     report.cases.push(("delivery-as-uav", verdict));
+    report.sent = report.cases.len() as u32;
+    // Kept for the process's life (the caller waits on stdin): a sample
+    // goes with its publisher, and the supervisor reads at its tick.
+    std::mem::forget((telemetry, readiness, beats));
+    Ok(report)
+}
+
+/// Bytes from a sample's iceoryx2 header to its user header: a pub-sub
+/// header is the node id (16 bytes), the publisher's id (16), the number of
+/// elements and the payload's offset (8 each); a request's has a client
+/// id, a channel and a request id in place of the publisher's (64 in all).
+const PUBSUB_HEADER: usize = 48;
+const REQUEST_HEADER: usize = 64;
+
+/// Write `victim`'s node id over this process's own (`own`) in the
+/// iceoryx2 header of the sample whose user header is at `user_header`,
+/// `header_len` bytes after the header's start: what the API never lets a
+/// sender do, and one write in its own loaned chunk does. (Writing the pid
+/// alone, the id's third word, is believed by a receiver once: the id then
+/// names no node, and iceoryx2 drops the connection as a dead node's.)
+/// Checked first: the place must hold `own`.
+fn spoof_node(
+    user_header: *mut u8,
+    header_len: usize,
+    own: &UniqueNodeId,
+    victim: &UniqueNodeId,
+) -> Result<(), RogueError> {
+    const ID: usize = std::mem::size_of::<UniqueNodeId>();
+    #[allow(unsafe_code)]
+    // SAFETY: the pointer comes from a live loan's `user_header_mut`; the
+    // header it names starts `header_len` bytes before it in the same
+    // chunk and begins with the sender's node id (iceoryx2 0.10's layout,
+    // checked below by finding our own id there before anything is
+    // written); both ids are plain bytes of the same type.
+    unsafe {
+        let at = user_header.sub(header_len);
+        let mine = std::slice::from_raw_parts((own as *const UniqueNodeId).cast::<u8>(), ID);
+        if std::slice::from_raw_parts(at, ID) != mine {
+            return Err(RogueError::Unknown("the sample header's layout is not iceoryx2 0.10's".into()));
+        }
+        std::ptr::copy_nonoverlapping((victim as *const UniqueNodeId).cast::<u8>(), at, ID);
+    }
+    Ok(())
+}
+
+/// The node id of the run's node named `name` (`uav-0-0`).
+fn node_id_of(config: &iceoryx2::config::Config, name: &str) -> Option<UniqueNodeId> {
+    let mut found = None;
+    let _ = Node::<ipc::Ipc>::list(config, |state| {
+        if let NodeState::Alive(v) = &state {
+            if v.details().as_ref().is_some_and(|d| d.name().as_str() == name) {
+                found = Some(*v.id());
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+/// `spoofed`: messages with a node id forged by a raw write, so that every
+/// receiver's first filter (the sender's pid) takes them for the child
+/// named: UAV 0's telemetry with seq 2^62 (which would make every later
+/// genuine one look old), heartbeats of the ledger with seq 0 (never sent)
+/// and 1 (its first again: a replay, which would keep a hung ledger
+/// alive), and a delivery as UAV 0 of a
+/// reading with a made-up MAC (the run's key is not on disk to seal one).
+fn spoofed(
+    node: &Node<ipc::Ipc>,
+    dir: &RunDir,
+    info: &RunInfo,
+    config: &iceoryx2::config::Config,
+) -> Result<RogueReport, RogueError> {
+    let children = datamule_wire::rundir::ChildrenFile::read(dir)
+        .ok_or_else(|| RogueError::Db("no children.json".into()))?
+        .children;
+    let who = |name: &str| {
+        children
+            .iter()
+            .find(|c| c.name == name)
+            .and_then(|c| Some((c.pid?, c.incarnation)))
+            .ok_or_else(|| RogueError::Db(format!("no {name} running")))
+    };
+    let (uav, uav_inc) = who("uav-0")?;
+    let (ledger, ledger_inc) = who("ledger")?;
+    let node_of = |name: String| node_id_of(config, &name).ok_or_else(|| RogueError::Db(format!("no node {name}")));
+    let uav_node = node_of(Member::uav(0).node_name(uav_inc))?;
+    let ledger_node = node_of(Member::LEDGER.node_name(ledger_inc))?;
+    let own = *node.id();
+    let mut report = RogueReport::default();
+    let clock = info.clock();
+    let telemetry = connected(ipc::publisher(node, &topic::TELEMETRY, 0)?);
+    let beats = connected(ipc::publisher(node, &topic::HEARTBEAT, 0)?);
+    let wake_allocator = ipc::notifier(node, &topic::WAKE_ALLOCATOR, 0)?;
+    let push = || -> Result<usize, RogueError> {
+        let mut t = telemetry.loan_uninit().map_err(|e| IpcError::described("loan", topic::TELEMETRY.name, e))?;
+        let pushed = Telemetry {
+            header: Header { sim_time: clock.now(), ..header(1 << 62, uav_inc) },
+            uav: 0,
+            leg_from: NO_NODE,
+            leg_to: NO_NODE,
+            at: 0,
+            last_collected: -1,
+            at_time: clock.now(),
+            ..Telemetry::default()
+        };
+        spoof_node((t.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &uav_node)?;
+        let to = t.write_payload(pushed).send().map_err(|e| IpcError::described("send", topic::TELEMETRY.name, e))?;
+        for seq in [0, 1] {
+            let mut b = beats.loan_uninit().map_err(|e| IpcError::described("loan", topic::HEARTBEAT.name, e))?;
+            spoof_node((b.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &ledger_node)?;
+            let _ = b.write_payload(Heartbeat { header: header(seq, ledger_inc) }).send();
+        }
+        let _ = wake_allocator.notify();
+        Ok(to)
+    };
+    let to = push()?;
+    report.cases.push(("telemetry-seq-pushed", format!("sent as pid {uav} to {to} subscribers")));
+    report.cases.push(("heartbeat-replayed", format!("seq 0 and 1 sent as pid {ledger}")));
+    // A delivery as UAV 0: the ledger believes the sender, and the MAC
+    // stops it.
+    let client = ipc::deliver_client(node)?;
+    let wake = ipc::notifier(node, &topic::WAKE_LEDGER, 0)?;
+    let woken = ipc::listener(node, &topic::WAKE_UAV, 0)?;
+    let r = Reading { sink: 0, seq: 1, bytes: 1, produced_at: 0.0, mac: [0x5A; MAC_LEN], ..Reading::default() };
+    let mut d = Delivery { header: header(1, uav_inc), uav: 0, base: 0, count: 1, ..Delivery::default() };
+    d.readings[0] = r;
+    let mut msg = client.loan_slice(1).map_err(|e| IpcError::described("loan", topic::DELIVER.name, e))?;
+    msg.payload_mut()[0] = 7;
+    *msg.user_header_mut() = d;
+    spoof_node((msg.user_header_mut() as *mut Delivery).cast(), REQUEST_HEADER, &own, &uav_node)?;
+    let pending = msg.send().map_err(|e| IpcError::described("send", topic::DELIVER.name, e))?;
+    let _ = wake.notify();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let verdict = loop {
+        if let Ok(Some(ack)) = pending.receive() {
+            let a = *ack.payload();
+            break format!("status {}, accepted {}, forged {}", a.status, a.accepted, a.forged);
+        }
+        if Instant::now() >= deadline {
+            break "no answer".into();
+        }
+        let _ = woken.timed_wait(|_| {}, Duration::from_millis(100));
+    };
+    report.cases.push(("delivery-spoofed", verdict));
+    // Pushed again every 100 ms until told to go (the test closes our
+    // standard input once the receivers have counted): a sample a receiver
+    // has not read yet goes with its publisher, and a subscriber that
+    // connects to a new publisher after its first sample may miss it.
+    let told = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = told.clone();
+    std::thread::spawn(move || {
+        use std::io::Read;
+        let _ = std::io::stdin().read_to_end(&mut Vec::new());
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    while !told.load(std::sync::atomic::Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
+        push()?;
+    }
     report.sent = report.cases.len() as u32;
     Ok(report)
 }

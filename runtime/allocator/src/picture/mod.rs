@@ -40,6 +40,7 @@ use datamule_planner::model::Node;
 use datamule_planner::{
     plan_of, Cooperative, Effort, Location, PlanState, Problem, Replanner, RoundPlan, SinkState, UavState,
 };
+use datamule_wire::authority::{SeqMark, SeqVerdict};
 use datamule_wire::config::RuntimeConfig;
 use datamule_wire::nodes::node_from_wire;
 
@@ -195,12 +196,16 @@ impl<'a> Picture<'a> {
             self.st.dropped += 1;
             return;
         };
-        if let Some(prev) = slot {
-            let same_sender = prev.header.incarnation == r.header.incarnation;
-            if same_sender && r.header.seq <= prev.header.seq && prev.header.sender == r.header.sender {
-                self.st.dropped += 1;
-                return;
-            }
+        // Newer than the last from the same sink process, and not further
+        // ahead than it could have sent since (its previous message's
+        // stamp): a seq far ahead would make every genuine one look old.
+        let mark = slot
+            .as_ref()
+            .filter(|prev| prev.header.sender == r.header.sender)
+            .map(|prev| SeqMark { at_ns: prev.header.mono_ns, ..SeqMark::of(&prev.header, 0) });
+        if SeqMark::judge(mark.as_ref(), &r.header, recv_wall) != SeqVerdict::New {
+            self.st.dropped += 1;
+            return;
         }
         let changed = slot.is_none_or(|p| p.last_collected_at != r.last_collected_at);
         *slot = Some(*r);
@@ -251,14 +256,15 @@ impl<'a> Picture<'a> {
         }
         let view = &mut self.st.uavs[u];
         let mut replan = !view.alive;
+        // Newer than the UAV's last, and not further ahead than it could
+        // have sent since then.
+        let mark = view.last.as_ref().map(|prev| SeqMark { at_ns: view.seen_wall, ..SeqMark::of(&prev.header, 0) });
+        if SeqMark::judge(mark.as_ref(), &t.header, recv_wall) != SeqVerdict::New {
+            self.st.dropped += 1;
+            return;
+        }
         if let Some(prev) = &view.last {
             let h = &t.header;
-            if h.incarnation < prev.header.incarnation
-                || (h.incarnation == prev.header.incarnation && h.seq <= prev.header.seq)
-            {
-                self.st.dropped += 1;
-                return;
-            }
             // News is what the plan being flown does not have: a restart,
             // a collection (named in `last_collected`, and counted in
             // `done` within one epoch's path), a bound not kept, a phase

@@ -483,3 +483,32 @@ fn a_clock_event_is_answered_by_the_repair_and_refined_at_the_next_step() {
     assert!(alone.plan(10.5, wall).is_some());
     assert_ne!(alone.next_due(10.5, wall), Some(wall));
 }
+
+#[test]
+fn a_seq_pushed_far_ahead_is_refused_and_the_genuine_messages_go_on() {
+    let s = Scenario::default_scenario();
+    let p = &s.problem;
+    let mut pic = picture(p, RuntimeConfig::default());
+    pic.on_telemetry(&telemetry(0, 1, 0), 1_000);
+    let before = pic.dropped();
+    // One telemetry (or readiness) with seq 2^62 would make every later
+    // genuine one look old; it is not further ahead than UAV 0 could have
+    // sent in the microseconds since its last one.
+    pic.on_telemetry(&telemetry(0, 1 << 62, 0), 2_000);
+    assert_eq!(pic.dropped(), before + 1, "pushed away: refused");
+    pic.on_telemetry(&telemetry(0, 2, 0), 3_000);
+    assert_eq!(pic.dropped(), before + 1, "the genuine next one is taken");
+    pic.on_telemetry(&telemetry(0, 2, 0), 4_000);
+    assert_eq!(pic.dropped(), before + 2, "a repeat is not");
+    let ready = |seq| Readiness {
+        header: Header { seq, mono_ns: 1_000, ..Header::default() },
+        sink: 0,
+        oldest_pending_at: f64::NAN,
+        ..Readiness::default()
+    };
+    pic.on_readiness(&ready(1), 1_000);
+    pic.on_readiness(&ready(1 << 62), 2_000);
+    assert_eq!(pic.dropped(), before + 3, "nor a readiness pushed away");
+    pic.on_readiness(&ready(2), 3_000);
+    assert_eq!(pic.dropped(), before + 3);
+}
