@@ -141,6 +141,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     };
     let summary = supervisor::run(&opts)?;
     println!("{}", summary::render(&summary));
+    if summary.interrupted {
+        anyhow::bail!("interrupted by a signal: the run stopped early (summary.json says what was done until then)");
+    }
     if !summary.accounting_holds {
         anyhow::bail!("the accounting does not hold: readings were lost (see summary.json)");
     }

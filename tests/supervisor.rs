@@ -150,3 +150,51 @@ fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
     assert!(log.contains("cannot publish to `datamule/assignment/0`"), "{log}");
     no_fixture_left(&dir);
 }
+
+#[test]
+fn sigterm_during_the_start_stops_the_children_cleans_the_domain_and_says_what_was_done() {
+    let dir = run_dir("term-at-start");
+    // sink-1 never reports ready: the start waits for it.
+    let run = Command::new(env!("CARGO_BIN_EXE_datamule"))
+        .args(["run", &fixture("policy.toml"), "--duration", "30s", "--quiet", "--launch-prefix"])
+        .arg(format!("sink-1={} hang", common::testkit_bin("datamule-fixture").display()))
+        .arg("--run-dir")
+        .arg(&*dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    // In the start: sink-1 spawned and not ready.
+    common::wait_on_files(&dir, deadline, "sink-1 started, not ready", || {
+        let text = std::fs::read_to_string(dir.join("children.json")).ok()?;
+        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+        v["children"]
+            .as_array()?
+            .iter()
+            .any(|c| c["name"] == "sink-1" && c["pid"].is_u64() && c["ready"] == false)
+            .then_some(())
+    });
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    let out = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Not killed by the signal (exit 143): it stopped, and says so.
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted by a signal"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["interrupted"].as_bool(), summary["rounds"].as_u64()), (Some(true), Some(0)), "{summary}");
+    assert_eq!(summary["accounting_holds"], true, "{summary}");
+    no_fixture_left(&dir);
+    let prefix = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("run.json")).unwrap())
+        .unwrap()["prefix"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "shared memory left: {left:?}");
+}

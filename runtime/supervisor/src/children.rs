@@ -217,11 +217,18 @@ impl Children {
     /// Start one child and wait for its ready line. A child that exits
     /// first, or stays silent past the start deadline, has failed: it is
     /// started again after its backoff, within the restart intensity.
-    pub(crate) fn start_and_wait(&mut self, slot: usize) -> Result<(), SupervisorError> {
+    pub(crate) fn start_and_wait(
+        &mut self,
+        slot: usize,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<(), SupervisorError> {
         loop {
             self.spawn(slot)?;
             let timeout = Duration::from_millis(self.cfg.start_timeout_ms);
             let why = loop {
+                if interrupted() {
+                    return Err(SupervisorError::Interrupted);
+                }
                 if let Ok(m) = self.ready_rx.recv_timeout(Duration::from_millis(20)) {
                     let c = &mut self.list[m.slot];
                     if c.incarnation == m.incarnation {
@@ -239,7 +246,16 @@ impl Children {
                 }
             };
             let delay = self.note_failure(slot, &why)?;
-            std::thread::sleep(delay);
+            // The backoff, in steps that a SIGTERM or SIGINT cuts short.
+            let until = Instant::now() + delay;
+            while Instant::now() < until {
+                if interrupted() {
+                    return Err(SupervisorError::Interrupted);
+                }
+                let _ = self
+                    .ready_rx
+                    .recv_timeout(until.saturating_duration_since(Instant::now()).min(Duration::from_millis(20)));
+            }
             self.list[slot].incarnation += 1;
         }
     }

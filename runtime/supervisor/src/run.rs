@@ -99,10 +99,11 @@ pub fn run_watched<'w>(
         let s = if leftover == 1 { "y" } else { "ies" };
         c.note(&format!("removed {leftover} shared-memory entr{s} of this run's domain"));
     }
-    let (rounds, drained) = result?;
+    let Flown { rounds, drained, interrupted } = result?;
     let mut summary = summary::compute(&dir, p, info.sink_procs)?;
     summary.rounds = rounds;
     summary.drained = drained;
+    summary.interrupted = interrupted;
     summary.wall_seconds = started.elapsed().as_secs_f64();
     summary.throughput_bytes_per_s = summary.bytes.delivered as f64 / summary.wall_seconds.max(1e-9);
     summary.restarts = restarts_by_role(&children);
@@ -116,6 +117,17 @@ pub fn run_watched<'w>(
     summary.conformance.rounds.retain(|r| r.round < rounds);
     write_json(&dir.summary(), &summary)?;
     Ok(summary)
+}
+
+/// How a flight ended.
+#[derive(Debug, Clone, Copy)]
+struct Flown {
+    /// Rounds flown (before the drain).
+    rounds: u32,
+    /// Every UAV home with nothing on board at the end.
+    drained: bool,
+    /// Stopped by SIGTERM or SIGINT.
+    interrupted: bool,
 }
 
 /// Restarts by role, and `total`.
@@ -236,6 +248,12 @@ impl Domain {
     fn open(info: &RunInfo, size: &RunSize) -> Result<Domain, SupervisorError> {
         let config = ipc::run_config(&info.prefix)?;
         let node = ipc::node(&config, "supervisor")?;
+        // iceoryx2 catches SIGTERM and SIGINT from its first wait on: from
+        // here on, then, a signal stops the run through the node's wait
+        // (the start asks it too) instead of killing the supervisor.
+        if node.wait(Duration::ZERO).is_err() {
+            return Err(SupervisorError::Interrupted);
+        }
         let services = ipc::create_all(&node, size)?;
         let control = ipc::publisher(&node, &topic::CONTROL, 0)?;
         let telemetry = ipc::subscriber(&node, &topic::TELEMETRY, 0)?;
@@ -294,10 +312,18 @@ struct Flight<'a, 'w> {
 
 impl Flight<'_, '_> {
     /// Start every child, publish the start, supervise until the end and
-    /// the drain; returns the rounds flown and whether the drain finished.
-    fn fly(&mut self) -> Result<(u32, bool), SupervisorError> {
+    /// the drain (or a SIGTERM or SIGINT, start-up included); returns the
+    /// rounds flown and how it ended.
+    fn fly(&mut self) -> Result<Flown, SupervisorError> {
+        // A SIGTERM or SIGINT during the start (iceoryx2's handler, which
+        // the node's wait asks) stops it too.
+        let node = &self.domain.node;
+        let interrupted = || node.wait(Duration::ZERO).is_err();
         for slot in 0..self.children.list.len() {
-            self.children.start_and_wait(slot)?;
+            match self.children.start_and_wait(slot, &interrupted) {
+                Err(SupervisorError::Interrupted) => return Ok(Flown { rounds: 0, drained: false, interrupted: true }),
+                started => started?,
+            }
         }
         self.info.epoch_ns = mono_ns();
         self.info.epoch_wall_ns = wall_ns();
@@ -310,7 +336,8 @@ impl Flight<'_, '_> {
         let mut draining: Option<(Instant, u32)> = None;
         loop {
             if self.domain.node.wait(TICK).is_err() {
-                return Err(SupervisorError::Interrupted);
+                let round = (self.info.clock().now() / self.info.round_minutes).floor().max(0.0) as u32;
+                return Ok(Flown { rounds: draining.map_or(round, |(_, r)| r), drained: false, interrupted: true });
             }
             self.read_heartbeats();
             self.children.supervise()?;
@@ -348,11 +375,11 @@ impl Flight<'_, '_> {
             if let Some((since, rounds)) = draining {
                 if since.elapsed() > DRAIN_SETTLE {
                     if self.all_home(since) && self.children.all_up() {
-                        return Ok((rounds, true));
+                        return Ok(Flown { rounds, drained: true, interrupted: false });
                     }
                     if since.elapsed() > self.drain_timeout {
                         tracing::warn!("drain timed out after {:?}", since.elapsed());
-                        return Ok((rounds, false));
+                        return Ok(Flown { rounds, drained: false, interrupted: false });
                     }
                 }
             }

@@ -245,6 +245,10 @@ pub struct Summary {
     pub wall_seconds: f64,
     /// Whether every UAV was back at a base with nothing on board at the end.
     pub drained: bool,
+    /// Whether SIGTERM or SIGINT stopped the run early (during the start or
+    /// the flight): the summary is then of what was done until then.
+    #[serde(default)]
+    pub interrupted: bool,
     #[serde(default)]
     pub conformance: Conformance,
 }

@@ -158,7 +158,11 @@ pub fn render(s: &Summary) -> String {
             .map(|r| format!("{}: {:.1} -> {:.1}", r.round, r.planned_z, r.realised_z))
             .collect::<Vec<_>>()
             .join(", "),
-        drained = if s.drained { "" } else { "\nwarning: the drain timed out; some UAVs had not delivered" },
+        drained = match (s.interrupted, s.drained) {
+            (true, _) => "\nwarning: interrupted (SIGTERM or SIGINT): this is what was done until then, no drain",
+            (false, true) => "",
+            (false, false) => "\nwarning: the drain timed out; some UAVs had not delivered",
+        },
         lagged = lag_warning(&s.conformance.model_lag_min),
     )
 }
