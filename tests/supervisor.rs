@@ -152,6 +152,36 @@ fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
 }
 
 #[test]
+fn a_child_whose_port_is_squatted_fails_its_starts_and_the_run_gives_up_naming_the_topic() {
+    // The default restart policy (20 within 30 s): restarts backing off
+    // to 3 s never reach it, so a squat would stall the run for ever; six
+    // failed starts in a row stop it.
+    let dir = run_dir("squat-default");
+    let run = spawn_run("small-run.toml", "60s", &dir);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    common::wait_on_files(&dir, deadline, "the run's start", || {
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()?;
+        (info["epoch_ns"].as_u64()? > 0).then_some(())
+    });
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "squat"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = run.wait_with_output().unwrap();
+    drop(rogue.stdin.take());
+    let _ = rogue.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("allocator failed 6 starts in a row"), "{stderr}");
+    assert!(stderr.contains("datamule/assignment/0"), "the error names the topic: {stderr}");
+    no_fixture_left(&dir);
+}
+
+#[test]
 fn sigterm_during_the_start_stops_the_children_cleans_the_domain_and_says_what_was_done() {
     let dir = run_dir("term-at-start");
     // sink-1 never reports ready: the start waits for it.

@@ -51,6 +51,11 @@ pub struct Supervised {
     /// Failures in a row: the backoff's exponent. A child that ran for a
     /// whole intensity window before failing starts again at the first step.
     pub streak: u32,
+    /// Starts in a row that failed before the child was ready.
+    pub failed_starts: u32,
+    /// The last line it wrote on its standard error (what a child that
+    /// cannot start says: the port it could not make, say).
+    pub last_error: Arc<parking_lot::Mutex<Option<String>>>,
     /// A program and its arguments to start the child under (its own
     /// command line follows them); empty: the child is started directly.
     pub launch_prefix: Vec<String>,
@@ -89,6 +94,8 @@ impl Supervised {
             key: None,
             last_beat: None,
             beat_mark: None,
+            failed_starts: 0,
+            last_error: Arc::default(),
             watchdog_kills: 0,
             former: Vec::new(),
         }
@@ -204,11 +211,15 @@ impl Supervised {
             let tx = ready_tx.clone();
             let console = console.clone();
             let (name, incarnation) = (self.name.clone(), self.incarnation);
+            let last_error = self.last_error.clone();
             std::thread::spawn(move || {
                 for line in BufReader::new(stream).lines() {
                     let Ok(line) = line else { break };
                     if is_out && line.trim() == READY_LINE {
                         let _ = tx.send(ReadyMsg { slot, incarnation });
+                    }
+                    if !is_out && !line.trim().is_empty() {
+                        *last_error.lock() = Some(line.clone());
                     }
                     let _ = writeln!(log.lock(), "{line}");
                     if let Some(c) = &console {

@@ -196,6 +196,7 @@ impl Children {
         if c.ready && now.duration_since(c.spawned_at) > window {
             c.streak = 0;
         }
+        c.failed_starts = if c.ready { 0 } else { c.failed_starts + 1 };
         c.gone();
         c.restarts += 1;
         c.streak += 1;
@@ -208,6 +209,15 @@ impl Children {
                 why: why.to_owned(),
                 restarts: self.restart_times.len() as u32,
                 window_s: policy.window_s,
+            });
+        }
+        if c.failed_starts >= policy.start_attempts {
+            let said = c.last_error.lock().take().unwrap_or_else(|| "nothing on its standard error".into());
+            return Err(SupervisorError::CannotStart {
+                name: c.name.clone(),
+                attempts: c.failed_starts,
+                why: why.to_owned(),
+                said,
             });
         }
         tracing::warn!("{} {why}; restart {} in {} ms", c.name, c.restarts, delay.as_millis());

@@ -114,6 +114,8 @@ pub enum SupervisorError {
     Spawn { name: String, source: std::io::Error },
     #[error("restart intensity exceeded: {restarts} restarts within {window_s} s (last: {name}, which {why}); stopping the run")]
     Intensity { name: String, why: String, restarts: u32, window_s: u64 },
+    #[error("{name} failed {attempts} starts in a row (the last: it {why}; it said: {said}); stopping the run")]
+    CannotStart { name: String, attempts: u32, why: String, said: String },
     #[error("interrupted")]
     Interrupted,
 }

@@ -25,11 +25,21 @@ pub struct RestartPolicy {
     /// stops the run with an error.
     pub max_restarts: u32,
     pub window_s: u64,
+    /// A child that fails this many starts in a row (it exits or stays
+    /// silent before it is ready, as one whose port is squatted does)
+    /// stops the run with an error, however slowly the failures come.
+    pub start_attempts: u32,
 }
 
 impl Default for RestartPolicy {
     fn default() -> Self {
-        RestartPolicy { initial_backoff_ms: 100, max_backoff_ms: 3_000, max_restarts: 20, window_s: 30 }
+        RestartPolicy {
+            initial_backoff_ms: 100,
+            max_backoff_ms: 3_000,
+            max_restarts: 20,
+            window_s: 30,
+            start_attempts: 6,
+        }
     }
 }
 
@@ -296,6 +306,9 @@ impl RuntimeConfig {
         }
         if cfg.buffer_capacity == 0 {
             return Err(bad("buffer_capacity", "must be at least 1".into()));
+        }
+        if cfg.restart.start_attempts == 0 {
+            return Err(bad("restart", "start_attempts must be at least 1".into()));
         }
         let sizes = std::iter::once(("reading_bytes".to_owned(), cfg.reading_bytes))
             .chain(cfg.sink_reading_bytes.iter().map(|(id, &b)| (format!("sink_reading_bytes.{id}"), b)));
