@@ -477,15 +477,23 @@ fn deliveries_from_another_process_are_refused_counted_across_a_crash_and_nothin
 fn the_run_directory_is_private_to_its_user() {
     use std::os::unix::fs::PermissionsExt;
     let dir = run_dir("perm");
-    let out = finish(start(&[
-        "run",
-        &fixture("small-run.toml"),
-        "--rounds",
-        "1",
-        "--run-dir",
-        dir.to_str().unwrap(),
-        "--quiet",
-    ]));
+    let child = start_small(&dir, "3s");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    for name in ["ledger", "allocator", "sink-0", "uav-0", "uav-1"] {
+        wait_ready(&dir, name, deadline);
+    }
+    // Every shared-memory entry of the run, while it runs, is the user's
+    // alone: iceoryx2's node-management segment is made 0666.
+    let prefix = json(&dir.join("run.json"))["prefix"].as_str().unwrap().to_owned();
+    let open: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|e| e.metadata().is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(open.is_empty(), "readable by others: {open:?}");
+    let out = finish(child);
     check_run(&dir, &out);
     for path in [
         dir.to_path_buf(),

@@ -22,6 +22,20 @@ pub fn shm_entries(prefix: &str) -> Vec<PathBuf> {
         .collect()
 }
 
+/// Make every shared-memory entry of the domain the user's alone (mode
+/// 0600): iceoryx2 0.10 creates the domain's node-management segment
+/// (`<prefix>..._node.0_10_0.global_mgmt`) mode 0666, whatever the umask,
+/// and another user who truncated it made every later node creation of
+/// the run hang. Returns how many entries it changed.
+pub fn make_private(prefix: &str) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    shm_entries(prefix)
+        .into_iter()
+        .filter(|p| std::fs::metadata(p).is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
+        .filter(|p| std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o600)).is_ok())
+        .count()
+}
+
 /// Remove what is left of a run's domain once every process of it is gone:
 /// iceoryx2 keeps a per-domain management segment (its node counter) by
 /// design, and the prefix is this run's alone. Returns how many entries

@@ -255,6 +255,12 @@ impl Domain {
             return Err(SupervisorError::Interrupted);
         }
         let services = ipc::create_all(&node, size)?;
+        // (The first node made the domain's management segment; the
+        // children come later.)
+        let opened = domain::make_private(&info.prefix);
+        if opened > 0 {
+            tracing::debug!("{opened} shared-memory entries of the domain made private (0600)");
+        }
         let control = ipc::publisher(&node, &topic::CONTROL, 0)?;
         let telemetry = ipc::subscriber(&node, &topic::TELEMETRY, 0)?;
         let heartbeat = ipc::subscriber(&node, &topic::HEARTBEAT, 0)?;
