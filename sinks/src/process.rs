@@ -31,6 +31,8 @@ pub const LIMITS: BatchLimits =
 
 /// Production, watermarks and periodic readiness run at this tick.
 const TICK: Duration = Duration::from_millis(100);
+/// Pages (64 KiB) of a sink buffer's file given back per tick at most.
+const RECLAIM_PAGES: u32 = 64;
 /// Readiness of every hosted sink is republished this often.
 const READINESS_PERIOD_TICKS: u32 = 10;
 
@@ -87,6 +89,9 @@ impl Proc {
         // so that it starts over ([`crate::checkpoint`]).
         self.store.finish_checkpoint();
         self.store.release_all(marks)?;
+        // The pages freed (by watermarks, by overflow) go back to the file
+        // system a few at a time (4 MiB a tick), between transactions.
+        self.store.reclaim(RECLAIM_PAGES)?;
         self.stage.prune(&self.store);
         if self.phase == Phase::Run {
             let sinks = std::mem::take(&mut self.sinks);
@@ -247,7 +252,8 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
     let key = Key::from_stdin().map_err(ChildSetupError::from)?;
     let path = dir.sink_db(index);
     let db_err = |source| SinkRunError::Db { path: path.display().to_string(), source };
-    let store = SinkStore::open(&path, &hosted, cfg.buffer_capacity, key).map_err(db_err)?;
+    let store =
+        SinkStore::open(&path, &hosted, cfg.buffer_capacity, key).map_err(db_err)?.with_max_bytes(cfg.buffer_bytes);
     let node = child.node();
     let server = ipc::collect_server(node, index)?;
     let stage = Stage::open(node, index, &hosted)?;

@@ -63,6 +63,9 @@ pub struct RuntimeConfig {
     pub sink_reading_bytes: BTreeMap<String, u32>,
     /// Readings a sink holds at most; beyond, the oldest is dropped (counted).
     pub buffer_capacity: usize,
+    /// Payload bytes one sink's buffer holds at most: past it the oldest
+    /// readings are dropped and counted, so a run never fills the disk.
+    pub buffer_bytes: u64,
     /// Length of a round, scenario minutes (default: 1.5 x the first
     /// round's planned makespan, rounded up).
     pub round_minutes: Option<f64>,
@@ -122,6 +125,7 @@ impl Default for RuntimeConfig {
             reading_bytes: 256,
             sink_reading_bytes: BTreeMap::new(),
             buffer_capacity: 100_000,
+            buffer_bytes: 256 << 20,
             round_minutes: None,
             handover_lease_min: None,
             uav_silence_ms: 1_500,
@@ -306,6 +310,13 @@ impl RuntimeConfig {
         }
         if cfg.buffer_capacity == 0 {
             return Err(bad("buffer_capacity", "must be at least 1".into()));
+        }
+        let largest = cfg.sink_reading_bytes.values().copied().chain([cfg.reading_bytes]).max().unwrap_or(0);
+        if cfg.buffer_bytes < u64::from(largest) {
+            return Err(bad(
+                "buffer_bytes",
+                format!("must hold one reading of the largest size, {largest} bytes, got {}", cfg.buffer_bytes),
+            ));
         }
         if cfg.restart.start_attempts == 0 {
             return Err(bad("restart", "start_attempts must be at least 1".into()));

@@ -88,7 +88,10 @@ pub struct SinkStore {
     db: Connection,
     key: Key,
     hosted: HashMap<u32, Hosted>,
+    /// Readings one sink's buffer holds at most.
     pub capacity: usize,
+    /// Payload bytes one sink's buffer holds at most ([`SinkStore::with_max_bytes`]).
+    pub max_bytes: u64,
     pub counters: HashMap<u32, Counters>,
     buffered: HashMap<u32, BTreeMap<u64, Entry>>,
 }
@@ -101,6 +104,10 @@ impl SinkStore {
         // Large pages: a payload is read and written in 64 KiB pages, not
         // 4 KiB ones (takes effect in a new database only).
         db.pragma_update(None, "page_size", 65_536)?;
+        // The pages of freed readings go back to the file system
+        // ([`SinkStore::reclaim`]), so the file shrinks as the buffer does
+        // (a new database only, like the page size).
+        db.pragma_update(None, "auto_vacuum", "INCREMENTAL")?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "NORMAL")?;
         // The write-ahead log is checkpointed by a thread of its own
@@ -170,7 +177,7 @@ impl SinkStore {
             }
         }
         let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
-        Ok(SinkStore { checkpointer, db, key, hosted, capacity, counters, buffered })
+        Ok(SinkStore { checkpointer, db, key, hosted, capacity, max_bytes: u64::MAX, counters, buffered })
     }
 
     /// At the loop's tick: finish the log's checkpoint if the thread found
@@ -243,7 +250,11 @@ impl SinkStore {
                 let mine = self.buffered.get(&sink);
                 let new = &inserted[first_new..];
                 let held = mine.map_or(0, BTreeMap::len) + new.len();
-                let over = held as i64 - self.capacity as i64;
+                // A sink's readings have one size: its bytes bound is a
+                // count too (at least one reading).
+                let by_bytes = (self.max_bytes / u64::from(h.reading_bytes.max(1))).max(1);
+                let room = self.capacity.min(usize::try_from(by_bytes).unwrap_or(usize::MAX));
+                let over = held as i64 - room as i64;
                 if over > 0 {
                     // The oldest `over`: those buffered first, then the new.
                     let older = mine.into_iter().flat_map(|b| b.values().map(|e| e.bytes));
@@ -286,6 +297,25 @@ impl SinkStore {
             made += n;
         }
         Ok((made, staged))
+    }
+
+    /// Bound each sink's buffer in payload bytes as well as readings: past
+    /// it the oldest readings are dropped and counted, as past the count.
+    pub fn with_max_bytes(mut self, bytes: u64) -> Self {
+        self.max_bytes = bytes;
+        self
+    }
+
+    /// Give the pages of freed and dropped readings back to the file
+    /// system, at most `pages` (64 KiB each) at a time: the buffer's file
+    /// shrinks as the buffer does instead of staying at its peak. Returns
+    /// the pages still free in the file.
+    pub fn reclaim(&self, pages: u32) -> Result<u64, rusqlite::Error> {
+        // Each step of the pragma frees a page: stepped to its end.
+        let mut q = self.db.prepare_cached(&format!("PRAGMA incremental_vacuum({})", pages.min(i32::MAX as u32)))?;
+        let mut steps = q.query([])?;
+        while steps.next()?.is_some() {}
+        self.db.query_row("PRAGMA freelist_count", [], |r| r.get::<_, i64>(0)).map(|n| n as u64)
     }
 
     /// Whether reading `seq` of `sink` is in the buffer.

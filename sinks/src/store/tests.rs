@@ -174,3 +174,23 @@ fn a_handed_reading_carries_its_sealed_payload() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_buffer_is_bounded_in_bytes_and_gives_its_pages_back() {
+    let (dir, path) = fresh_db("bytes");
+    // 100 KiB readings, at most 300 KiB a sink: three readings, whatever
+    // the count allows.
+    let mut st = SinkStore::open(&path, &hosted(&[1], 100 << 10), 1_000, key()).unwrap().with_max_bytes(300 << 10);
+    assert_eq!(st.produce(1, 10.0, 1.0).unwrap(), 10);
+    let c = st.counters[&1];
+    assert_eq!((c.produced, c.dropped, c.dropped_bytes), (10, 7, 7 * (100 << 10)), "the 7 oldest dropped, counted");
+    assert_eq!(st.pending(1, 10.0, 1.0).held, 3);
+    assert!(st.holds(1, 8) && st.holds(1, 10) && !st.holds(1, 7));
+    // Handed over and delivered: freed, and their pages go back.
+    assert_eq!(st.hand_over(1, 0, 10.0, 1.0, u64::MAX, ALL).unwrap().concat().len(), 3);
+    assert_eq!(st.release_all(&[(1, 10)]).unwrap(), 3);
+    let free_before: i64 = st.db.query_row("PRAGMA freelist_count", [], |r| r.get(0)).unwrap();
+    assert!(free_before > 0, "freed readings leave free pages");
+    assert_eq!(st.reclaim(u32::MAX).unwrap(), 0, "every free page given back");
+    let _ = std::fs::remove_dir_all(&dir);
+}
