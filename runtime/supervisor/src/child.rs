@@ -25,6 +25,7 @@ use datamule_wire::seal::Key;
 use datamule_wire::READY_LINE;
 
 use crate::console::Console;
+use crate::liveness::{host_pressure, judge, Look, Silence, PROBE, STARVED_GRACE};
 
 pub use datamule_wire::authority::{Member, Role};
 
@@ -71,6 +72,12 @@ pub struct Supervised {
     pub beat_mark: Option<datamule_wire::authority::SeqMark>,
     /// Times the watchdog killed it (counted in `restarts` too).
     pub watchdog_kills: u32,
+    /// Looks the watchdog found it starved, not hung (and let it be).
+    pub starved: u32,
+    /// Whether that was said in the log (once a run).
+    pub starved_said: bool,
+    /// The watchdog's first look at it while it is silent.
+    pub probe: Option<(Instant, Look)>,
     /// Its earlier processes, (pid, incarnation), latest last.
     pub former: Vec<datamule_wire::rundir::Former>,
 }
@@ -95,6 +102,9 @@ impl Supervised {
             last_beat: None,
             beat_mark: None,
             failed_starts: 0,
+            starved: 0,
+            starved_said: false,
+            probe: None,
             last_error: Arc::default(),
             watchdog_kills: 0,
             former: Vec::new(),
@@ -133,20 +143,56 @@ impl Supervised {
     }
 
     /// Whether a ready child watched since `from` has been silent for
-    /// `watchdog`; then it is killed and reaped (a stopped process dies of
-    /// SIGKILL too) and the reason is returned.
+    /// `watchdog` and is hung, not starved ([`crate::liveness`]): then it is
+    /// killed and reaped (a stopped process dies of SIGKILL too) and the
+    /// reason is returned. A starved child is let be, up to
+    /// [`STARVED_GRACE`] watchdogs of silence.
     pub fn hung(&mut self, from: Instant, watchdog: Duration) -> Option<String> {
         let since = self.last_beat.map_or(from, |b| b.max(from));
         let silent = since.elapsed();
         if silent <= watchdog {
+            self.probe = None;
             return None;
         }
+        let pid = self.pid()?;
+        let why = if silent > watchdog * STARVED_GRACE {
+            "silent past the grace a starved child gets"
+        } else {
+            match self.probe {
+                None => {
+                    self.probe = Look::of(pid).map(|l| (Instant::now(), l));
+                    return None;
+                }
+                Some((at, _)) if at.elapsed() < PROBE => return None,
+                Some((_, first)) => {
+                    let then = Look::of(pid)?;
+                    match judge(first, then, host_pressure()) {
+                        Silence::Hung(why) => why,
+                        Silence::Starved(why) => {
+                            if !self.starved_said {
+                                tracing::warn!(
+                                    "{} sent no heartbeat for {} ms (watchdog {} ms) but is {why}: not killed",
+                                    self.name,
+                                    silent.as_millis(),
+                                    watchdog.as_millis()
+                                );
+                                self.starved_said = true;
+                            }
+                            self.starved += 1;
+                            self.probe = Some((Instant::now(), then));
+                            return None;
+                        }
+                    }
+                }
+            }
+        };
         let p = self.process.as_mut()?;
         let _ = p.kill();
         let _ = p.wait();
         self.watchdog_kills += 1;
+        self.probe = None;
         Some(format!(
-            "sent no heartbeat for {} ms (watchdog {} ms): hung or stopped, killed",
+            "sent no heartbeat for {} ms (watchdog {} ms): {why}; killed",
             silent.as_millis(),
             watchdog.as_millis()
         ))
@@ -234,6 +280,7 @@ impl Supervised {
         self.restart_at = None;
         self.last_beat = None;
         self.beat_mark = None;
+        self.probe = None;
         Ok(())
     }
 }

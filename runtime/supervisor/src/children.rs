@@ -129,11 +129,21 @@ impl Children {
 
     /// Watchdog kills so far, by role name, and `total`.
     pub(crate) fn watchdog_kills(&self) -> std::collections::BTreeMap<String, u32> {
+        self.by_role(|c| c.watchdog_kills)
+    }
+
+    /// Looks at which the watchdog found a silent child starved, not hung,
+    /// and let it be, by role name, and `total`.
+    pub(crate) fn watchdog_spared(&self) -> std::collections::BTreeMap<String, u32> {
+        self.by_role(|c| c.starved)
+    }
+
+    fn by_role(&self, n: impl Fn(&Supervised) -> u32) -> std::collections::BTreeMap<String, u32> {
         let mut by = std::collections::BTreeMap::new();
         for c in &self.list {
-            *by.entry(c.role.name().to_owned()).or_insert(0) += c.watchdog_kills;
+            *by.entry(c.role.name().to_owned()).or_insert(0) += n(c);
         }
-        by.insert("total".into(), self.list.iter().map(|c| c.watchdog_kills).sum());
+        by.insert("total".into(), self.list.iter().map(&n).sum());
         by
     }
 

@@ -24,6 +24,7 @@ pub mod child;
 pub mod children;
 pub mod console;
 pub mod domain;
+pub mod liveness;
 pub mod run;
 pub mod summary;
 

@@ -108,6 +108,7 @@ pub fn run_watched<'w>(
     summary.throughput_bytes_per_s = summary.bytes.delivered as f64 / summary.wall_seconds.max(1e-9);
     summary.restarts = restarts_by_role(&children);
     summary.watchdog_restarts = children.watchdog_kills();
+    summary.watchdog_spared = children.watchdog_spared();
     if refused > 0 {
         let own = summary.messages_refused.entry("supervisor".into()).or_default();
         own.insert(UNAUTHORISED.into(), refused);

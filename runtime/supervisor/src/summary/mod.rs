@@ -164,9 +164,15 @@ pub struct Summary {
     /// Restarts by role, and `total`.
     pub restarts: BTreeMap<String, u32>,
     /// Of those, children the watchdog killed (no heartbeat for
-    /// `[runtime] watchdog_ms`: hung or stopped), by role, and `total`.
+    /// `[runtime] watchdog_ms`, and hung: stopped, deadlocked, or running
+    /// without progress), by role, and `total`.
     #[serde(default)]
     pub watchdog_restarts: BTreeMap<String, u32>,
+    /// Looks at which the watchdog found a silent child starved (waiting
+    /// for the disk or a CPU on a loaded host) and let it be, by role, and
+    /// `total`.
+    #[serde(default)]
+    pub watchdog_spared: BTreeMap<String, u32>,
     /// Messages each process refused, by kind: `malformed` (shape, range,
     /// replay, stale epoch) and `unauthorised` (well-formed, from a process
     /// that is not the one started for the sender it names). Written as

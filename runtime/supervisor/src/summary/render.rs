@@ -97,7 +97,7 @@ pub fn render(s: &Summary) -> String {
          re-plan latency (event to assignment, us): p50 {l50:.0}, p99 {l99:.0} over {ln} re-plans (scheduling: allocator {sched}; UAVs {uav_sched})\n\
          \x20 by event, p50/p99 (re-plans): {by_trigger}\n\
          \x20 event published -> read by the allocator, p50/p99 (re-plans): {read_by_trigger}\n\
-         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog\n\
+         restarts: total {rt} (ledger {rl}, allocator {ra}, sink {rs}, uav {ru}), {wd} by the watchdog{spared}\n\
          messages refused: {refused}\n\
          flown against planned ({solver}): energy {ef:.1} flown / {ep:.1} planned ({ed:+.3}%), \
          arrival deviation (min) p50 {d50:.4}, p99 {d99:.4}, max {dmax:.4}\n\
@@ -131,6 +131,10 @@ pub fn render(s: &Summary) -> String {
         uav_sched = uav_scheduling_line(s),
         rt = r("total"),
         wd = s.watchdog_restarts.get("total").copied().unwrap_or(0),
+        spared = match s.watchdog_spared.get("total").copied().unwrap_or(0) {
+            0 => String::new(),
+            n => format!(" ({n} looks found a silent child starved, not hung, and spared it)"),
+        },
         refused = refused_line(s),
         rl = r("ledger"),
         ra = r("allocator"),
