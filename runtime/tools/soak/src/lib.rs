@@ -128,7 +128,15 @@ pub fn soak(o: &SoakOptions) -> Result<(SoakReport, PathBuf), SupervisorError> {
     if summary.bytes.lost > 0 {
         m.violation(format!("accounting: {} payload bytes lost (summary.json)", summary.bytes.lost));
     }
-    if summary.totals.dropped > 0 && cfg.buffer_capacity >= 100_000 {
+    // With the default count a drop means the run fell behind where it
+    // should not; at the byte bound (large readings, `buffer_bytes`) it is
+    // the designed answer to overload: dropped and counted (the report's
+    // `readings` line says how many), the disk never filled.
+    // (The table in force: the scenario's with the command line's sizes.)
+    let used = dir.read_info().map_or_else(|_| cfg.clone(), |i| i.runtime);
+    let largest = used.sink_reading_bytes.values().copied().chain([used.reading_bytes]).max().unwrap_or(0);
+    let bytes_bind = u64::from(largest).saturating_mul(used.buffer_capacity as u64) > used.buffer_bytes;
+    if summary.totals.dropped > 0 && cfg.buffer_capacity >= 100_000 && !bytes_bind {
         m.violation(format!("{} readings dropped by overflow with the default buffer", summary.totals.dropped));
     }
     if shm_left > 0 {
