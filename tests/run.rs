@@ -89,12 +89,7 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
             assert!(is_gone(pid), "{} still running", c["name"]);
         }
     }
-    let prefix = json(&dir.join("run.json"))["prefix"].as_str().unwrap().to_owned();
-    let left: Vec<_> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .collect();
+    let left = common::shm_left(dir);
     assert!(left.is_empty(), "shared memory left: {left:?}");
     assert!(stdout.contains("summary of"), "{stdout}");
     s

@@ -40,6 +40,31 @@ fn spawn_run(scenario: &str, duration: &str, dir: &std::path::Path) -> std::proc
         .unwrap()
 }
 
+/// A run of fixture `scenario` for `duration` whose allocator the rogue
+/// kills once the run has started, taking its one publisher of UAV 0's
+/// assignments: the run's output, the rogue's, and the run directory.
+fn squatted(scenario: &str, duration: &str, tag: &str) -> (Output, Output, common::Scratch) {
+    let dir = run_dir(tag);
+    let run = spawn_run(scenario, duration, &dir);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    common::wait_on_files(&dir, deadline, "the run's start", || {
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()?;
+        (info["epoch_ns"].as_u64()? > 0).then_some(())
+    });
+    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
+        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "squat"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = run.wait_with_output().unwrap();
+    drop(rogue.stdin.take());
+    let r = rogue.wait_with_output().unwrap();
+    (out, r, dir)
+}
+
 /// The delays of "restart N in D ms" lines, in order.
 fn backoffs(stderr: &str) -> Vec<u64> {
     stderr.lines().filter_map(|l| l.split(" in ").last()?.strip_suffix(" ms")?.parse().ok()).collect()
@@ -122,25 +147,7 @@ fn a_frozen_child_resumes_without_a_restart() {
 
 #[test]
 fn a_squatter_on_a_one_publisher_service_makes_the_restart_fail_loudly() {
-    let dir = run_dir("squat");
-    let run = spawn_run("policy.toml", "20s", &dir);
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    common::wait_on_files(&dir, deadline, "the run's start", || {
-        let info: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()?;
-        (info["epoch_ns"].as_u64()? > 0).then_some(())
-    });
-    // The rogue kills the allocator and takes its one publisher.
-    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
-        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "squat"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = run.wait_with_output().unwrap();
-    drop(rogue.stdin.take());
-    let r = rogue.wait_with_output().unwrap();
+    let (out, r, dir) = squatted("policy.toml", "20s", "squat");
     let said = String::from_utf8_lossy(&r.stdout);
     assert!(said.contains("squat: holding the assignment publisher"), "{said}{}", String::from_utf8_lossy(&r.stderr));
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -156,24 +163,7 @@ fn a_child_whose_port_is_squatted_fails_its_starts_and_the_run_gives_up_naming_t
     // The default restart policy (20 within 30 s): restarts backing off
     // to 3 s never reach it, so a squat would stall the run for ever; six
     // failed starts in a row stop it.
-    let dir = run_dir("squat-default");
-    let run = spawn_run("small-run.toml", "60s", &dir);
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    common::wait_on_files(&dir, deadline, "the run's start", || {
-        let info: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()?;
-        (info["epoch_ns"].as_u64()? > 0).then_some(())
-    });
-    let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
-        .args(["--run-dir", dir.to_str().unwrap(), "--attack", "squat"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = run.wait_with_output().unwrap();
-    drop(rogue.stdin.take());
-    let _ = rogue.wait_with_output().unwrap();
+    let (out, _, dir) = squatted("small-run.toml", "60s", "squat-default");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("allocator failed 6 starts in a row"), "{stderr}");
@@ -216,15 +206,6 @@ fn sigterm_during_the_start_stops_the_children_cleans_the_domain_and_says_what_w
     assert_eq!((summary["interrupted"].as_bool(), summary["rounds"].as_u64()), (Some(true), Some(0)), "{summary}");
     assert_eq!(summary["accounting_holds"], true, "{summary}");
     no_fixture_left(&dir);
-    let prefix = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("run.json")).unwrap())
-        .unwrap()["prefix"]
-        .as_str()
-        .unwrap()
-        .to_owned();
-    let left: Vec<_> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .collect();
+    let left = common::shm_left(&dir);
     assert!(left.is_empty(), "shared memory left: {left:?}");
 }

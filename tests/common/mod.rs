@@ -45,6 +45,20 @@ impl Drop for Scratch {
     }
 }
 
+/// The `/dev/shm` entries of the run in `dir` (its iceoryx2 prefix, from
+/// `run.json`): none should be left once it has ended.
+pub fn shm_left(dir: &std::path::Path) -> Vec<std::ffi::OsString> {
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let prefix = info["prefix"].as_str().unwrap().to_owned();
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name())
+        .filter(|n| n.to_string_lossy().starts_with(&prefix))
+        .collect()
+}
+
 /// A test-only executable of the `datamule-testkit` crate, which is built
 /// beside `datamule` by `cargo test --workspace` (its own tests need it).
 pub fn testkit_bin(name: &str) -> PathBuf {

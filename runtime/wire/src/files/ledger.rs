@@ -38,53 +38,41 @@ pub struct Stored {
 
 /// Reading `seq` of sink `sink` (its scenario id), if delivered.
 pub fn get(db: &Connection, sink: &str, seq: u64) -> Result<Option<Stored>, rusqlite::Error> {
-    db.query_row(
-        "SELECT produced_at, delivered_at, uav, base, payload, mac FROM readings WHERE sink = ?1 AND seq = ?2",
-        params![sink, seq as i64],
-        |r| {
-            let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(4)?.unwrap_or_default();
-            Ok(Stored {
-                row: Row {
-                    sink: sink.to_owned(),
-                    seq,
-                    produced_at: r.get(0)?,
-                    delivered_at: r.get(1)?,
-                    bytes: payload.len() as u64,
-                },
-                uav: r.get(2)?,
-                base: r.get(3)?,
-                payload,
-                mac: r.get::<_, Option<Vec<u8>>>(5)?.unwrap_or_default(),
-            })
-        },
-    )
-    .optional()
+    db.query_row(&format!("{STORED} WHERE sink = ?1 AND seq = ?2"), params![sink, seq as i64], stored).optional()
 }
 
 /// Every reading the ledger holds, payload included, one at a time
 /// (`datamule ledger verify`); how many.
 pub fn each_stored(db: &Connection, mut f: impl FnMut(Stored)) -> Result<u64, rusqlite::Error> {
-    let mut q = db.prepare("SELECT sink, seq, produced_at, delivered_at, uav, base, payload, mac FROM readings")?;
+    let mut q = db.prepare(STORED)?;
     let mut rows = q.query([])?;
     let mut n = 0;
     while let Some(r) = rows.next()? {
-        let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(6)?.unwrap_or_default();
-        f(Stored {
-            row: Row {
-                sink: r.get(0)?,
-                seq: r.get::<_, i64>(1)? as u64,
-                produced_at: r.get(2)?,
-                delivered_at: r.get(3)?,
-                bytes: payload.len() as u64,
-            },
-            uav: r.get(4)?,
-            base: r.get(5)?,
-            payload,
-            mac: r.get::<_, Option<Vec<u8>>>(7)?.unwrap_or_default(),
-        });
+        f(stored(r)?);
         n += 1;
     }
     Ok(n)
+}
+
+/// The query of a whole reading, [`stored`]'s columns.
+const STORED: &str = "SELECT sink, seq, produced_at, delivered_at, uav, base, payload, mac FROM readings";
+
+/// A row of [`STORED`].
+fn stored(r: &rusqlite::Row<'_>) -> Result<Stored, rusqlite::Error> {
+    let payload: Vec<u8> = r.get::<_, Option<Vec<u8>>>(6)?.unwrap_or_default();
+    Ok(Stored {
+        row: Row {
+            sink: r.get(0)?,
+            seq: r.get::<_, i64>(1)? as u64,
+            produced_at: r.get(2)?,
+            delivered_at: r.get(3)?,
+            bytes: payload.len() as u64,
+        },
+        uav: r.get(4)?,
+        base: r.get(5)?,
+        payload,
+        mac: r.get::<_, Option<Vec<u8>>>(7)?.unwrap_or_default(),
+    })
 }
 
 /// Open a ledger for reading only (the summary, the soak's checks, the
