@@ -91,15 +91,18 @@ pub fn run_watched<'w>(
         w.before_stop(&children.list);
     }
     children.stop();
-    // Every process that held the key has stopped: it goes on disk now,
-    // for `datamule ledger verify` (however the flight ended).
-    key.write_new(&dir.key())?;
     let leftover = domain.close(&info.prefix);
     if let (true, Some(c)) = (leftover > 0, &opts.console) {
         let s = if leftover == 1 { "y" } else { "ies" };
         c.note(&format!("removed {leftover} shared-memory entr{s} of this run's domain"));
     }
+    // Every process that held the key has stopped: it goes on disk now,
+    // for `datamule ledger verify` (however the flight ended; after the
+    // domain is cleaned, so a run directory gone meanwhile leaves nothing
+    // in /dev/shm).
+    let kept = key.write_new(&dir.key());
     let Flown { rounds, drained, interrupted } = result?;
+    kept?;
     let mut summary = summary::compute(&dir, p, info.sink_procs)?;
     summary.rounds = rounds;
     summary.drained = drained;
