@@ -308,29 +308,25 @@ fn spoofed(
     let telemetry = connected(ipc::publisher(node, &topic::TELEMETRY, 0)?);
     let beats = connected(ipc::publisher(node, &topic::HEARTBEAT, 0)?);
     let wake_allocator = ipc::notifier(node, &topic::WAKE_ALLOCATOR, 0)?;
-    let push = || -> Result<usize, RogueError> {
-        let mut t = telemetry.loan_uninit().map_err(|e| IpcError::described("loan", topic::TELEMETRY.name, e))?;
-        let pushed = Telemetry {
-            header: Header { sim_time: clock.now(), ..header(1 << 62, uav_inc) },
-            uav: 0,
-            leg_from: NO_NODE,
-            leg_to: NO_NODE,
-            at: 0,
-            last_collected: -1,
-            at_time: clock.now(),
-            ..Telemetry::default()
-        };
-        spoof_node((t.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &uav_node)?;
-        let to = t.write_payload(pushed).send().map_err(|e| IpcError::described("send", topic::TELEMETRY.name, e))?;
-        for seq in [0, 1] {
-            let mut b = beats.loan_uninit().map_err(|e| IpcError::described("loan", topic::HEARTBEAT.name, e))?;
-            spoof_node((b.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &ledger_node)?;
-            let _ = b.write_payload(Heartbeat { header: header(seq, ledger_inc) }).send();
-        }
-        let _ = wake_allocator.notify();
-        Ok(to)
+    let mut t = telemetry.loan_uninit().map_err(|e| IpcError::described("loan", topic::TELEMETRY.name, e))?;
+    let pushed = Telemetry {
+        header: Header { sim_time: clock.now(), ..header(1 << 62, uav_inc) },
+        uav: 0,
+        leg_from: NO_NODE,
+        leg_to: NO_NODE,
+        at: 0,
+        last_collected: -1,
+        at_time: clock.now(),
+        ..Telemetry::default()
     };
-    let to = push()?;
+    spoof_node((t.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &uav_node)?;
+    let to = t.write_payload(pushed).send().map_err(|e| IpcError::described("send", topic::TELEMETRY.name, e))?;
+    for seq in [0, 1] {
+        let mut b = beats.loan_uninit().map_err(|e| IpcError::described("loan", topic::HEARTBEAT.name, e))?;
+        spoof_node((b.user_header_mut() as *mut ()).cast(), PUBSUB_HEADER, &own, &ledger_node)?;
+        let _ = b.write_payload(Heartbeat { header: header(seq, ledger_inc) }).send();
+    }
+    let _ = wake_allocator.notify();
     report.cases.push(("telemetry-seq-pushed", format!("sent as pid {uav} to {to} subscribers")));
     report.cases.push(("heartbeat-replayed", format!("seq 0 and 1 sent as pid {ledger}")));
     // A delivery as UAV 0: the ledger believes the sender, and the MAC
@@ -359,21 +355,10 @@ fn spoofed(
         let _ = woken.timed_wait(|_| {}, Duration::from_millis(100));
     };
     report.cases.push(("delivery-spoofed", verdict));
-    // Pushed again every 100 ms until told to go (the test closes our
-    // standard input once the receivers have counted): a sample a receiver
-    // has not read yet goes with its publisher, and a subscriber that
-    // connects to a new publisher after its first sample may miss it.
-    let told = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let flag = told.clone();
-    std::thread::spawn(move || {
-        use std::io::Read;
-        let _ = std::io::stdin().read_to_end(&mut Vec::new());
-        flag.store(true, std::sync::atomic::Ordering::Relaxed);
-    });
-    while !told.load(std::sync::atomic::Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(100));
-        push()?;
-    }
+    // Kept for the process's life (the caller waits on stdin, then the
+    // receivers have counted): a sample a receiver has not read yet goes
+    // with its publisher, and the supervisor reads at its tick.
+    std::mem::forget((telemetry, beats));
     report.sent = report.cases.len() as u32;
     Ok(report)
 }
