@@ -89,7 +89,7 @@ fn check_run(dir: &Path, out: &Output) -> serde_json::Value {
             assert!(is_gone(pid), "{} still running", c["name"]);
         }
     }
-    let left = common::shm_left(dir);
+    let left = common::shm_of(dir);
     assert!(left.is_empty(), "shared memory left: {left:?}");
     assert!(stdout.contains("summary of"), "{stdout}");
     s
@@ -479,13 +479,9 @@ fn the_run_directory_is_private_to_its_user() {
     }
     // Every shared-memory entry of the run, while it runs, is the user's
     // alone: iceoryx2's node-management segment is made 0666.
-    let prefix = json(&dir.join("run.json"))["prefix"].as_str().unwrap().to_owned();
-    let open: Vec<String> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .filter(|e| e.metadata().is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
-        .map(|e| e.file_name().to_string_lossy().into_owned())
+    let open: Vec<_> = common::shm_of(&dir)
+        .into_iter()
+        .filter(|p| std::fs::metadata(p).is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
         .collect();
     assert!(open.is_empty(), "readable by others: {open:?}");
     let out = finish(child);

@@ -206,6 +206,6 @@ fn sigterm_during_the_start_stops_the_children_cleans_the_domain_and_says_what_w
     assert_eq!((summary["interrupted"].as_bool(), summary["rounds"].as_u64()), (Some(true), Some(0)), "{summary}");
     assert_eq!(summary["accounting_holds"], true, "{summary}");
     no_fixture_left(&dir);
-    let left = common::shm_left(&dir);
+    let left = common::shm_of(&dir);
     assert!(left.is_empty(), "shared memory left: {left:?}");
 }

@@ -46,17 +46,11 @@ impl Drop for Scratch {
 }
 
 /// The `/dev/shm` entries of the run in `dir` (its iceoryx2 prefix, from
-/// `run.json`): none should be left once it has ended.
-pub fn shm_left(dir: &std::path::Path) -> Vec<std::ffi::OsString> {
+/// `run.json`; the supervisor's own listing, `domain::shm_entries`).
+pub fn shm_of(dir: &std::path::Path) -> Vec<PathBuf> {
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
-    let prefix = info["prefix"].as_str().unwrap().to_owned();
-    std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name())
-        .filter(|n| n.to_string_lossy().starts_with(&prefix))
-        .collect()
+    datamule_supervisor::domain::shm_entries(info["prefix"].as_str().unwrap())
 }
 
 /// A test-only executable of the `datamule-testkit` crate, which is built

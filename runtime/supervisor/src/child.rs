@@ -164,9 +164,9 @@ impl Supervised {
                     return None;
                 }
                 Some((at, _)) if at.elapsed() < PROBE => return None,
-                Some((_, first)) => {
+                Some((_, ref first)) => {
                     let then = Look::of(pid)?;
-                    match judge(first, then, host_pressure()) {
+                    match judge(first, &then, host_pressure()) {
                         Silence::Hung(why) => why,
                         Silence::Starved(why) => {
                             if !self.starved_said {

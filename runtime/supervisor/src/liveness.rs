@@ -22,32 +22,7 @@ pub const STARVED_GRACE: u32 = 5;
 const PRESSURE_PERCENT: f64 = 20.0;
 
 /// A look at a process: its scheduler state and CPU time so far.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Look {
-    /// `R` running or runnable, `S` asleep, `D` waiting on I/O, `T`
-    /// stopped, `t` traced, `Z` dead, ...
-    pub state: char,
-    /// User and system time, clock ticks.
-    pub cpu_ticks: u64,
-}
-
-impl Look {
-    /// Process `pid` now (None: it is gone).
-    pub fn of(pid: u32) -> Option<Look> {
-        Look::parse(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)
-    }
-
-    /// A `/proc/PID/stat` line: `pid (comm) state ppid ...`, utime and
-    /// stime the 14th and 15th fields (comm may hold spaces and
-    /// parentheses).
-    pub fn parse(stat: &str) -> Option<Look> {
-        let rest = stat.get(stat.rfind(')')? + 1..)?;
-        let fields: Vec<&str> = rest.split_whitespace().collect();
-        let state = fields.first()?.chars().next()?;
-        let (utime, stime): (u64, u64) = (fields.get(11)?.parse().ok()?, fields.get(12)?.parse().ok()?);
-        Some(Look { state, cpu_ticks: utime + stime })
-    }
-}
+pub type Look = datamule_wire::procstat::ProcStat;
 
 /// What a silent child is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,7 +54,7 @@ fn pressure(text: &str) -> f64 {
 
 /// Judge a child silent past its watchdog from two looks [`PROBE`] apart
 /// and the host's pressure.
-pub fn judge(first: Look, then: Look, pressure: f64) -> Silence {
+pub fn judge(first: &Look, then: &Look, pressure: f64) -> Silence {
     let ran = then.cpu_ticks > first.cpu_ticks;
     match then.state {
         'T' | 't' => Silence::Hung("stopped"),
@@ -95,28 +70,15 @@ pub fn judge(first: Look, then: Look, pressure: f64) -> Silence {
 mod tests {
     use super::*;
 
-    fn stat(state: char, utime: u64, stime: u64) -> String {
-        format!("4242 (datamule (sink)) {state} 1 4242 4242 0 -1 4194560 100 0 0 0 {utime} {stime} 0 0 20 0 3 0 1")
-    }
-
-    #[test]
-    fn a_stat_line_is_read_past_a_command_name_with_parentheses() {
-        assert_eq!(Look::parse(&stat('S', 12, 30)), Some(Look { state: 'S', cpu_ticks: 42 }));
-        assert_eq!(Look::parse("garbage"), None);
-        assert!(Look::of(std::process::id()).is_some(), "this process");
-        let me = Look::parse(&std::fs::read_to_string("/proc/thread-self/stat").unwrap()).unwrap();
-        assert_eq!(me.state, 'R', "this thread runs");
-    }
-
     #[test]
     fn only_what_will_not_beat_again_by_itself_is_hung() {
-        let look = |state, cpu| Look { state, cpu_ticks: cpu };
-        assert_eq!(judge(look('T', 5), look('T', 5), 0.0), Silence::Hung("stopped"));
-        assert!(matches!(judge(look('R', 5), look('R', 9), 90.0), Silence::Hung(_)), "spinning, pressure or not");
-        assert!(matches!(judge(look('R', 5), look('R', 5), 90.0), Silence::Starved(_)), "waiting for a CPU");
-        assert!(matches!(judge(look('D', 5), look('D', 5), 0.0), Silence::Starved(_)), "waiting for the disk");
-        assert!(matches!(judge(look('S', 5), look('S', 5), 35.0), Silence::Starved(_)), "a loaded host");
-        assert!(matches!(judge(look('S', 5), look('S', 5), 1.0), Silence::Hung(_)), "an idle host: deadlocked");
+        let look = |state, cpu| Look { comm: "datamule".into(), state, ppid: 1, cpu_ticks: cpu };
+        assert_eq!(judge(&look('T', 5), &look('T', 5), 0.0), Silence::Hung("stopped"));
+        assert!(matches!(judge(&look('R', 5), &look('R', 9), 90.0), Silence::Hung(_)), "spinning, pressure or not");
+        assert!(matches!(judge(&look('R', 5), &look('R', 5), 90.0), Silence::Starved(_)), "waiting for a CPU");
+        assert!(matches!(judge(&look('D', 5), &look('D', 5), 0.0), Silence::Starved(_)), "waiting for the disk");
+        assert!(matches!(judge(&look('S', 5), &look('S', 5), 35.0), Silence::Starved(_)), "a loaded host");
+        assert!(matches!(judge(&look('S', 5), &look('S', 5), 1.0), Silence::Hung(_)), "an idle host: deadlocked");
         assert_eq!(pressure("some avg10=31.50 avg60=6.69 avg300=6.87 total=1\nfull avg10=0.00"), 31.5);
     }
 }

@@ -26,6 +26,7 @@ use std::time::SystemTime;
 use iceoryx2::identifiers::UniqueNodeId;
 
 use crate::ipc::Ipc;
+use crate::procstat::ProcStat;
 use crate::rundir::{read_json, ChildRecord, ChildrenFile, RunDir};
 
 pub use datamule_abi::topic::{Member, Role};
@@ -155,7 +156,7 @@ pub fn by_pid_or_ancestor<T>(pid: u32, mut find: impl FnMut(u32) -> Option<T>) -
 /// Whether `pid` is a datamule process (running, stopped, or a zombie not
 /// reaped: its command name is kept when its command line is not).
 pub fn is_datamule_process(pid: u32) -> bool {
-    proc_stat(pid).is_some_and(|(comm, _)| comm.starts_with("datamule"))
+    ProcStat::of(pid).is_some_and(|s| s.comm.starts_with("datamule"))
 }
 
 /// The parent, grandparent, ... of `pid` (at most 8, stopping at init).
@@ -174,16 +175,7 @@ pub fn ancestors(pid: u32) -> Vec<u32> {
 }
 
 fn parent_of(pid: u32) -> Option<u32> {
-    proc_stat(pid).map(|(_, ppid)| ppid)
-}
-
-/// `/proc/PID/stat`'s command name and parent pid.
-fn proc_stat(pid: u32) -> Option<(String, u32)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // `pid (comm) state ppid ...`; comm may hold spaces and parentheses.
-    let (open, close) = (stat.find('(')?, stat.rfind(')')?);
-    let ppid = stat[close + 1..].split_whitespace().nth(1)?.parse().ok()?;
-    Some((stat[open + 1..close].to_owned(), ppid))
+    ProcStat::of(pid).map(|s| s.ppid)
 }
 
 /// Whether this process is `children.json`'s `name` at `incarnation` (or a
@@ -197,14 +189,16 @@ pub fn lists_me(file: &ChildrenFile, name: &str, incarnation: u32) -> bool {
 }
 
 /// Sequence numbers a sender's message may carry beyond its previous one
-/// at once, besides what it could have sent since (a sink process stamps a
-/// few hundred messages at a readiness round).
+/// at once, besides one a microsecond since: a burst (a sink process
+/// stamps a readiness per hosted sink, then its hand-overs' batches, back
+/// to back) can go faster than that, and this covers it.
 pub const SEQ_SLACK: u64 = 4_096;
 /// The most a first message (or a new incarnation's) may carry: far more
 /// than any sender sends in a run (a million a second for 12 days), far
 /// less than a seq meant to make every later message look old (2^62).
 pub const SEQ_FIRST_MAX: u64 = 1 << 40;
-/// A sender sends at most one message a microsecond.
+/// The rate the bound allows over time: one message a microsecond, far
+/// above any sender's (telemetry at 10 Hz, readiness once a second).
 const SEQ_NS_PER_MESSAGE: u64 = 1_000;
 
 /// The newest message taken from one sender: its incarnation and seq, and

@@ -20,6 +20,7 @@ pub mod config;
 pub mod files;
 pub mod ipc;
 pub mod nodes;
+pub mod procstat;
 pub mod refusals;
 pub mod resident;
 pub mod rundir;

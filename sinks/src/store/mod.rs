@@ -92,6 +92,9 @@ pub struct SinkStore {
     pub capacity: usize,
     /// Payload bytes one sink's buffer holds at most ([`SinkStore::with_max_bytes`]).
     pub max_bytes: u64,
+    /// Readings were freed or dropped since the last [`SinkStore::reclaim`]
+    /// that left no free page: there may be pages to give back.
+    reclaimable: bool,
     pub counters: HashMap<u32, Counters>,
     buffered: HashMap<u32, BTreeMap<u64, Entry>>,
 }
@@ -177,7 +180,17 @@ impl SinkStore {
             }
         }
         let hosted = hosted.iter().map(|h| (h.index, h.clone())).collect();
-        Ok(SinkStore { checkpointer, db, key, hosted, capacity, max_bytes: u64::MAX, counters, buffered })
+        Ok(SinkStore {
+            checkpointer,
+            db,
+            key,
+            hosted,
+            capacity,
+            max_bytes: u64::MAX,
+            reclaimable: true,
+            counters,
+            buffered,
+        })
     }
 
     /// At the loop's tick: finish the log's checkpoint if the thread found
@@ -285,6 +298,7 @@ impl SinkStore {
         for (sink, seq, entry) in inserted {
             self.buffered.entry(sink).or_default().insert(seq, entry);
         }
+        self.reclaimable |= !dropped.is_empty();
         for (sink, over) in dropped {
             let b = self.buffered.entry(sink).or_default();
             for _ in 0..over {
@@ -307,15 +321,21 @@ impl SinkStore {
     }
 
     /// Give the pages of freed and dropped readings back to the file
-    /// system, at most `pages` (64 KiB each) at a time: the buffer's file
-    /// shrinks as the buffer does instead of staying at its peak. Returns
-    /// the pages still free in the file.
-    pub fn reclaim(&self, pages: u32) -> Result<u64, rusqlite::Error> {
+    /// system, at most `pages` (64 KiB each) at a time, so the buffer's
+    /// file need not stay at its peak (nothing to do, and no statement,
+    /// unless readings went since the last call left none). Returns the
+    /// pages still free in the file.
+    pub fn reclaim(&mut self, pages: u32) -> Result<u64, rusqlite::Error> {
+        if !self.reclaimable {
+            return Ok(0);
+        }
         // Each step of the pragma frees a page: stepped to its end.
         let mut q = self.db.prepare_cached(&format!("PRAGMA incremental_vacuum({})", pages.min(i32::MAX as u32)))?;
         let mut steps = q.query([])?;
         while steps.next()?.is_some() {}
-        self.db.query_row("PRAGMA freelist_count", [], |r| r.get::<_, i64>(0)).map(|n| n as u64)
+        let left = self.db.query_row("PRAGMA freelist_count", [], |r| r.get::<_, i64>(0)).map(|n| n as u64)?;
+        self.reclaimable = left > 0;
+        Ok(left)
     }
 
     /// Whether reading `seq` of `sink` is in the buffer.
@@ -341,6 +361,7 @@ impl SinkStore {
             }
         }
         tx.commit()?;
+        self.reclaimable |= freed > 0;
         for &(sink, upto) in marks {
             if let Some(b) = self.buffered.get_mut(&sink) {
                 let gone: Vec<u64> =

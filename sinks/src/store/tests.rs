@@ -191,6 +191,14 @@ fn a_buffer_is_bounded_in_bytes_and_gives_its_pages_back() {
     assert_eq!(st.release_all(&[(1, 10)]).unwrap(), 3);
     let free_before: i64 = st.db.query_row("PRAGMA freelist_count", [], |r| r.get(0)).unwrap();
     assert!(free_before > 0, "freed readings leave free pages");
+    let checkpointed_size = |st: &SinkStore| {
+        st.db.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())).unwrap();
+        std::fs::metadata(&path).unwrap().len()
+    };
+    let before = checkpointed_size(&st);
     assert_eq!(st.reclaim(u32::MAX).unwrap(), 0, "every free page given back");
+    let after = checkpointed_size(&st);
+    assert!(after + free_before as u64 * 65_536 <= before, "the file shrank by the pages: {before} -> {after}");
+    assert_eq!(st.reclaim(u32::MAX).unwrap(), 0, "nothing more to give");
     let _ = std::fs::remove_dir_all(&dir);
 }

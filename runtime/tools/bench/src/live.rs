@@ -122,10 +122,7 @@ pub(crate) fn replan_live(
 
 /// CPU time (utime + stime, clock ticks) of a process.
 fn cpu_ticks(pid: u64) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+    datamule_wire::procstat::ProcStat::of(u32::try_from(pid).ok()?).map(|s| s.cpu_ticks)
 }
 
 /// Run the process set with nothing to do and measure each kind's CPU.
