@@ -400,7 +400,7 @@ fn messages_with_a_spoofed_node_id_are_refused_by_what_lies_behind_it() {
     // The allocator has UAV 0's genuine telemetry before the push.
     let state = dir.join("state");
     common::wait_on_files(&state, deadline, "UAV 0 saved", || state.join("uav-0.json").exists().then_some(()));
-    let before = refused(&dir, "allocator", "malformed");
+    let before = refused(&dir, "allocator", "unauthorised");
     let mut rogue = Command::new(common::testkit_bin("datamule-rogue"))
         .args(["--run-dir", dir.to_str().unwrap(), "--attack", "spoofed"])
         .stdin(Stdio::piped())
@@ -408,20 +408,21 @@ fn messages_with_a_spoofed_node_id_are_refused_by_what_lies_behind_it() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Taken for UAV 0's, the pushed telemetry is refused by its seq, at
-    // the allocator and at the supervisor; so is the replayed heartbeat
-    // (the rogue stays, and its samples with it, until its stdin closes).
+    // Taken for UAV 0's by its node id, the pushed telemetry is refused
+    // by its seal (the rogue has no key of UAV 0's), at the allocator and
+    // at the supervisor; so is the replayed heartbeat (the rogue stays,
+    // and its samples with it, until its stdin closes).
     common::wait_on_files(&state, deadline, "the pushed telemetry and heartbeats refused", || {
-        (refused(&dir, "allocator", "malformed") > before && refused(&dir, "supervisor", "unauthorised") >= 3)
+        (refused(&dir, "allocator", "unauthorised") > before && refused(&dir, "supervisor", "unauthorised") >= 3)
             .then_some(())
     });
     drop(rogue.stdin.take());
     let out = rogue.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-    // Taken for UAV 0's, the delivery is stopped by the MAC (no key on
-    // disk to seal one with); the ledger says so in its ack.
-    assert!(stdout.contains("delivery-spoofed: status 0, accepted 0, forged 1"), "{stdout}");
+    // Taken for UAV 0's by its node id, the delivery is refused by its
+    // seal before the database (status 2), not even reaching the MAC.
+    assert!(stdout.contains("delivery-spoofed: status 2, accepted 0, forged 0"), "{stdout}");
     let s = check_run(&dir, &finish(child));
     // The genuine telemetry went on: the drain ended on it, nothing
     // restarted, and the supervisor refused the push and the replayed
@@ -429,7 +430,8 @@ fn messages_with_a_spoofed_node_id_are_refused_by_what_lies_behind_it() {
     assert_eq!(s["drained"], true, "{s}");
     assert_eq!(s["restarts"]["total"], 0, "{s}");
     assert!(s["messages_refused"]["supervisor"]["unauthorised"].as_u64().unwrap() >= 3, "{s}");
-    assert_eq!(s["ledger_forged_refused"], 1, "{s}");
+    assert!(s["messages_refused"]["ledger"]["unauthorised"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["ledger_forged_refused"], 0, "{s}");
 }
 
 #[test]

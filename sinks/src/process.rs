@@ -17,7 +17,7 @@ use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, CollectServer, IpcError, Notifier, Publisher, UavWakes, MAX_COLLECT_BATCHES};
 use datamule_wire::refusals::MALFORMED;
 use datamule_wire::rundir::RunDir;
-use datamule_wire::seal::Key;
+use datamule_wire::seal::Keyring;
 use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
 
@@ -55,6 +55,8 @@ struct Proc {
     lease: f64,
     rate: f64,
     stamp: Stamper,
+    /// Seals what it publishes (its readiness).
+    keys: Keyring,
     phase: Phase,
     readiness: Publisher<Readiness>,
     wake_allocator: Notifier,
@@ -70,7 +72,7 @@ impl Proc {
         let pending = self.store.pending(sink, self.clock.now(), self.lease);
         let c = self.store.counters.get(&sink).copied().unwrap_or_default();
         let r = handover::readiness(self.header(), sink, pending, c);
-        let _ = self.readiness.send_copy(r);
+        let _ = self.readiness.send_copy(self.keys.sealed(r));
     }
 
     /// Produce what is due for `sinks`, staging what is staged.
@@ -120,13 +122,13 @@ impl Proc {
             let r: CollectRequest = *req.payload();
             let header = self.header();
             let from_its_uav =
-                child.believe(&req.header().node_id(), Member::uav(r.uav as usize), Some(r.header.incarnation));
+                child.believe(&req.header().node_id(), Member::uav(r.uav as usize), &r, Some(r.header.incarnation));
             if let Verdict::Refuse { status, why } = handover::judge(&r, from_its_uav, &self.sinks) {
                 if let Some(why) = why {
                     child.refuse_because(MALFORMED, || why);
                 }
                 let no = CollectBatch::answer(header, r.sink, status);
-                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false) {
+                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false, child.keys()) {
                     tracing::warn!("{e}");
                 }
                 continue;
@@ -141,9 +143,9 @@ impl Proc {
             self.store.note_handed(r.sink, r.uav, now, handed.iter());
             // Staged samples go first: the UAV has them once it has the
             // batches that list them.
-            let staged = self.stage.send(&handed, &r, self.stamp.stamp());
+            let staged = self.stage.send(&handed, &r, self.stamp.stamp(), child.keys());
             let stamp = &mut self.stamp;
-            send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp());
+            send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp(), child.keys());
             drop(req);
             // The readiness (the readings no longer pending) goes at once,
             // before the durable mark: a staged hand-over is done within
@@ -179,6 +181,7 @@ pub fn send_batches(
     handed: &[Handed],
     staged: &HashSet<ReadingKey>,
     mut header: impl FnMut() -> Header,
+    keys: &Keyring,
 ) {
     let is_staged = |h: &Handed| staged.contains(&h.reading.key());
     let parts = handover::cut(handed, staged, LIMITS);
@@ -191,7 +194,7 @@ pub fn send_batches(
             more: u32::from(i < last),
             ..CollectBatch::default()
         };
-        if let Err(e) = send_batch(store, req, b, part, &is_staged) {
+        if let Err(e) = send_batch(store, req, b, part, &is_staged, keys) {
             tracing::warn!("{e}");
         }
     }
@@ -204,6 +207,7 @@ fn send_batch(
     mut b: CollectBatch,
     part: &[Handed],
     is_staged: &impl Fn(&Handed) -> bool,
+    keys: &Keyring,
 ) -> Result<(), String> {
     let total: usize = part.iter().filter(|h| !is_staged(h)).map(|h| h.reading.bytes as usize).sum();
     // A slice of at least one byte: an empty answer still has a body.
@@ -227,7 +231,7 @@ fn send_batch(
     for byte in &mut buf[at..] {
         byte.write(0);
     }
-    *msg.user_header_mut() = b;
+    *msg.user_header_mut() = keys.sealed(b);
     // SAFETY: every byte of the payload was written above: each batched
     // reading's range by `read_payload` (which fails unless it fills its
     // range exactly), and the rest (the one byte of an empty answer) with 0.
@@ -249,7 +253,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
             Hosted { index: s, reading_bytes: cfg.reading_bytes_of(&id), id }
         })
         .collect();
-    let key = Key::from_stdin().map_err(ChildSetupError::from)?;
+    let key = child.keys().readings_key().map_err(ChildSetupError::from)?;
     let path = dir.sink_db(index);
     let db_err = |source| SinkRunError::Db { path: path.display().to_string(), source };
     let store =
@@ -269,6 +273,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
         lease: child.info.handover_lease_min,
         rate: cfg.readings_per_min,
         stamp: Stamper::new(index as u32, incarnation, start.clock),
+        keys: child.keys().clone(),
         phase: start.phase,
         readiness,
         wake_allocator,
@@ -287,7 +292,7 @@ pub fn run(dir: &RunDir, index: usize, incarnation: u32) -> Result<(), SinkRunEr
                 // Copied out before it is checked: what is checked is what
                 // is used. Only the ledger frees readings.
                 let w: Watermarks = *sample.payload();
-                if !child.believe(&sample.header().node_id(), Member::LEDGER, Some(w.header.incarnation)) {
+                if !child.believe(&sample.header().node_id(), Member::LEDGER, &w, Some(w.header.incarnation)) {
                     continue;
                 }
                 let counters = &proc.store.counters;

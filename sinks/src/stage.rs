@@ -16,6 +16,7 @@ use std::collections::{BTreeMap, HashSet};
 use datamule_abi::uav_to_sink::{CollectRequest, Staged};
 use datamule_abi::{Header, Reading, ReadingKey};
 use datamule_wire::ipc::{self, IpcError, PayloadPublisher, StagedLoan, STAGED_PER_HANDOVER, STAGE_LOANS};
+use datamule_wire::seal::Keyring;
 use iceoryx2::prelude::Node;
 
 use crate::store::{Handed, Hosted, SinkStore};
@@ -93,7 +94,13 @@ impl Stage {
     /// [`datamule_abi::uav_to_sink::STAGED`] and carry no payload
     /// for them. A sample that cannot be sent is gone; its reading goes in
     /// a batch.
-    pub fn send(&mut self, handed: &[Handed], req: &CollectRequest, header: Header) -> HashSet<ReadingKey> {
+    pub fn send(
+        &mut self,
+        handed: &[Handed],
+        req: &CollectRequest,
+        header: Header,
+        keys: &Keyring,
+    ) -> HashSet<ReadingKey> {
         let mut sent = HashSet::new();
         let most = (req.max_staged as usize).min(STAGED_PER_HANDOVER);
         for h in handed {
@@ -102,11 +109,14 @@ impl Stage {
             }
             let key = h.reading.key();
             let Some(mut loan) = self.loans.remove(&key) else { continue };
-            let s = loan.user_header_mut();
-            s.header = header;
-            s.to_uav = req.uav;
-            s.to_incarnation = req.header.incarnation;
-            s.to_request = req.header.seq;
+            let s = Staged {
+                header,
+                to_uav: req.uav,
+                to_incarnation: req.header.incarnation,
+                to_request: req.header.seq,
+                ..*loan.user_header()
+            };
+            *loan.user_header_mut() = keys.sealed(s);
             match loan.send() {
                 Ok(_) => {
                     sent.insert(key);

@@ -20,8 +20,8 @@ use std::time::{Duration, Instant};
 use datamule_abi::allocator_to_uav::Assignment;
 use datamule_abi::topic;
 use datamule_abi::uav_to_allocator::Telemetry;
-use datamule_abi::uav_to_ledger::{Delivery, DeliveryStatus};
-use datamule_abi::uav_to_sink::CollectRequest;
+use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck, DeliveryStatus};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 use datamule_abi::{starts_new_message, Header, Reading, MAX_BATCH, MAX_BATCH_BYTES};
 use datamule_wire::authority::Member;
 use datamule_wire::child::Child;
@@ -136,7 +136,8 @@ impl Link<'_> {
         while let Ok(Some(sample)) = self.ports.assignments.receive() {
             let a: Assignment = *sample.payload();
             // Only the allocator's process plans.
-            if !self.ports.child.believe(&sample.header().node_id(), Member::ALLOCATOR, Some(a.header.incarnation)) {
+            if !self.ports.child.believe(&sample.header().node_id(), Member::ALLOCATOR, &a, Some(a.header.incarnation))
+            {
                 continue;
             }
             // (The service is this UAV's own: the agent refuses another
@@ -147,7 +148,7 @@ impl Link<'_> {
 
     /// Publish the agent's telemetry and wake the allocator.
     pub fn send_telemetry(&self, agent: &UavAgent<'_>) {
-        let _ = self.ports.telemetry.send_copy(agent.telemetry(self.header()));
+        let _ = self.ports.telemetry.send_copy(self.ports.child.sealed(agent.telemetry(self.header())));
         let _ = self.ports.wake_allocator.notify();
         self.sent_telemetry.set(Instant::now());
     }
@@ -219,14 +220,14 @@ impl Link<'_> {
             None => 0,
         };
         let room = agent.room();
-        let req = CollectRequest {
+        let req = child.sealed(CollectRequest {
             header: self.header(),
             uav: agent.uav() as u32,
             sink: sink as u32,
             max_bytes: room,
             max_staged,
             _reserved: 0,
-        };
+        });
         let Ok(pending) = client.send_copy(req) else { return false };
         let _ = wake.notify();
         let mut got: Vec<Carried> = Vec::new();
@@ -235,14 +236,17 @@ impl Link<'_> {
         let mut hold = Hold { room, on_board: agent.own_carried_bytes() };
         let answered = self.await_answers(agent, || {
             while let Ok(Some(answer)) = pending.receive() {
-                // Only the sink process's own answer counts.
-                if !child.believe(&answer.header().node_id(), Member::sink(k), None) {
+                // Only the sink process's own answer counts: its header is
+                // copied out of shared memory, its seal checked, and the
+                // copy is what is used.
+                let b: CollectBatch = *answer.user_header();
+                if !child.believe(&answer.header().node_id(), Member::sink(k), &b, None) {
                     continue;
                 }
                 // The header is copied out of shared memory before it is
                 // checked; each payload is checked against the slice it is in.
                 let (b, bad) =
-                    take_answer(&answer, sink, &mut hold, &mut self.pool.borrow_mut(), &mut got, &mut expect);
+                    take_answer(&answer, b, sink, &mut hold, &mut self.pool.borrow_mut(), &mut got, &mut expect);
                 refused += bad;
                 if b.more == 0 {
                     return true;
@@ -254,7 +258,8 @@ impl Link<'_> {
             // Sent before the batches that list them: here by now, unless
             // this UAV's buffer was full (the sink hands them again after
             // the lease).
-            let from_sink = |s: &StagedSample| child.believe(&s.header().node_id(), Member::sink(k), None);
+            let from_sink =
+                |s: &StagedSample, h: &Staged| child.believe(&s.header().node_id(), Member::sink(k), h, None);
             refused += take_staged(staged, &req, &from_sink, &mut expect, &mut got);
         }
         agent.took(got, refused);
@@ -291,7 +296,7 @@ impl Link<'_> {
             for byte in &mut buf[at..] {
                 byte.write(0);
             }
-            *msg.user_header_mut() = d;
+            *msg.user_header_mut() = self.ports.child.sealed(d);
             // SAFETY: every byte of the payload was written just above: the
             // readings' payloads back to back, then zeros to the end (the
             // one byte of an empty delivery).
@@ -309,8 +314,9 @@ impl Link<'_> {
             let answered = self.await_answers(agent, || {
                 if let Ok(Some(a)) = pending.receive() {
                     // Only the ledger's ack lets the UAV drop its copies.
-                    if self.ports.child.believe(&a.header().node_id(), Member::LEDGER, None) {
-                        ack = Some(*a.payload());
+                    let msg: DeliveryAck = *a.payload();
+                    if self.ports.child.believe(&a.header().node_id(), Member::LEDGER, &msg, None) {
+                        ack = Some(msg);
                     }
                 }
                 ack.is_some()

@@ -108,13 +108,13 @@ impl Pool {
 /// of its RSS. Returns the header and the readings refused.
 pub fn take_answer(
     answer: &ipc::CollectAnswer,
+    b: CollectBatch,
     sink: usize,
     hold: &mut Hold,
     pool: &mut Pool,
     got: &mut Vec<Carried>,
     expect: &mut Vec<Reading>,
 ) -> (CollectBatch, u64) {
-    let b: CollectBatch = *answer.user_header();
     let refused = take_batch(&b, answer.payload(), sink, hold, pool, got, expect);
     ipc::give_back_read_pages(answer);
     (b, refused)
@@ -196,7 +196,7 @@ pub(crate) fn drop_all(sub: &ipc::PayloadSubscriber) {
 pub fn take_staged(
     sub: &ipc::PayloadSubscriber,
     req: &CollectRequest,
-    from_sink: &impl Fn(&StagedSample) -> bool,
+    from_sink: &impl Fn(&StagedSample, &Staged) -> bool,
     expect: &mut Vec<Reading>,
     got: &mut Vec<Carried>,
 ) -> u64 {
@@ -209,7 +209,7 @@ pub fn take_staged(
         let listed = expect.iter().position(|e| *e == r).filter(|_| s.payload().len() == r.bytes as usize);
         match listed {
             _ if (tag.to_uav, tag.to_incarnation, tag.to_request) != (req.uav, incarnation, seq) => {}
-            Some(i) if from_sink(&s) => {
+            Some(i) if from_sink(&s, &tag) => {
                 expect.swap_remove(i);
                 got.push(Carried { reading: Reading { offset: 0, ..r }, payload: Payload::Staged(s) });
                 continue;

@@ -4,11 +4,14 @@
 //! answer takes them, a sample that does not match its batch is refused,
 //! and a sample taken outlives its sink's publisher and node.
 
+use datamule_abi::topic::Member;
+use datamule_abi::uav_to_sink::Staged;
 use datamule_abi::uav_to_sink::{CollectRequest, STAGED};
 use datamule_abi::{Header, Reading};
 use datamule_sinks::{Handed, Hosted, Stage};
 use datamule_uavs::{take_staged, Carried, Payload};
 use datamule_wire::ipc;
+use datamule_wire::seal::{Key, Keyring};
 
 const BYTES: usize = ipc::STAGE_MIN_BYTES;
 
@@ -41,8 +44,13 @@ fn staged_samples_go_to_the_request_they_answer_and_outlive_their_sink() {
     let prefix = format!("dmstaged{}_", std::process::id());
     let config = ipc::run_config(&prefix).unwrap();
     let owner = ipc::node(&config, "owner").unwrap();
-    let services =
-        ipc::create_all(&owner, &ipc::RunSize { uavs: 2, sinks: 1, sink_procs: 1, sinks_per_proc: 1 }).unwrap();
+    let size = ipc::RunSize { uavs: 2, sinks: 1, sink_procs: 1, sinks_per_proc: 1 };
+    let services = ipc::create_all(&owner, &size).unwrap();
+    // Sealed by the sink process, checked by each UAV with its key.
+    let master = Key::generate().unwrap();
+    let sink_keys = Keyring::for_member(&master, Member::sink(0), &size, None);
+    let uav_keys = Keyring::for_member(&master, Member::uav(0), &size, None);
+    let sealed = |_: &ipc::StagedSample, h: &Staged| uav_keys.check(Member::sink(0), h).is_ok();
     let sink_node = ipc::node(&config, "sink").unwrap();
     let hosted = [Hosted { index: 0, id: "0".into(), reading_bytes: BYTES as u32 }];
     let mut stage = Stage::open(&sink_node, 0, &hosted).unwrap();
@@ -60,19 +68,19 @@ fn staged_samples_go_to_the_request_they_answer_and_outlive_their_sink() {
     // UAV 0 asks and can hold two more: the first two go.
     let req = request(0, 7, 2);
     let handed: Vec<Handed> = (1..=3).map(|q| Handed { reading: reading(q) }).collect();
-    let sent = stage.send(&handed, &req, Header::default());
+    let sent = stage.send(&handed, &req, Header::default(), &sink_keys);
     assert_eq!(sent, [(0, 1), (0, 2)].into_iter().map(|(sink, seq)| datamule_abi::ReadingKey { sink, seq }).collect());
     assert_eq!(stage.held(), 1, "the third stays staged");
 
     // UAV 1 hears both and takes neither: they answer another request.
     let mut got: Vec<Carried> = Vec::new();
     let mut expect = vec![listed(1), listed(2)];
-    assert_eq!(take_staged(&sub1, &request(1, 7, 64), &|_| true, &mut expect, &mut got), 0);
+    assert_eq!(take_staged(&sub1, &request(1, 7, 64), &sealed, &mut expect, &mut got), 0);
     assert!(got.is_empty());
     // UAV 0 takes both; the third, listed but never sent, stays with the
     // sink (no refusal: it is left to the lease).
     let mut expect = vec![listed(1), listed(2), listed(3)];
-    assert_eq!(take_staged(&sub0, &req, &|_| true, &mut expect, &mut got), 0);
+    assert_eq!(take_staged(&sub0, &req, &sealed, &mut expect, &mut got), 0);
     assert_eq!(got.iter().map(|c| c.reading.seq).collect::<Vec<_>>(), vec![1, 2]);
     assert!(expect.is_empty());
     for c in &got {
@@ -82,19 +90,19 @@ fn staged_samples_go_to_the_request_they_answer_and_outlive_their_sink() {
     }
 
     // The third, to a new request of UAV 0's, against a batch that lists
-    // it with another MAC: refused; and from a sender that is not the sink
-    // process's: refused.
+    // it with another MAC: refused; and sealed by another sink process's
+    // key: refused.
     let req2 = request(0, 8, 64);
-    stage.send(&handed[2..], &req2, Header::default());
+    stage.send(&handed[2..], &req2, Header::default(), &sink_keys);
     let mut wrong = vec![Reading { mac: [0; 32], ..listed(3) }];
     let mut none = Vec::new();
-    assert_eq!(take_staged(&sub0, &req2, &|_| true, &mut wrong, &mut none), 1);
+    assert_eq!(take_staged(&sub0, &req2, &sealed, &mut wrong, &mut none), 1);
     assert!(none.is_empty());
     let mut redo = vec![listed(1)];
     let again = stage.write(&reading(1), &payload(1)).into_iter().collect();
     stage.keep(again);
-    stage.send(&handed[..1], &req2, Header::default());
-    assert_eq!(take_staged(&sub0, &req2, &|_| false, &mut redo, &mut none), 1);
+    stage.send(&handed[..1], &req2, Header::default(), &Keyring::for_member(&master, Member::sink(1), &size, None));
+    assert_eq!(take_staged(&sub0, &req2, &sealed, &mut redo, &mut none), 1);
     assert!(none.is_empty());
 
     // The sink's publisher and node go (as a killed sink's are removed):

@@ -6,15 +6,16 @@
 //! lossless on a replay's input service.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::Header;
 
 /// Bytes of record data in one chunk.
 pub const JOURNAL_CHUNK: usize = 4096;
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.JournalChunk")]
+#[type_name("datamule.v9.JournalChunk")]
 pub struct JournalChunk {
     /// `seq` counts chunks of one sender incarnation from 1, without gaps.
     pub header: Header,
@@ -24,6 +25,8 @@ pub struct JournalChunk {
     pub last: u32,
     pub bytes: [u8; JOURNAL_CHUNK],
 }
+
+crate::sealed!(JournalChunk, "datamule.v9.JournalChunk", bytes[len]);
 
 impl Default for JournalChunk {
     fn default() -> Self {

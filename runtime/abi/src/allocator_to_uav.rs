@@ -8,6 +8,7 @@
 //! an older epoch.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::{Header, WireNode, MAX_PATH, NO_NODE};
 
@@ -36,9 +37,9 @@ impl StopAction {
 }
 
 /// One node of the path, in order.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Stop")]
+#[type_name("datamule.v9.Stop")]
 pub struct Stop {
     pub node: WireNode,
     /// [`StopAction`] as u32.
@@ -93,9 +94,9 @@ impl Default for Stop {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Assignment")]
+#[type_name("datamule.v9.Assignment")]
 pub struct Assignment {
     pub header: Header,
     /// Plan epoch: strictly increasing across allocator restarts.
@@ -124,6 +125,8 @@ pub struct Assignment {
     pub n_prefix: u32,
     pub path: [Stop; MAX_PATH],
 }
+
+crate::sealed!(Assignment, "datamule.v9.Assignment", path[n_stops]);
 
 impl Assignment {
     /// The stops in use.

@@ -6,14 +6,17 @@
 //! what the message says.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::Header;
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Heartbeat")]
+#[type_name("datamule.v9.Heartbeat")]
 pub struct Heartbeat {
     /// Sent from the child's loop between steps, so a beat says the loop
     /// goes round, not merely that the process exists.
     pub header: Header,
 }
+
+crate::sealed!(Heartbeat, "datamule.v9.Heartbeat");

@@ -3,12 +3,13 @@
 //! lost sample costs only a delay; telemetry-like.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::{Header, WATERMARK_CHUNK};
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Watermarks")]
+#[type_name("datamule.v9.Watermarks")]
 pub struct Watermarks {
     pub header: Header,
     pub count: u32,
@@ -16,6 +17,8 @@ pub struct Watermarks {
     pub sink: [u32; WATERMARK_CHUNK],
     pub upto: [u64; WATERMARK_CHUNK],
 }
+
+crate::sealed!(Watermarks, "datamule.v9.Watermarks");
 
 impl Default for Watermarks {
     fn default() -> Self {

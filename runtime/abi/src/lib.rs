@@ -1,6 +1,7 @@
 //! The wire ABI of a datamule run: the only `#[repr(C)]` + `ZeroCopySend`
 //! types, defined once so every process maps the same layout, and the
-//! table of the run's services ([`topic`]). Depends on iceoryx2 alone, so
+//! table of the run's services ([`topic`]). Depends on iceoryx2 and zerocopy
+//! (which proves each type has no padding, so its bytes can be sealed) alone, so
 //! a program that speaks to a run (a bridge, a probe, a test's rogue)
 //! needs neither the planner nor the runtime. Fixed-size fields
 //! only (no heap, no pointers); routes and reading batches are fixed-capacity
@@ -28,9 +29,10 @@ pub mod uav_to_ledger;
 pub mod uav_to_sink;
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 /// Layout version of every message type; part of each type name.
-pub const ABI_VERSION: u32 = 8;
+pub const ABI_VERSION: u32 = 9;
 
 /// Nodes in one assignment's path: collections, the nodes flown over
 /// between them and on the delivery path, the landing. Sized for 10,000
@@ -67,9 +69,9 @@ pub const NO_NODE: WireNode = -1;
 
 /// Carried by every message, for probes (rate, loss, latency) and for
 /// receivers to drop replays and stale senders.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Header")]
+#[type_name("datamule.v9.Header")]
 pub struct Header {
     /// Sender index within its role (UAV index, sink process index, ...).
     pub sender: u32,
@@ -82,14 +84,82 @@ pub struct Header {
     /// The host's monotonic clock at publish, ns (`datamule_wire::clock::mono_ns`):
     /// latency between processes, immune to wall-clock steps.
     pub mono_ns: u64,
+    /// The sender's role ([`topic::Role::wire`]): with `sender`, whose key
+    /// seals the message.
+    pub role: u32,
+    pub _reserved: u32,
+    /// The sender's seal: the first [`TAG_LEN`] bytes of BLAKE3 keyed with
+    /// the sender's key over the message ([`Sealed`]), this field zero.
+    pub tag: [u8; TAG_LEN],
 }
+
+/// Length of a message's seal ([`Header::tag`]).
+pub const TAG_LEN: usize = 16;
+/// Where the seal is in a message (every message starts with its header).
+pub const TAG_OFFSET: usize = core::mem::offset_of!(Header, tag);
+
+/// A message that carries its sender's seal: every message type. Its
+/// bytes are its own (`IntoBytes`: no padding, so no byte is left
+/// undefined, proven when it compiles), its header comes first (asserted
+/// where it is declared sealed), and the seal covers the type's name and
+/// [`Sealed::sealed_bytes`]. A reading's payload is not in the message's
+/// bytes: it is bound by the reading's MAC, which is.
+pub trait Sealed: IntoBytes + Immutable + Copy {
+    /// The type's name on the wire (with the ABI version).
+    const NAME: &'static str;
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+    /// How many of its bytes are in use: all but the unused tail of a
+    /// fixed-capacity array that ends it (a batch of 3 readings seals the
+    /// 3, not 256). Bounded by the type's size whatever a count says.
+    fn sealed_len(&self) -> usize {
+        core::mem::size_of::<Self>()
+    }
+    /// The bytes the seal covers (the tag among them: zeroed while sealing
+    /// and checking, see `datamule_wire::seal`).
+    fn sealed_bytes(&self) -> &[u8] {
+        let all = self.as_bytes();
+        &all[..self.sealed_len().clamp(TAG_OFFSET + TAG_LEN, all.len())]
+    }
+}
+
+/// Declare a message type sealed: its name, and (optionally) the array
+/// that ends it and the field counting its used entries.
+macro_rules! sealed {
+    ($t:ty, $name:literal) => {
+        $crate::sealed!(@impl $t, $name, {});
+    };
+    ($t:ty, $name:literal, $array:ident[$count:ident]) => {
+        $crate::sealed!(@impl $t, $name, {
+            fn sealed_len(&self) -> usize {
+                let one = core::mem::size_of_val(&self.$array[0]);
+                let used = (self.$count as usize).min(self.$array.len());
+                core::mem::offset_of!($t, $array) + used * one
+            }
+        });
+    };
+    (@impl $t:ty, $name:literal, { $($body:tt)* }) => {
+        const _: () = assert!(core::mem::offset_of!($t, header) == 0, "a message starts with its header");
+        impl $crate::Sealed for $t {
+            const NAME: &'static str = $name;
+            fn header(&self) -> &$crate::Header {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut $crate::Header {
+                &mut self.header
+            }
+            $($body)*
+        }
+    };
+}
+pub(crate) use sealed;
 
 /// One reading of a sink, as handed over and delivered: its metadata, in
 /// a message's header; its payload is `bytes` bytes at `offset` in the
 /// message's byte slice.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Reading")]
+#[type_name("datamule.v9.Reading")]
 pub struct Reading {
     /// Sink index (planner order).
     pub sink: u32,

@@ -2,12 +2,13 @@
 //! hand-over. Telemetry-like (latest wins): overflow may drop old samples.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::Header;
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Readiness")]
+#[type_name("datamule.v9.Readiness")]
 pub struct Readiness {
     pub header: Header,
     pub sink: u32,
@@ -26,6 +27,8 @@ pub struct Readiness {
     pub last_collected_by: i32,
     pub _reserved: u32,
 }
+
+crate::sealed!(Readiness, "datamule.v9.Readiness");
 
 impl Readiness {
     /// Whether its sink is hosted by the sink process that says it sent

@@ -2,6 +2,7 @@
 //! history so a restarted child learns the phase at once.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::Header;
 
@@ -26,9 +27,9 @@ impl Phase {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Control")]
+#[type_name("datamule.v9.Control")]
 pub struct Control {
     pub header: Header,
     /// [`Phase`] as u32.
@@ -40,3 +41,5 @@ pub struct Control {
     /// Scenario minutes per wall second.
     pub scale: f64,
 }
+
+crate::sealed!(Control, "datamule.v9.Control");

@@ -89,6 +89,20 @@ impl Role {
         }
     }
 
+    /// Every role, in the order of its wire code.
+    pub const ALL: [Role; 7] =
+        [Role::Supervisor, Role::Ledger, Role::Allocator, Role::Sink, Role::Uav, Role::Probe, Role::Replayer];
+
+    /// Its code in a message's header ([`crate::Header::role`]).
+    pub fn wire(self) -> u32 {
+        Role::ALL.iter().position(|r| *r == self).expect("listed") as u32 + 1
+    }
+
+    /// The role of a header's code; None for 0 or an unknown code.
+    pub fn from_wire(code: u32) -> Option<Role> {
+        Role::ALL.get((code as usize).checked_sub(1)?).copied()
+    }
+
     /// Whether a run has one of it per index (sinks, UAVs) or one alone.
     pub fn indexed(self) -> bool {
         matches!(self, Role::Sink | Role::Uav)
@@ -107,6 +121,7 @@ impl Member {
     pub const SUPERVISOR: Member = Member { role: Role::Supervisor, index: 0 };
     pub const LEDGER: Member = Member { role: Role::Ledger, index: 0 };
     pub const ALLOCATOR: Member = Member { role: Role::Allocator, index: 0 };
+    pub const REPLAYER: Member = Member { role: Role::Replayer, index: 0 };
 
     pub fn sink(k: usize) -> Member {
         Member { role: Role::Sink, index: k }

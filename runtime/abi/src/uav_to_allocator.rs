@@ -1,6 +1,7 @@
 //! UAV telemetry at a fixed rate (10 Hz default). Telemetry-like.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::{Header, WireNode};
 
@@ -29,9 +30,9 @@ impl UavPhase {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Telemetry")]
+#[type_name("datamule.v9.Telemetry")]
 pub struct Telemetry {
     pub header: Header,
     pub uav: u32,
@@ -82,6 +83,8 @@ pub struct Telemetry {
     /// makes the allocator re-plan.
     pub violations: [u32; 4],
 }
+
+crate::sealed!(Telemetry, "datamule.v9.Telemetry");
 
 impl Telemetry {
     /// Whether the UAV it is about is the one that says it sent it.

@@ -6,13 +6,14 @@
 //! a repeat harmless and countable.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::{Header, Reading, MAX_BATCH};
 
 /// The user header of one delivery.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Delivery")]
+#[type_name("datamule.v9.Delivery")]
 pub struct Delivery {
     pub header: Header,
     pub uav: u32,
@@ -21,6 +22,8 @@ pub struct Delivery {
     pub _pad: u32,
     pub readings: [Reading; MAX_BATCH],
 }
+
+crate::sealed!(Delivery, "datamule.v9.Delivery", readings[count]);
 
 impl Default for Delivery {
     fn default() -> Self {
@@ -35,9 +38,9 @@ impl Default for Delivery {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.DeliveryAck")]
+#[type_name("datamule.v9.DeliveryAck")]
 pub struct DeliveryAck {
     pub header: Header,
     /// Rows newly committed.
@@ -53,6 +56,8 @@ pub struct DeliveryAck {
     pub forged: u32,
     pub _pad: u32,
 }
+
+crate::sealed!(DeliveryAck, "datamule.v9.DeliveryAck");
 
 /// How the ledger answered a delivery.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -15,12 +15,13 @@
 //! copies no payload byte.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use super::{Header, Reading, MAX_BATCH};
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.CollectRequest")]
+#[type_name("datamule.v9.CollectRequest")]
 pub struct CollectRequest {
     pub header: Header,
     pub uav: u32,
@@ -32,6 +33,8 @@ pub struct CollectRequest {
     pub _reserved: u32,
 }
 
+crate::sealed!(CollectRequest, "datamule.v9.CollectRequest");
+
 /// Where a batch lists a reading whose payload came as a staged sample.
 pub const STAGED: u64 = u64::MAX;
 
@@ -39,9 +42,9 @@ pub const STAGED: u64 = u64::MAX;
 /// and, set at the hand-over, the request it answers. Every UAV subscribes
 /// to every sink process's payload service; a UAV keeps only the samples
 /// addressed to its own request and drops the rest.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.Staged")]
+#[type_name("datamule.v9.Staged")]
 pub struct Staged {
     pub header: Header,
     pub reading: Reading,
@@ -52,10 +55,12 @@ pub struct Staged {
     pub to_request: u64,
 }
 
+crate::sealed!(Staged, "datamule.v9.Staged");
+
 /// The user header of one hand-over batch.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable)]
 #[repr(C)]
-#[type_name("datamule.v8.CollectBatch")]
+#[type_name("datamule.v9.CollectBatch")]
 pub struct CollectBatch {
     pub header: Header,
     pub sink: u32,
@@ -66,6 +71,8 @@ pub struct CollectBatch {
     pub status: u32,
     pub readings: [Reading; MAX_BATCH],
 }
+
+crate::sealed!(CollectBatch, "datamule.v9.CollectBatch", readings[count]);
 
 /// How a sink process answered a hand-over request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -34,7 +34,7 @@ use crate::state::{Link, PictureState, Trigger, TriggerKind, UavView};
 /// First bytes of a recording file.
 pub const MAGIC: &[u8; 13] = b"datamule-rec\n";
 /// Layout of recording files; bump with any change to the encoding.
-pub const FORMAT_VERSION: u32 = 7;
+pub const FORMAT_VERSION: u32 = 8;
 /// No frame in a recording is larger (a snapshot of 10,000 sinks is ~1 MiB).
 const MAX_FRAME: usize = 64 << 20;
 
@@ -167,7 +167,7 @@ macro_rules! fields {
     };
 }
 
-fields!(Header { sender, incarnation, seq, sim_time, mono_ns });
+fields!(Header { sender, incarnation, seq, sim_time, mono_ns, role, _reserved, tag });
 fields!(Readiness {
     header,
     sink,
@@ -466,7 +466,16 @@ mod tests {
         a.path[1] = Stop { node: 9, action: 1, arrive: 2.0, ready_at: 2.25, ..Stop::default() };
         a.path[2] = Stop { node: 1, action: 2, arrive: 3.0, ..Stop::default() };
         let t = Telemetry {
-            header: Header { sender: 2, incarnation: 1, seq: 40, sim_time: 3.5, mono_ns: 99 },
+            header: Header {
+                sender: 2,
+                incarnation: 1,
+                seq: 40,
+                sim_time: 3.5,
+                mono_ns: 99,
+                role: 5,
+                _reserved: 0,
+                tag: [3; 16],
+            },
             uav: 2,
             pos: [1.0, -2.0, 30.0],
             at: NO_NODE,
@@ -576,7 +585,7 @@ mod tests {
         let step = encode_record(&Record::Step { now: 1.25, wall: 300 });
         assert_eq!(step, [4, 0, 0, 0, 0, 0, 0, 244, 63, 251, 44, 1]);
         let t = Telemetry {
-            header: Header { sender: 1, incarnation: 2, seq: 300, sim_time: 1.5, mono_ns: 7 },
+            header: Header { sender: 1, incarnation: 2, seq: 300, sim_time: 1.5, mono_ns: 7, ..Header::default() },
             uav: 1,
             phase: 1,
             pos: [1.0, 2.0, 3.0],

@@ -18,6 +18,7 @@ use datamule_abi::topic::{Msg, Topic};
 use datamule_abi::Header;
 use datamule_wire::clock::mono_ns;
 use datamule_wire::ipc::{self, Ipc, IpcError, PubSub};
+use datamule_wire::seal::Keyring;
 
 use crate::codec;
 use crate::record::Record;
@@ -34,6 +35,8 @@ pub struct JournalWriter {
     seq: u64,
     subscribers: usize,
     last_snapshot: Option<std::time::Instant>,
+    /// Seals each chunk as its sender (the allocator, or a replayer).
+    keys: Keyring,
 }
 
 impl JournalWriter {
@@ -45,11 +48,12 @@ impl JournalWriter {
         topic: &Topic<Msg<JournalChunk>>,
         incarnation: u32,
         lossless: bool,
+        keys: Keyring,
     ) -> Result<Self, IpcError> {
         let factory = ipc::open(node, topic, 0)?;
         let publisher =
             if lossless { ipc::lossless_publisher(node, topic, 0)? } else { ipc::publisher(node, topic, 0)? };
-        Ok(JournalWriter { factory, publisher, incarnation, seq: 0, subscribers: 0, last_snapshot: None })
+        Ok(JournalWriter { factory, publisher, incarnation, seq: 0, subscribers: 0, last_snapshot: None, keys })
     }
 
     /// How many subscribe now, and whether a snapshot is due: one arrived
@@ -79,18 +83,18 @@ impl JournalWriter {
             self.seq += 1;
             let mut c = JournalChunk {
                 header: Header {
-                    sender: 0,
                     incarnation: self.incarnation,
                     seq: self.seq,
                     sim_time,
                     mono_ns: mono_ns(),
+                    ..Header::default()
                 },
                 len: part.len() as u32,
                 last: u32::from(parts.peek().is_none()),
                 ..JournalChunk::default()
             };
             c.bytes[..part.len()].copy_from_slice(part);
-            let _ = self.publisher.send_copy(c);
+            let _ = self.publisher.send_copy(self.keys.sealed(c));
         }
     }
 }
@@ -119,14 +123,21 @@ pub struct Reassembler {
 }
 
 impl Reassembler {
-    /// Reassemble everything `sub` holds now.
-    pub fn receive_all(&mut self, sub: &ipc::Subscriber<JournalChunk>, out: &mut Vec<Assembled>) {
-        // A service with one publisher (the allocator's journal, a
-        // replayer's input): whoever holds it is the sender. Each chunk is
-        // copied out of shared memory before it is looked at.
+    /// Reassemble everything `sub` holds now that `believe` believes (a
+    /// receiver with the sender's key checks its seal; an observer, which
+    /// has none, takes what it sees). Each chunk is copied out of shared
+    /// memory before it is looked at.
+    pub fn receive_all(
+        &mut self,
+        sub: &ipc::Subscriber<JournalChunk>,
+        out: &mut Vec<Assembled>,
+        mut believe: impl FnMut(&JournalChunk) -> bool,
+    ) {
         while let Ok(Some(c)) = sub.receive() {
             let chunk: JournalChunk = *c.payload();
-            self.push(&chunk, out);
+            if believe(&chunk) {
+                self.push(&chunk, out);
+            }
         }
     }
 

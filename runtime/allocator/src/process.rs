@@ -14,8 +14,9 @@ use datamule_wire::authority::Member;
 use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{epoch_possible, mono_ns, SimClock};
 use datamule_wire::ipc::{self, IpcError, Notifier, Publisher};
-use datamule_wire::refusals::{Follow, MALFORMED};
+use datamule_wire::refusals::{Follow, MALFORMED, UNAUTHORISED};
 use datamule_wire::rundir::{RunDir, RunDirError};
+use datamule_wire::seal::Keyring;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::PayloadHeader;
 use thiserror::Error;
@@ -48,6 +49,7 @@ struct Outbox {
     seq: u64,
     /// When the publishers last looked for new subscribers.
     connected: Instant,
+    keys: Keyring,
 }
 
 /// How often the assignment publishers look for new subscribers: a
@@ -63,7 +65,9 @@ impl Outbox {
     fn send(&mut self, a: &Assignment, sim_time: f64) {
         self.seq += 1;
         let mut a = *a;
-        a.header = Header { sender: 0, incarnation: self.incarnation, seq: self.seq, sim_time, mono_ns: mono_ns() };
+        a.header =
+            Header { incarnation: self.incarnation, seq: self.seq, sim_time, mono_ns: mono_ns(), ..Header::default() };
+        self.keys.seal(&mut a);
         let u = a.uav as usize;
         if let (Some(p), Some(w)) = (self.publishers.get(u), self.wakes.get(u)) {
             let _ = p.send_copy(a);
@@ -97,8 +101,9 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         incarnation,
         seq: 0,
         connected: Instant::now(),
+        keys: child.keys().clone(),
     };
-    let mut journal = JournalWriter::open(node, &topic::JOURNAL, incarnation, false)?;
+    let mut journal = JournalWriter::open(node, &topic::JOURNAL, incarnation, false, child.keys().clone())?;
     let mut picture = Picture::new(p, child.info.round_minutes, &child.cfg);
     if replay {
         return run_replay(&child, &mut picture, &mut outbox, &mut journal);
@@ -150,7 +155,7 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         while let Ok(Some(s)) = readiness.receive() {
             let msg: Readiness = *s.payload();
             let k = msg.header.sender as usize;
-            if !child.believe(&s.header().node_id(), Member::sink(k), Some(msg.header.incarnation)) {
+            if !child.believe(&s.header().node_id(), Member::sink(k), &msg, Some(msg.header.incarnation)) {
                 continue;
             }
             if !msg.from_its_host(per_proc) || !readiness_in_time(&msg, &clock) {
@@ -163,7 +168,8 @@ pub fn run(dir: &RunDir, incarnation: u32, replay: bool) -> Result<(), Allocator
         }
         while let Ok(Some(s)) = telemetry.receive() {
             let msg: Telemetry = *s.payload();
-            if !child.believe(&s.header().node_id(), Member::uav(msg.uav as usize), Some(msg.header.incarnation)) {
+            if !child.believe(&s.header().node_id(), Member::uav(msg.uav as usize), &msg, Some(msg.header.incarnation))
+            {
                 continue;
             }
             if !msg.from_its_uav() || !telemetry_in_time(&msg, &clock) {
@@ -239,7 +245,15 @@ fn run_replay(
     child.report_ready();
     child.serve(TICK, |_| -> Result<(), AllocatorRunError> {
         journal.poll();
-        reassembler.receive_all(&input, &mut pieces);
+        // The replayer stands in for the run's senders: its input is
+        // believed under its seal.
+        reassembler.receive_all(&input, &mut pieces, |c| match child.keys().check(Member::REPLAYER, c) {
+            Ok(()) => true,
+            Err(e) => {
+                child.refuse_because(UNAUTHORISED, || format!("replay input: {e}"));
+                false
+            }
+        });
         for piece in pieces.drain(..) {
             let Assembled::Record(bytes) = piece else { continue };
             let Ok(r) = codec::decode_record(&bytes) else {

@@ -13,7 +13,7 @@ use datamule_wire::child::{Child, ChildSetupError};
 use datamule_wire::clock::{SimClock, Stamper};
 use datamule_wire::ipc::{self, DeliverServer, IpcError, Publisher, UavWakes};
 use datamule_wire::rundir::RunDir;
-use datamule_wire::seal::Key;
+use datamule_wire::seal::{Key, Keyring};
 use iceoryx2::prelude::PayloadHeader;
 use rusqlite::Connection;
 use thiserror::Error;
@@ -39,7 +39,7 @@ pub enum LedgerRunError {
 /// Run the ledger until SIGTERM.
 pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
     let child = Child::open(dir, Member::LEDGER, incarnation)?;
-    let key = Key::from_stdin().map_err(ChildSetupError::from)?;
+    let key = child.keys().readings_key().map_err(ChildSetupError::from)?;
     let p = &child.scenario.problem;
     let path = dir.ledger_db();
     let db_err = |source| LedgerRunError::Db { path: path.display().to_string(), source };
@@ -58,6 +58,7 @@ pub fn run(dir: &RunDir, incarnation: u32) -> Result<(), LedgerRunError> {
         clock: start.clock,
         wm_pub,
         uav_wakes: UavWakes::default(),
+        keys: child.keys().clone(),
     };
     ledger.publish_marks();
     child.serve(WATERMARK_PERIOD, |wake| -> Result<(), LedgerRunError> {
@@ -78,11 +79,19 @@ struct Ledger<'a> {
     clock: SimClock,
     wm_pub: Publisher<Watermarks>,
     uav_wakes: UavWakes,
+    /// Seals its watermarks and acks.
+    keys: Keyring,
 }
 
 impl Ledger<'_> {
     fn header(&mut self) -> Header {
         self.stamp.stamp()
+    }
+
+    /// An ack of `ack`'s counts, stamped and sealed.
+    fn ack(&mut self, ack: DeliveryAck) -> DeliveryAck {
+        let header = self.header();
+        self.keys.sealed(DeliveryAck { header, ..ack })
     }
 
     fn publish_marks(&mut self) {
@@ -94,7 +103,7 @@ impl Ledger<'_> {
                 w.sink[k] = i as u32;
                 w.upto[k] = self.marks[i].upto;
             }
-            let _ = self.wm_pub.send_copy(w);
+            let _ = self.wm_pub.send_copy(self.keys.sealed(w));
         }
     }
 
@@ -115,8 +124,9 @@ impl Ledger<'_> {
                 let d: Delivery = *req.user_header();
                 // Only the UAV it names may deliver (its own copies, sealed
                 // by the sinks); anyone else is refused before the database.
-                if !child.believe(&req.header().node_id(), Member::uav(d.uav as usize), Some(d.header.incarnation)) {
-                    let _ = req.send_copy(DeliveryAck::answer(self.header(), DeliveryStatus::Refused));
+                if !child.believe(&req.header().node_id(), Member::uav(d.uav as usize), &d, Some(d.header.incarnation))
+                {
+                    let _ = req.send_copy(self.ack(DeliveryAck::answer(Header::default(), DeliveryStatus::Refused)));
                     continue;
                 }
                 copied.push((d, req.payload().to_vec()));
@@ -142,7 +152,7 @@ impl Ledger<'_> {
                 for (sink, seq) in stored {
                     self.marks[sink].add(seq);
                 }
-                let _ = req.send_copy(DeliveryAck { header: self.header(), ..ack });
+                let _ = req.send_copy(self.ack(ack));
                 if (d.uav as usize) < self.problem.uavs.len() {
                     if let Err(e) = self.uav_wakes.notify(child.node(), d.uav as usize) {
                         tracing::warn!("{e}");

@@ -21,7 +21,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::Sender;
-use datamule_wire::seal::Key;
+use datamule_wire::seal::Keyring;
 use datamule_wire::READY_LINE;
 
 use crate::console::Console;
@@ -62,9 +62,10 @@ pub struct Supervised {
     pub launch_prefix: Vec<String>,
     /// Arguments after the usual ones (`--replay` for a replay's allocator).
     pub extra_args: Vec<String>,
-    /// Written to the child's standard input at each start (the run's key,
-    /// for sinks and the ledger only); None: stdin is /dev/null.
-    pub key: Option<Key>,
+    /// Written to the child's standard input at each start: its own key,
+    /// those of the processes it hears from, and the readings' key for
+    /// sinks and the ledger ([`Keyring::encode`]); None: stdin is /dev/null.
+    pub keys: Option<Keyring>,
     /// When it last beat (or became ready): the watchdog's reference.
     pub last_beat: Option<Instant>,
     /// Its latest heartbeat's (incarnation, seq): a replayed or pushed
@@ -98,7 +99,7 @@ impl Supervised {
             streak: 0,
             launch_prefix: Vec::new(),
             extra_args: Vec::new(),
-            key: None,
+            keys: None,
             last_beat: None,
             beat_mark: None,
             failed_starts: 0,
@@ -238,15 +239,17 @@ impl Supervised {
             .arg("--incarnation")
             .arg(self.incarnation.to_string())
             .args(&self.extra_args)
-            .stdin(if self.key.is_some() { Stdio::piped() } else { Stdio::null() })
+            .stdin(if self.keys.is_some() { Stdio::piped() } else { Stdio::null() })
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         isolate(&mut cmd);
         let mut child = cmd.spawn()?;
-        if let (Some(key), Some(mut stdin)) = (&self.key, child.stdin.take()) {
-            // 32 bytes fit a pipe's buffer: this never blocks; a child
+        if let (Some(keys), Some(mut stdin)) = (&self.keys, child.stdin.take()) {
+            // A keyring is 40 bytes a peer (3 KB for 72 processes): within
+            // a pipe's buffer, so this does not wait on the child; a child
             // that died at once makes it fail, and the restart follows.
-            let _ = stdin.write_all(key.as_bytes());
+            // Dropping `stdin` closes it: the child reads to its end.
+            let _ = stdin.write_all(&keys.encode());
         }
         let log_path = run_dir.join("logs").join(format!("{}.log", self.name));
         let log = Arc::new(open_log(&log_path)?);

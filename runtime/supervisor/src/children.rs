@@ -3,10 +3,11 @@
 //! within the restart intensity, stopping them all, and `children.json`
 //! (their pids, for tests and tools).
 
-use datamule_abi::Header;
-use datamule_wire::authority::{SeqMark, SeqVerdict};
+use datamule_abi::child_to_supervisor::Heartbeat;
+use datamule_wire::authority::{Member, SeqMark, SeqVerdict};
 use datamule_wire::clock::mono_ns;
-use datamule_wire::seal::Key;
+use datamule_wire::ipc::RunSize;
+use datamule_wire::seal::{Key, Keyring};
 use std::path::PathBuf;
 use std::process::Child;
 use std::sync::Arc;
@@ -40,6 +41,21 @@ pub(crate) struct Children {
     watch_from: Option<Instant>,
 }
 
+/// A run's secrets, in the supervisor's memory only: the readings' MAC
+/// key (on disk once the run ends, for `datamule ledger verify`) and the
+/// master key every process's own key is derived from (never written).
+#[derive(Debug)]
+pub(crate) struct RunKeys {
+    pub readings: Key,
+    pub master: Key,
+}
+
+impl RunKeys {
+    pub fn generate() -> Result<RunKeys, datamule_wire::seal::KeyError> {
+        Ok(RunKeys { readings: Key::generate()?, master: Key::generate()? })
+    }
+}
+
 impl Children {
     /// The children of a run of `problem`: ledger, allocator, the sink
     /// processes, the UAVs, in start order. `launch_prefix`: programs to
@@ -47,21 +63,23 @@ impl Children {
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         dir: &RunDir,
-        key: &Key,
+        keys: &RunKeys,
         cfg: &RuntimeConfig,
-        sink_procs: usize,
-        uavs: usize,
+        size: &RunSize,
         launch_prefix: &[(String, Vec<String>)],
         console: Option<Arc<dyn Console>>,
         ipc_config: &iceoryx2::config::Config,
     ) -> Result<Self, SupervisorError> {
         let mut list = vec![Supervised::new(Role::Ledger, 0), Supervised::new(Role::Allocator, 0)];
-        list.extend((0..sink_procs).map(|k| Supervised::new(Role::Sink, k)));
-        list.extend((0..uavs).map(|u| Supervised::new(Role::Uav, u)));
-        // Only the sinks (which seal readings) and the ledger (which
-        // verifies them) are given the run's key.
-        for c in list.iter_mut().filter(|c| matches!(c.role, Role::Sink | Role::Ledger)) {
-            c.key = Some(key.clone());
+        list.extend((0..size.sink_procs).map(|k| Supervised::new(Role::Sink, k)));
+        list.extend((0..size.uavs).map(|u| Supervised::new(Role::Uav, u)));
+        // Each child its own key and those it hears from; only the sinks
+        // (which seal readings) and the ledger (which verifies them) the
+        // readings' key.
+        for c in &mut list {
+            let readings = matches!(c.role, Role::Sink | Role::Ledger).then_some(&keys.readings);
+            let me = datamule_wire::authority::Member { role: c.role, index: c.index };
+            c.keys = Some(Keyring::for_member(&keys.master, me, size, readings));
         }
         for (name, prefix) in launch_prefix {
             let mut matched = false;
@@ -97,14 +115,16 @@ impl Children {
     }
 
     /// A heartbeat from process `pid`; whether it is one of the children.
-    pub(crate) fn beat(&mut self, pid: u32, h: &Header) -> bool {
+    pub(crate) fn beat(&mut self, pid: u32, beat: &Heartbeat, keys: &Keyring) -> bool {
         let now = mono_ns();
+        let h = &beat.header;
         match self.slot_of(pid).map(|slot| &mut self.list[slot]) {
-            // Its own incarnation's, newer than its last, and not pushed
-            // far ahead: a beat (a replayed one must not keep a hung child
-            // alive).
+            // Sealed by that child, its own incarnation's, newer than its
+            // last, and not pushed far ahead: a beat (a replayed one must
+            // not keep a hung child alive).
             Some(c)
-                if h.incarnation == c.incarnation
+                if keys.check(Member { role: c.role, index: c.index }, beat).is_ok()
+                    && h.incarnation == c.incarnation
                     && SeqMark::judge(c.beat_mark.as_ref(), h, now) == SeqVerdict::New =>
             {
                 c.last_beat = Some(Instant::now());

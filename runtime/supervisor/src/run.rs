@@ -13,17 +13,18 @@ use datamule_abi::uav_to_allocator::{Telemetry, UavPhase};
 use datamule_abi::Header;
 use datamule_planner::scenario::{Format, DEFAULT_SCENARIO};
 use datamule_planner::{Cooperative, PlanState, Scenario, Solver};
-use datamule_wire::authority::{SeqMark, SeqVerdict};
+use datamule_wire::authority::{Member, SeqMark, SeqVerdict};
 use datamule_wire::clock::{mono_ns, wall_ns};
 use datamule_wire::config::{Overrides, RuntimeConfig};
 use datamule_wire::files::ledger;
 use datamule_wire::ipc::{self, topic, Ipc, Notifier, Publisher, RunServices, RunSize, Subscriber};
 use datamule_wire::refusals::{Refusals, UNAUTHORISED};
 use datamule_wire::rundir::{write_json, RunDir, RunDirError, RunInfo};
+use datamule_wire::seal::Keyring;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::{Node, PayloadHeader};
 
-use crate::children::Children;
+use crate::children::{Children, RunKeys};
 use crate::console::Progress;
 use crate::summary::{self, Summary};
 use crate::{domain, Role, RunOptions, SupervisorError, Until, Watch, Watcher};
@@ -48,27 +49,17 @@ pub fn run_watched<'w>(
     mut watcher: Option<&mut (dyn Watcher + 'w)>,
 ) -> Result<Summary, SupervisorError> {
     let started = Instant::now();
-    let Setup { scenario, cfg, dir, mut info, key } = Setup::prepare(opts)?;
+    let Setup { scenario, cfg, dir, mut info, keys } = Setup::prepare(opts)?;
     let p = &scenario.problem;
-    let mut domain = Domain::open(
-        &info,
-        &RunSize {
-            uavs: p.uavs.len(),
-            sinks: p.sinks.len(),
-            sink_procs: info.sink_procs,
-            sinks_per_proc: cfg.sinks_per_process,
-        },
-    )?;
-    let mut children = Children::new(
-        &dir,
-        &key,
-        &cfg,
-        info.sink_procs,
-        p.uavs.len(),
-        &opts.launch_prefix,
-        opts.console.clone(),
-        &domain.config,
-    )?;
+    let size = RunSize {
+        uavs: p.uavs.len(),
+        sinks: p.sinks.len(),
+        sink_procs: info.sink_procs,
+        sinks_per_proc: cfg.sinks_per_process,
+    };
+    let mut domain = Domain::open(&info, &size, Keyring::everyone(&keys.master, Member::SUPERVISOR, &size))?;
+    let mut children =
+        Children::new(&dir, &keys, &cfg, &size, &opts.launch_prefix, opts.console.clone(), &domain.config)?;
     let drain_timeout = cfg.drain_timeout_ms.map_or_else(
         || Duration::from_secs(30).max(info.clock().wall(4.0 * info.round_minutes)),
         Duration::from_millis,
@@ -100,7 +91,7 @@ pub fn run_watched<'w>(
     // for `datamule ledger verify` (however the flight ended; after the
     // domain is cleaned, so a run directory gone meanwhile leaves nothing
     // in /dev/shm).
-    let kept = key.write_new(&dir.key());
+    let kept = keys.readings.write_new(&dir.key());
     let Flown { rounds, drained, interrupted } = result?;
     kept?;
     let mut summary = summary::compute(&dir, p, info.sink_procs)?;
@@ -153,8 +144,9 @@ struct Setup {
     cfg: RuntimeConfig,
     dir: RunDir,
     info: RunInfo,
-    /// The readings' MAC key, in memory until the run ends.
-    key: datamule_wire::seal::Key,
+    /// The readings' MAC key (in memory until the run ends) and the
+    /// master of every process's own key (never written).
+    keys: RunKeys,
 }
 
 impl Setup {
@@ -194,7 +186,7 @@ impl Setup {
         dir.create()?;
         // The MAC key of the run's readings: sinks and ledger get it on
         // their standard input (`Children`); on disk only once the run ends.
-        let key = datamule_wire::seal::Key::generate()?;
+        let keys = RunKeys::generate()?;
         let scenario_file = dir.write_scenario(&text, format)?;
         let round_minutes = cfg.round_minutes.unwrap_or_else(|| (1.5 * makespan(&scenario)).ceil().max(1.0));
         let info = RunInfo {
@@ -211,7 +203,7 @@ impl Setup {
             runtime: cfg.clone(),
         };
         write_json(&dir.info_path(), &info)?;
-        Ok(Setup { scenario, cfg, dir, info, key })
+        Ok(Setup { scenario, cfg, dir, info, keys })
     }
 }
 
@@ -246,10 +238,13 @@ struct Domain {
     heartbeat: Subscriber<Heartbeat>,
     wakes: Vec<Notifier>,
     seq: u64,
+    /// Every process's key: the supervisor seals control with its own and
+    /// checks heartbeats and telemetry with the sender's.
+    keys: Keyring,
 }
 
 impl Domain {
-    fn open(info: &RunInfo, size: &RunSize) -> Result<Domain, SupervisorError> {
+    fn open(info: &RunInfo, size: &RunSize, keys: Keyring) -> Result<Domain, SupervisorError> {
         let config = ipc::run_config(&info.prefix)?;
         let node = ipc::node(&config, "supervisor")?;
         // iceoryx2 catches SIGTERM and SIGINT from its first wait on: from
@@ -269,26 +264,20 @@ impl Domain {
         let telemetry = ipc::subscriber(&node, &topic::TELEMETRY, 0)?;
         let heartbeat = ipc::subscriber(&node, &topic::HEARTBEAT, 0)?;
         let wakes = services.notifiers()?;
-        Ok(Domain { config, node, services, control, telemetry, heartbeat, wakes, seq: 0 })
+        Ok(Domain { config, node, services, control, telemetry, heartbeat, wakes, seq: 0, keys })
     }
 
     /// Publish the run's phase and clock, and wake every process.
     fn publish(&mut self, phase: Phase, info: &RunInfo) {
         self.seq += 1;
         let c = Control {
-            header: Header {
-                sender: 0,
-                incarnation: 0,
-                seq: self.seq,
-                sim_time: info.clock().now(),
-                mono_ns: mono_ns(),
-            },
+            header: Header { seq: self.seq, sim_time: info.clock().now(), mono_ns: mono_ns(), ..Header::default() },
             phase: phase as u32,
             _pad: 0,
             epoch_ns: info.epoch_ns,
             scale: info.time_scale,
         };
-        let _ = self.control.send_copy(c);
+        let _ = self.control.send_copy(self.keys.sealed(c));
         for w in &self.wakes {
             let _ = w.notify();
         }
@@ -401,8 +390,9 @@ impl Flight<'_, '_> {
     fn read_heartbeats(&mut self) {
         while let Ok(Some(b)) = self.domain.heartbeat.receive() {
             let pid = sender_pid(&b.header().node_id());
-            let h = b.payload().header;
-            let known = pid.is_some_and(|p| self.children.beat(p, &h) || self.children.was_child(p));
+            let beat: Heartbeat = *b.payload();
+            let keys = &self.domain.keys;
+            let known = pid.is_some_and(|p| self.children.beat(p, &beat, keys) || self.children.was_child(p));
             if !known {
                 self.refusals.add(UNAUTHORISED, 1);
             }
@@ -418,7 +408,7 @@ impl Flight<'_, '_> {
             let from_it = pid.and_then(|p| self.children.slot_of(p)).is_some_and(|slot| {
                 let c = &self.children.list[slot];
                 c.role == Role::Uav && c.index == t.uav as usize && c.incarnation == t.header.incarnation
-            });
+            }) && self.domain.keys.check(Member::uav(t.uav as usize), &t).is_ok();
             let now = mono_ns();
             match self.latest.get_mut(t.uav as usize) {
                 // Newer than the UAV's last, not pushed far ahead: the

@@ -27,7 +27,9 @@ use crate::refusals::{Refusals, MALFORMED, UNAUTHORISED};
 use crate::rundir::{ChildrenFile, RunDir, RunDirError, RunInfo};
 use datamule_abi::child_to_supervisor::Heartbeat;
 use datamule_abi::supervisor_to_all::{Control, Phase};
-use datamule_abi::Header;
+use datamule_abi::{Header, Sealed};
+
+use crate::seal::Keyring;
 
 /// Why a child could not set itself up from its run directory.
 #[derive(Debug, Error)]
@@ -42,6 +44,8 @@ pub enum ChildSetupError {
     NotListed { name: String, incarnation: u32, waited_ms: u64 },
     #[error("the supervisor is not one of its own children")]
     NotAChild,
+    #[error("the keys on standard input are {given}'s, not {role}'s")]
+    OtherKeys { given: Member, role: Member },
 }
 
 /// What the supervisor's start tells a child.
@@ -81,6 +85,9 @@ pub struct Child {
     clock: Cell<Option<SimClock>>,
     roster: RefCell<Roster>,
     refusals: RefCell<Refusals>,
+    /// Its keys, from the supervisor: to seal what it sends and check the
+    /// seals of what it hears.
+    keys: Keyring,
 }
 
 /// Make this process non-dumpable: nothing of its memory (the keys it is
@@ -101,6 +108,10 @@ impl Child {
         let Some((wake_topic, wake_key)) = role.wake() else { return Err(ChildSetupError::NotAChild) };
         if let Err(e) = private_memory() {
             tracing::warn!("cannot make this process non-dumpable: {e}");
+        }
+        let keys = Keyring::from_stdin()?;
+        if keys.me() != role {
+            return Err(ChildSetupError::OtherKeys { given: keys.me(), role });
         }
         let node_name = role.node_name(incarnation);
         let child_name = role.name();
@@ -129,7 +140,18 @@ impl Child {
             last_beat: Cell::new(None),
             beats: Cell::new(0),
             clock: Cell::new(None),
+            keys,
         })
+    }
+
+    /// Its keys (the readings' key for a sink or the ledger among them).
+    pub fn keys(&self) -> &Keyring {
+        &self.keys
+    }
+
+    /// `m`, sealed as this process.
+    pub fn sealed<M: Sealed>(&self, m: M) -> M {
+        self.keys.sealed(m)
     }
 
     pub fn node(&self) -> &Node<Ipc> {
@@ -142,17 +164,24 @@ impl Child {
         &self.wake
     }
 
-    /// Whether a message from `node`, claiming to come from `role` at
-    /// `incarnation`, is from the process the supervisor started for it;
-    /// one that is not is counted as unauthorised.
-    pub fn believe(&self, node: &UniqueNodeId, role: Member, incarnation: Option<u32>) -> bool {
-        let ok = self.roster.borrow_mut().allows(node, role, incarnation);
-        if !ok {
+    /// Whether `msg` (copied out of shared memory), from `node`, claiming
+    /// to come from `role` at `incarnation`, is from the process the
+    /// supervisor started for it: first its node's pid (a cheap filter,
+    /// which a raw write into the sample's header can forge), then its
+    /// seal, made with that process's key. One that is not is counted as
+    /// unauthorised.
+    pub fn believe<M: Sealed>(&self, node: &UniqueNodeId, role: Member, msg: &M, incarnation: Option<u32>) -> bool {
+        if !self.roster.borrow_mut().allows(node, role, incarnation) {
             self.refuse_because(UNAUTHORISED, || {
                 format!("a message in the name of {role} from a process the supervisor did not start as it")
             });
+            return false;
         }
-        ok
+        if let Err(e) = self.keys.check(role, msg) {
+            self.refuse_because(UNAUTHORISED, || format!("a {} in the name of {role}: {e}", M::NAME));
+            return false;
+        }
+        true
     }
 
     /// Count one refused message of `kind`, for the reason `why` gives;
@@ -179,7 +208,7 @@ impl Child {
         let mut out = Vec::new();
         while let Ok(Some(c)) = self.control.receive() {
             let msg: Control = *c.payload();
-            if !self.believe(&c.header().node_id(), Member::SUPERVISOR, None) {
+            if !self.believe(&c.header().node_id(), Member::SUPERVISOR, &msg, None) {
                 continue;
             }
             if msg.epoch_ns == 0 || !(msg.scale.is_finite() && msg.scale > 0.0) {
@@ -215,9 +244,10 @@ impl Child {
                 seq: self.beats.get(),
                 sim_time: now,
                 mono_ns: mono_ns(),
+                ..Default::default()
             },
         };
-        let _ = self.heartbeat.send_copy(beat);
+        let _ = self.heartbeat.send_copy(self.sealed(beat));
         self.last_beat.set(Some(Instant::now()));
     }
 

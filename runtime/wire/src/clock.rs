@@ -113,6 +113,7 @@ impl Stamper {
             seq: self.seq,
             sim_time: self.clock.now(),
             mono_ns: mono_ns(),
+            ..Default::default()
         }
     }
 }

@@ -103,7 +103,7 @@ fn connected<T: std::fmt::Debug + ZeroCopySend>(p: Publisher<T>) -> Publisher<T>
 }
 
 fn header(seq: u64, incarnation: u32) -> Header {
-    Header { sender: 0, incarnation, seq, sim_time: 0.0, mono_ns: mono_ns() }
+    Header { incarnation, seq, mono_ns: mono_ns(), ..Header::default() }
 }
 
 /// Attack a live run.
@@ -329,8 +329,8 @@ fn spoofed(
     let _ = wake_allocator.notify();
     report.cases.push(("telemetry-seq-pushed", format!("sent as pid {uav} to {to} subscribers")));
     report.cases.push(("heartbeat-replayed", format!("seq 0 and 1 sent as pid {ledger}")));
-    // A delivery as UAV 0: the ledger believes the sender, and the MAC
-    // stops it.
+    // A delivery as UAV 0: the ledger believes the node id, and the seal
+    // (UAV 0's key, which the rogue does not have) stops it.
     let client = ipc::deliver_client(node)?;
     let wake = ipc::notifier(node, &topic::WAKE_LEDGER, 0)?;
     let woken = ipc::listener(node, &topic::WAKE_UAV, 0)?;

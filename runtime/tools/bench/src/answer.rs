@@ -6,16 +6,17 @@
 use std::sync::Barrier;
 use std::time::{Duration, Instant};
 
+use datamule_abi::topic::Member;
 use datamule_abi::topic::{self, Topic, Wake};
 use datamule_abi::uav_to_ledger::{Delivery, DeliveryAck};
-use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest};
+use datamule_abi::uav_to_sink::{CollectBatch, CollectRequest, Staged};
 use datamule_abi::{Header, Reading, MAC_LEN, MAX_BATCH};
 use datamule_sinks::{Hosted, SinkStore};
 use datamule_supervisor::domain;
 use datamule_supervisor::Spread;
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, IpcError};
-use datamule_wire::seal::Key;
+use datamule_wire::seal::{Key, Keyring};
 use serde::Serialize;
 
 use crate::cpu::{pin, thread_cpu_ns};
@@ -92,8 +93,16 @@ pub(crate) fn answer_pingpong(
     let prefix = format!("dmbench{:x}_", wall_ns() & 0xffff_ffff);
     let config = ipc::run_config(&prefix)?;
     let owner = ipc::node(&config, "bench")?;
-    let services = ipc::create_all(&owner, &ipc::RunSize { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 })?;
-    let trial = Trial { collect: path == "collect", load, wait, iters, warm: iters / 10 + 5, service, server_wake };
+    let size = ipc::RunSize { uavs: 1, sinks: 1, sink_procs: 1, sinks_per_proc: 1 };
+    let services = ipc::create_all(&owner, &size)?;
+    // Sealed and checked at both ends as in a run (the key is the bench's:
+    // what is measured is the work).
+    let master = Key::from_bytes([9; MAC_LEN]);
+    let server = if path == "collect" { Member::sink(0) } else { Member::LEDGER };
+    let keys =
+        [Keyring::for_member(&master, server, &size, None), Keyring::for_member(&master, Member::uav(0), &size, None)];
+    let trial =
+        Trial { collect: path == "collect", load, wait, iters, warm: iters / 10 + 5, service, server_wake, keys };
     let barrier = Barrier::new(2);
     // A store's hand-over: the UAV says when it has dropped what it took,
     // the sink when it has written its next staged samples.
@@ -131,6 +140,8 @@ struct Trial {
     service: String,
     /// The server's wake-up (instance 0).
     server_wake: &'static Topic<Wake>,
+    /// The server's keys and the UAV's.
+    keys: [Keyring; 2],
 }
 
 /// The server's ports: a sink's or the ledger's.
@@ -223,13 +234,14 @@ impl Trial {
                         // time), staged samples sent, payloads read into
                         // the batches.
                         let r: CollectRequest = *req.payload();
+                        self.keys[0].check(Member::uav(0), &r).map_err(|e| self.fail("check")(&e))?;
                         let now = i as f64;
                         let handed = st.choose(0, now, f64::NEG_INFINITY, u64::MAX, datamule_sinks::LIMITS).concat();
                         if handed.is_empty() {
                             return Err(self.fail("hand over")(&"nothing to hand over"));
                         }
-                        let staged = stage.send(&handed, &r, Header::default());
-                        datamule_sinks::send_batches(st, &req, 0, &handed, &staged, Header::default);
+                        let staged = stage.send(&handed, &r, Header::default(), &self.keys[0]);
+                        datamule_sinks::send_batches(st, &req, 0, &handed, &staged, Header::default, &self.keys[0]);
                         drop(req);
                         if self.wait != AnswerWait::BusyPoll {
                             let _ = notifier.notify();
@@ -242,7 +254,9 @@ impl Trial {
                         let _ = ready.send(());
                     }
                     (None, Load::Synthetic { readings, bytes }) => {
-                        synthetic_answer(&req, *readings, *bytes).map_err(|e| self.fail("answer")(&e))?
+                        let r: CollectRequest = *req.payload();
+                        self.keys[0].check(Member::uav(0), &r).map_err(|e| self.fail("check")(&e))?;
+                        synthetic_answer(&req, *readings, *bytes, &self.keys[0]).map_err(|e| self.fail("answer")(&e))?
                     }
                     (None, Load::Store { .. }) => unreachable!("a store load has a store"),
                 }
@@ -251,10 +265,11 @@ impl Trial {
                 let Ok(Some(req)) = port.receive() else { return Ok(false) };
                 // As the ledger does: copied out first.
                 let d: Delivery = *req.user_header();
+                self.keys[0].check(Member::uav(0), &d).map_err(|e| self.fail("check")(&e))?;
                 let body = req.payload().to_vec();
                 ipc::give_back_read_pages(&req);
                 std::hint::black_box((&d, &body));
-                let _ = req.send_copy(DeliveryAck { accepted: d.count, ..DeliveryAck::default() });
+                let _ = req.send_copy(self.keys[0].sealed(DeliveryAck { accepted: d.count, ..DeliveryAck::default() }));
             }
         }
         Ok(true)
@@ -316,13 +331,15 @@ impl Trial {
                     let Load::Synthetic { readings, bytes } = self.load else {
                         unreachable!("deliveries are synthetic")
                     };
-                    let pending = synthetic_delivery(port, readings, bytes).map_err(|e| self.fail("send")(&e))?;
+                    let pending =
+                        synthetic_delivery(port, readings, bytes, &self.keys[1]).map_err(|e| self.fail("send")(&e))?;
                     wake();
                     let mut answered = false;
                     let mut poll = || {
                         if let Ok(Some(a)) = pending.receive() {
-                            std::hint::black_box(*a.payload());
-                            answered = true;
+                            let ack: DeliveryAck = *a.payload();
+                            answered = self.keys[1].check(Member::LEDGER, &ack).is_ok();
+                            std::hint::black_box(ack);
                         }
                         answered
                     };
@@ -357,6 +374,7 @@ impl Trial {
             header: Header { seq: i as u64, ..Header::default() },
             _reserved: 0,
         };
+        let req = self.keys[1].sealed(req);
         let pending = port.send_copy(req).map_err(|e| self.fail("send")(&e))?;
         wake();
         let mut hold = datamule_uavs::Hold { room: u64::MAX, on_board: 0 };
@@ -364,7 +382,11 @@ impl Trial {
         let mut done = false;
         let mut poll = || {
             while let Ok(Some(r)) = pending.receive() {
-                let (b, _) = datamule_uavs::take_answer(&r, 0, &mut hold, pool, carried, &mut expect);
+                let b: CollectBatch = *r.user_header();
+                if self.keys[1].check(Member::sink(0), &b).is_err() {
+                    continue;
+                }
+                let (b, _) = datamule_uavs::take_answer(&r, b, 0, &mut hold, pool, carried, &mut expect);
                 if b.more == 0 {
                     done = true;
                 }
@@ -374,7 +396,8 @@ impl Trial {
         wait_for(self.wait, &mut poll, listener);
         let listed = carried.len() + expect.len();
         if let (Some(sub), false) = (staged_in, expect.is_empty()) {
-            datamule_uavs::take_staged(sub, &req, &|_| true, &mut expect, carried);
+            let from_sink = |_: &ipc::StagedSample, h: &Staged| self.keys[1].check(Member::sink(0), h).is_ok();
+            datamule_uavs::take_staged(sub, &req, &from_sink, &mut expect, carried);
         }
         if carried.len() < listed {
             return Err(self.fail("take")(&"a reading listed was not taken"));
@@ -429,14 +452,14 @@ fn synthetic_readings(readings: usize, bytes: usize) -> [Reading; MAX_BATCH] {
     out
 }
 
-fn synthetic_answer(req: &ipc::CollectIn, readings: usize, bytes: usize) -> Result<(), String> {
+fn synthetic_answer(req: &ipc::CollectIn, readings: usize, bytes: usize, keys: &Keyring) -> Result<(), String> {
     let msg = req.loan_slice_uninit(bytes.max(1)).map_err(|e| format!("{e:?}"))?;
     let mut msg = msg.write_from_fn(|_| 0u8);
-    *msg.user_header_mut() = CollectBatch {
+    *msg.user_header_mut() = keys.sealed(CollectBatch {
         count: readings as u32,
         readings: synthetic_readings(readings, bytes),
         ..CollectBatch::default()
-    };
+    });
     msg.send().map_err(|e| format!("{e:?}"))
 }
 
@@ -444,11 +467,15 @@ fn synthetic_delivery(
     port: &ipc::DeliverClient,
     readings: usize,
     bytes: usize,
+    keys: &Keyring,
 ) -> Result<iceoryx2::pending_response::PendingResponse<ipc::Ipc, [u8], Delivery, DeliveryAck, ()>, String> {
     let msg = port.loan_slice_uninit(bytes.max(1)).map_err(|e| format!("{e:?}"))?;
     let mut msg = msg.write_from_fn(|_| 0u8);
-    *msg.user_header_mut() =
-        Delivery { count: readings as u32, readings: synthetic_readings(readings, bytes), ..Delivery::default() };
+    *msg.user_header_mut() = keys.sealed(Delivery {
+        count: readings as u32,
+        readings: synthetic_readings(readings, bytes),
+        ..Delivery::default()
+    });
     msg.send().map_err(|e| format!("{e:?}"))
 }
 

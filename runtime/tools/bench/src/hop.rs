@@ -7,12 +7,14 @@ use std::os::unix::net::UnixStream;
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
-use datamule_abi::Header;
+use datamule_abi::{Header, MAC_LEN, TAG_LEN};
 use datamule_supervisor::domain;
 use datamule_wire::clock::{mono_ns, wall_ns, SimClock, Stamper};
 use datamule_wire::ipc::{self, Ipc, IpcError};
+use datamule_wire::seal::Key;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use zerocopy::IntoBytes;
 
 use crate::cpu::{pin, CROSS_CORE};
 
@@ -43,6 +45,39 @@ struct Side<H> {
     ping: bool,
     /// Stamp the user header like every runtime message (the runtime path).
     stamp: Option<fn(&mut H, &mut Stamper)>,
+    /// Seal what it sends over its bytes, and check the seal of what it
+    /// receives (copied out first), as every runtime message is.
+    seal: Option<Sealing<H>>,
+}
+
+/// Sealing a sample with user header `H`: write the tag of the payload
+/// into the header, and tell whether a received header and payload agree.
+struct Sealing<H> {
+    write: fn(&mut H, &[u8]),
+    check: fn(&H, &[u8]) -> bool,
+}
+
+/// The bench's key: what is measured is the work, not the secret.
+const BENCH_KEY: Key = Key::from_bytes([7; MAC_LEN]);
+
+fn seal_header(h: &mut Header, payload: &[u8]) {
+    h.tag = [0; TAG_LEN];
+    h.tag = BENCH_KEY.tag_parts("bench", &[h.as_bytes(), payload]);
+}
+
+fn check_header(h: &Header, payload: &[u8]) -> bool {
+    let mut copy = *h;
+    copy.tag = [0; TAG_LEN];
+    BENCH_KEY.tag_parts("bench", &[copy.as_bytes(), payload]) == h.tag
+}
+
+/// What a ping-pong sends: bare samples, samples with the runtime's
+/// stamped header, or stamped and sealed as every runtime message is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum HopPath {
+    Raw,
+    Stamped,
+    Sealed,
 }
 
 /// How both sides of a ping-pong run.
@@ -62,7 +97,8 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     mode: Mode,
     barrier: &Barrier,
 ) -> Result<Vec<f64>, IpcError> {
-    let Side { name, send_on, recv_on, send_bytes, ping, stamp } = side;
+    let Side { name, send_on, recv_on, send_bytes, ping, stamp, seal } = side;
+    let seal = seal.as_ref();
     let Mode { iters, spin, handover } = mode;
     let node = ipc::node(config, name)?;
     fn e<'a>(action: &'static str, s: &'a str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError + 'a {
@@ -103,12 +139,12 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
     for i in 0..iters + warm {
         // Hand-over only: the batch is written before the clock starts.
         let ready =
-            if ping && handover { Some(prepare(&publisher, send_bytes, &mut stamper, stamp, i)?) } else { None };
+            if ping && handover { Some(prepare(&publisher, send_bytes, &mut stamper, stamp, seal, i)?) } else { None };
         let start = Instant::now();
         if ping {
             match ready {
                 Some(s) => send_prepared(s)?,
-                None => send(&publisher, send_bytes, &mut stamper, stamp, i)?,
+                None => send(&publisher, send_bytes, &mut stamper, stamp, seal, i)?,
             }
             if !spin {
                 let _ = notifier.notify();
@@ -116,6 +152,12 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
         }
         let sample = loop {
             if let Ok(Some(s)) = subscriber.receive() {
+                if let Some(Sealing { check, .. }) = seal {
+                    let h: H = *s.user_header();
+                    if !check(&h, s.payload()) {
+                        return Err(IpcError::described("check the seal of", recv_on, "a sample sealed wrong"));
+                    }
+                }
                 break s;
             }
             if spin {
@@ -127,7 +169,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
         if !ping {
             if handover {
                 // Ack first; the pass over the batch, in place, follows.
-                send(&publisher, send_bytes, &mut stamper, stamp, i)?;
+                send(&publisher, send_bytes, &mut stamper, stamp, seal, i)?;
                 if !spin {
                     let _ = notifier.notify();
                 }
@@ -136,7 +178,7 @@ fn iox_side<H: std::fmt::Debug + ZeroCopySend + Default + Copy + 'static>(
             } else {
                 sink = sink.wrapping_add(checksum(sample.payload()));
                 drop(sample);
-                send(&publisher, send_bytes, &mut stamper, stamp, i)?;
+                send(&publisher, send_bytes, &mut stamper, stamp, seal, i)?;
                 if !spin {
                     let _ = notifier.notify();
                 }
@@ -160,6 +202,7 @@ fn prepare<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     bytes: usize,
     stamper: &mut Stamper,
     stamp: Option<fn(&mut H, &mut Stamper)>,
+    seal: Option<&Sealing<H>>,
     i: usize,
 ) -> Result<iceoryx2::sample_mut::SampleMut<Ipc, [u8], H>, IpcError> {
     let mut s = publisher.loan_slice_uninit(bytes.max(1)).map_err(|x| IpcError::new("loan", "bench", x))?;
@@ -169,7 +212,13 @@ fn prepare<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     s.payload_mut().fill(std::mem::MaybeUninit::new(i as u8));
     // SAFETY: every element of the payload was written just above.
     #[allow(unsafe_code)]
-    Ok(unsafe { s.assume_init() })
+    let mut s = unsafe { s.assume_init() };
+    if let Some(Sealing { write, .. }) = seal {
+        let mut h = *s.user_header();
+        write(&mut h, s.payload());
+        *s.user_header_mut() = h;
+    }
+    Ok(s)
 }
 
 fn send<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
@@ -177,9 +226,10 @@ fn send<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
     bytes: usize,
     stamper: &mut Stamper,
     stamp: Option<fn(&mut H, &mut Stamper)>,
+    seal: Option<&Sealing<H>>,
     i: usize,
 ) -> Result<(), IpcError> {
-    send_prepared(prepare(publisher, bytes, stamper, stamp, i)?)
+    send_prepared(prepare(publisher, bytes, stamper, stamp, seal, i)?)
 }
 
 fn send_prepared<H: std::fmt::Debug + ZeroCopySend + Default + Copy>(
@@ -196,7 +246,7 @@ fn stamp_header(h: &mut Header, s: &mut Stamper) {
 /// An iceoryx2 ping-pong: `fwd` bytes out, `back` bytes back; `spin`:
 /// busy-poll instead of waiting on events (the floor).
 pub(crate) fn iox_pingpong(
-    runtime_path: bool,
+    path: HopPath,
     fwd: usize,
     back: usize,
     spin: bool,
@@ -213,26 +263,40 @@ pub(crate) fn iox_pingpong(
     fn run_side(
         config: &iceoryx2::config::Config,
         (name, send_on, recv_on, send_bytes, ping): (&'static str, &'static str, &'static str, usize, bool),
-        runtime_path: bool,
+        path: HopPath,
         mode: Mode,
         barrier: &Barrier,
     ) -> Result<Vec<f64>, IpcError> {
-        if runtime_path {
-            let s = Side::<Header> { name, send_on, recv_on, send_bytes, ping, stamp: Some(stamp_header) };
-            iox_side(config, s, mode, barrier)
-        } else {
-            iox_side(config, Side::<()> { name, send_on, recv_on, send_bytes, ping, stamp: None }, mode, barrier)
+        let stamp = Some(stamp_header as fn(&mut Header, &mut Stamper));
+        match path {
+            HopPath::Stamped => {
+                let s = Side::<Header> { name, send_on, recv_on, send_bytes, ping, stamp, seal: None };
+                iox_side(config, s, mode, barrier)
+            }
+            HopPath::Sealed => {
+                let seal = Some(Sealing { write: seal_header, check: check_header });
+                iox_side(
+                    config,
+                    Side::<Header> { name, send_on, recv_on, send_bytes, ping, stamp, seal },
+                    mode,
+                    barrier,
+                )
+            }
+            HopPath::Raw => {
+                let s = Side::<()> { name, send_on, recv_on, send_bytes, ping, stamp: None, seal: None };
+                iox_side(config, s, mode, barrier)
+            }
         }
     }
     let rtts = std::thread::scope(|scope| {
         scope.spawn(|| {
             pin(pong_core);
-            run_side(&c2, pong, runtime_path, mode, &b2)
+            run_side(&c2, pong, path, mode, &b2)
         });
         scope
             .spawn(|| {
                 pin(ping_core);
-                run_side(&config, ping, runtime_path, mode, &barrier)
+                run_side(&config, ping, path, mode, &barrier)
             })
             .join()
             .unwrap_or_else(|_| Err(IpcError::described("run", "bench", "the ping thread panicked")))

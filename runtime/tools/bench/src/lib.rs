@@ -57,7 +57,7 @@ pub use render::render;
 pub use stats::Case;
 
 use answer::{answer_waits, PLACEMENTS};
-use hop::{data_work, iox_pingpong, unix_pingpong};
+use hop::{data_work, iox_pingpong, unix_pingpong, HopPath};
 use live::{big_network, idle_cpu, payload_run, replan_live, BIG_REPLAN_TIME_SCALE};
 use stats::{combine, spread_us, TRIALS};
 
@@ -145,13 +145,15 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     let mut hop = Vec::new();
     for bytes in [64, 256, 4_096, 65_536].into_iter().filter(|_| has(Part::Hop)) {
         progress(&format!("hop {bytes} B"));
-        let (mut rt, mut raw, mut ux) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut rt, mut sealed, mut raw, mut ux) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            rt.push(spread_us(iox_pingpong(true, bytes, bytes, false, false)?, true));
-            raw.push(spread_us(iox_pingpong(false, bytes, bytes, false, false)?, true));
+            rt.push(spread_us(iox_pingpong(HopPath::Stamped, bytes, bytes, false, false)?, true));
+            sealed.push(spread_us(iox_pingpong(HopPath::Sealed, bytes, bytes, false, false)?, true));
+            raw.push(spread_us(iox_pingpong(HopPath::Raw, bytes, bytes, false, false)?, true));
             ux.push(spread_us(unix_pingpong(bytes, bytes, false).map_err(io)?, true));
         }
         hop.push(Case { transport: "runtime", bytes, us: combine(rt) });
+        hop.push(Case { transport: "runtime, sealed", bytes, us: combine(sealed) });
         hop.push(Case { transport: "raw iceoryx2", bytes, us: combine(raw) });
         hop.push(Case { transport: "unix socket", bytes, us: combine(ux) });
     }
@@ -161,9 +163,9 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         let (mut rt, mut ux, mut rt_all, mut ux_all, mut work) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            rt.push(spread_us(iox_pingpong(true, bytes, 8, false, true)?, false));
+            rt.push(spread_us(iox_pingpong(HopPath::Stamped, bytes, 8, false, true)?, false));
             ux.push(spread_us(unix_pingpong(bytes, 8, true).map_err(io)?, false));
-            rt_all.push(spread_us(iox_pingpong(true, bytes, 8, false, false)?, false));
+            rt_all.push(spread_us(iox_pingpong(HopPath::Stamped, bytes, 8, false, false)?, false));
             ux_all.push(spread_us(unix_pingpong(bytes, 8, false).map_err(io)?, false));
             work.push(spread_us(data_work(bytes), false));
         }
@@ -178,6 +180,7 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
     };
     let mut ratios = std::collections::BTreeMap::new();
     ratios.insert("runtime_over_raw_iceoryx2".into(), p50(&hop, "runtime", 256) / p50(&hop, "raw iceoryx2", 256));
+    ratios.insert("sealed_over_runtime".into(), p50(&hop, "runtime, sealed", 256) / p50(&hop, "runtime", 256));
     ratios.insert(
         "unix_socket_over_raw_iceoryx2_hop".into(),
         p50(&hop, "unix socket", 256) / p50(&hop, "raw iceoryx2", 256),
@@ -193,8 +196,8 @@ pub fn run(parts: &[Part], mut progress: impl FnMut(&str)) -> Result<BenchReport
         progress(&format!("busy-poll floor {bytes} B"));
         let (mut raw, mut ev) = (Vec::new(), Vec::new());
         for _ in 0..TRIALS {
-            raw.push(spread_us(iox_pingpong(false, bytes, bytes, true, false)?, true));
-            ev.push(spread_us(iox_pingpong(false, bytes, bytes, false, false)?, true));
+            raw.push(spread_us(iox_pingpong(HopPath::Raw, bytes, bytes, true, false)?, true));
+            ev.push(spread_us(iox_pingpong(HopPath::Raw, bytes, bytes, false, false)?, true));
         }
         floor.push(Case { transport: "raw iceoryx2, busy-poll", bytes, us: combine(raw) });
         floor.push(Case { transport: "raw iceoryx2, event", bytes, us: combine(ev) });

@@ -161,7 +161,9 @@ fn record_into(
     let mut last_report = Instant::now();
     let mut ended = false;
     loop {
-        reassembler.receive_all(&sub, &mut pieces);
+        // An observer has no key: it records what it sees (a replay checks
+        // what it feeds and is answered under its own keys).
+        reassembler.receive_all(&sub, &mut pieces, |_| true);
         for piece in pieces.drain(..) {
             let (r, bytes) = match piece {
                 Assembled::Record(bytes) => match codec::decode_record(&bytes) {

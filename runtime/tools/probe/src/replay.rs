@@ -14,6 +14,7 @@ use datamule_abi::allocator_to_uav::Assignment;
 use datamule_abi::sink_to_allocator::Readiness;
 use datamule_abi::supervisor_to_all::Control;
 use datamule_abi::topic;
+use datamule_abi::topic::Member;
 use datamule_abi::uav_to_allocator::Telemetry;
 use datamule_allocator::codec;
 use datamule_allocator::journal::{Assembled, JournalWriter, Reassembler};
@@ -22,6 +23,7 @@ use datamule_supervisor::{domain, ReadyMsg, Role, Supervised};
 use datamule_wire::clock::wall_ns;
 use datamule_wire::ipc::{self, Listener, Notifier, Publisher, RunSize, Subscriber};
 use datamule_wire::rundir::{write_json, RunDir};
+use datamule_wire::seal::{Key, Keyring};
 use serde::Serialize;
 
 use crate::record::{io, read, RecordingError};
@@ -162,8 +164,14 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
         };
         let services = ipc::create_all(&node, &size)?;
         let _input = ipc::create_replay(&node)?;
+        // The replay's own keys: the replayer seals what it feeds, the
+        // allocator what it answers, each checks the other's.
+        let master = Key::generate().map_err(|e| RecordingError::Allocator(format!("no key: {e}")))?;
+        let keys = Keyring::everyone(&master, Member::REPLAYER, &size);
+        let allocator_keys =
+            Keyring::for_member(&master, Member::ALLOCATOR, &size, None).with_peer(&master, Member::REPLAYER);
         let mut replayer = Replayer {
-            feed: JournalWriter::open(&node, &topic::REPLAY, 0, true)?,
+            feed: JournalWriter::open(&node, &topic::REPLAY, 0, true, keys.clone())?,
             wake: ipc::notifier(&node, &topic::WAKE_ALLOCATOR, 0)?,
             answers: ipc::subscriber(&node, &topic::JOURNAL, 0)?,
             answered: ipc::listener(&node, &topic::WAKE_REPLAYER, 0)?,
@@ -172,7 +180,8 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
                 readiness: ipc::publisher(&node, &topic::READINESS, 0)?,
                 telemetry: ipc::publisher(&node, &topic::TELEMETRY, 0)?,
             },
-            allocator: spawn_allocator(&dir)?,
+            allocator: spawn_allocator(&dir, allocator_keys)?,
+            keys,
         };
         let fed = replayer.feed_all(&inputs, realtime);
         replayer.allocator.stop();
@@ -238,9 +247,10 @@ impl Spawned {
     }
 }
 
-fn spawn_allocator(dir: &RunDir) -> Result<Spawned, RecordingError> {
+fn spawn_allocator(dir: &RunDir, keys: Keyring) -> Result<Spawned, RecordingError> {
     let exe = std::env::current_exe().map_err(|e| RecordingError::Allocator(e.to_string()))?;
     let mut child = Supervised::new(Role::Allocator, 0);
+    child.keys = Some(keys);
     child.extra_args.push("--replay".into());
     let (tx, rx) = crossbeam_channel::unbounded::<ReadyMsg>();
     child.spawn(0, &exe, &dir.root, None, &tx).map_err(|e| RecordingError::Allocator(format!("cannot start: {e}")))?;
@@ -287,13 +297,14 @@ struct Replayer {
     answered: Listener,
     topics: Topics,
     allocator: Spawned,
+    keys: Keyring,
 }
 
 impl Replayer {
     /// Feed every input; after each step (and the end) wait for the
     /// allocator's answer. Returns the decisions it journaled.
     fn feed_all(&mut self, inputs: &[&Record], realtime: bool) -> Result<Vec<Assignment>, RecordingError> {
-        let Replayer { feed, wake, answers, answered, topics, allocator } = self;
+        let Replayer { feed, wake, answers, answered, topics, allocator, keys } = self;
         let connecting = Instant::now();
         while feed.poll().0 == 0 {
             if connecting.elapsed() > STEP_TIMEOUT {
@@ -332,7 +343,7 @@ impl Replayer {
             let since = Instant::now();
             while answered_steps < asked || (is_end && !ended) {
                 let _ = answered.timed_wait(|_| {}, Duration::from_millis(50));
-                reassembler.receive_all(answers, &mut pieces);
+                reassembler.receive_all(answers, &mut pieces, |c| keys.check(Member::ALLOCATOR, c).is_ok());
                 for piece in pieces.drain(..) {
                     match piece {
                         Assembled::Record(bytes) => match codec::decode_record(&bytes) {
