@@ -579,7 +579,8 @@ mod tests {
     /// recorded by one build no longer replay in another. These were
     /// checked against the encoding of the previous build (recordings made
     /// by each replayed identically in the other); format 7 adds the
-    /// telemetry's `carried_staged_bytes` (the 0 after `carried_bytes`).
+    /// telemetry's `carried_staged_bytes` (the 0 after `carried_bytes`); format 8 the
+    /// header's `role`, `_reserved` and 16-byte `tag` (the 18 zeros after `mono_ns`).
     #[test]
     fn the_encoding_is_the_recorded_format() {
         let step = encode_record(&Record::Step { now: 1.25, wall: 300 });
@@ -605,7 +606,8 @@ mod tests {
         let bytes = encode_record(&Record::Telemetry { msg: t, recv_wall: 12 });
         #[rustfmt::skip]
         let want = [
-            3, 1, 2, 251, 44, 1, 0, 0, 0, 0, 0, 0, 248, 63, 7, 1, 1, 0, 0, 0, 0, 0, 0, 240, 63, 0, 0, 0, 0, 0, 0,
+            3, 1, 2, 251, 44, 1, 0, 0, 0, 0, 0, 0, 248, 63, 7, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+            0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 240, 63, 0, 0, 0, 0, 0, 0,
             0, 64, 0, 0, 0, 0, 0, 0, 8, 64, 1, 0, 10, 0, 0, 0, 0, 0, 0, 0, 4, 64, 0, 0, 0, 0, 0, 0, 36, 64, 3, 0,
             251, 0, 3, 0, 9, 1, 8, 11, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12,
         ];
