@@ -486,6 +486,28 @@ fn the_run_directory_is_private_to_its_user() {
         .filter(|p| std::fs::metadata(p).is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
         .collect();
     assert!(open.is_empty(), "readable by others: {open:?}");
+    // Its iceoryx2 root is its own, in the run directory: the node and
+    // service files of its prefix are there, and none under the host's
+    // shared /tmp/iceoryx2 (whoever made that owns what is in it).
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let prefix = info["prefix"].as_str().unwrap().to_owned();
+    let root = dir.join("iceoryx2");
+    let ours = |d: &std::path::Path| -> Vec<String> {
+        std::fs::read_dir(d)
+            .map(|rd| {
+                rd.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&prefix))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    assert!(!ours(&root.join("services")).is_empty(), "no service files of {prefix} in {}", root.display());
+    assert!(!ours(&root.join("nodes")).is_empty(), "no node files of {prefix} in {}", root.display());
+    for shared in ["/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        assert!(ours(std::path::Path::new(shared)).is_empty(), "{prefix} files in {shared}");
+    }
     let out = finish(child);
     check_run(&dir, &out);
     for path in [
@@ -495,6 +517,7 @@ fn the_run_directory_is_private_to_its_user() {
         dir.join("ledger.sqlite"),
         dir.join("logs/ledger.log"),
         dir.join("summary.json"),
+        dir.join("iceoryx2"),
     ] {
         let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
         assert_eq!(mode & 0o077, 0, "{} is mode {mode:o}", path.display());

@@ -57,7 +57,7 @@ pub fn run_watched<'w>(
         sink_procs: info.sink_procs,
         sinks_per_proc: cfg.sinks_per_process,
     };
-    let mut domain = Domain::open(&info, &size, Keyring::everyone(&keys.master, Member::SUPERVISOR, &size))?;
+    let mut domain = Domain::open(&dir, &info, &size, Keyring::everyone(&keys.master, Member::SUPERVISOR, &size))?;
     let mut children =
         Children::new(&dir, &keys, &cfg, &size, &opts.launch_prefix, opts.console.clone(), &domain.config)?;
     let drain_timeout = cfg.drain_timeout_ms.map_or_else(
@@ -244,9 +244,12 @@ struct Domain {
 }
 
 impl Domain {
-    fn open(info: &RunInfo, size: &RunSize, keys: Keyring) -> Result<Domain, SupervisorError> {
-        let config = ipc::run_config(&info.prefix)?;
-        let node = ipc::node(&config, "supervisor")?;
+    fn open(dir: &RunDir, info: &RunInfo, size: &RunSize, keys: Keyring) -> Result<Domain, SupervisorError> {
+        let config = dir.ipc_config(info)?;
+        let node =
+            datamule_wire::child::bounded(Duration::from_secs(10), "creating the supervisor's iceoryx2 node", || {
+                ipc::node(&config, "supervisor")
+            })?;
         // iceoryx2 catches SIGTERM and SIGINT from its first wait on: from
         // here on, then, a signal stops the run through the node's wait
         // (the start asks it too) instead of killing the supervisor.

@@ -88,6 +88,8 @@ pub struct Child {
     /// Its keys, from the supervisor: to seal what it sends and check the
     /// seals of what it hears.
     keys: Keyring,
+    /// The seq of the newest run control believed.
+    control_seq: Cell<u64>,
 }
 
 /// Make this process non-dumpable: nothing of its memory (the keys it is
@@ -96,6 +98,24 @@ pub struct Child {
 /// not survive `exec`: each child sets it itself.
 pub fn private_memory() -> nix::Result<()> {
     nix::sys::prctl::set_dumpable(false)
+}
+
+/// Run `f`, which should not wait; if it has not returned within `limit`
+/// (iceoryx2's node creation waits for ever on a management segment
+/// another process broke), say so on standard error, where the
+/// supervisor quotes it, and exit 2, instead of hanging.
+pub fn bounded<T>(limit: Duration, what: &str, f: impl FnOnce() -> T) -> T {
+    let (done, timer) = std::sync::mpsc::channel::<()>();
+    let what = what.to_owned();
+    std::thread::spawn(move || {
+        if let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = timer.recv_timeout(limit) {
+            eprintln!("datamule: {what} did not finish within {} ms; giving up", limit.as_millis());
+            std::process::exit(2);
+        }
+    });
+    let out = f();
+    let _ = done.send(());
+    out
 }
 
 impl Child {
@@ -118,7 +138,10 @@ impl Child {
         let info = dir.read_info()?;
         let (scenario, cfg) = dir.scenario(&info)?;
         await_listed(dir, &child_name, incarnation, Duration::from_millis(cfg.start_timeout_ms))?;
-        let node = ipc::node(&ipc::run_config(&info.prefix)?, &node_name)?;
+        let config = dir.ipc_config(&info)?;
+        let node = bounded(Duration::from_millis(cfg.start_timeout_ms), "creating its iceoryx2 node", || {
+            ipc::node(&config, &node_name)
+        })?;
         let control = ipc::subscriber(&node, &topic::CONTROL, 0)?;
         let wake = ipc::listener(&node, wake_topic, wake_key)?;
         let heartbeat = ipc::publisher(&node, &topic::HEARTBEAT, 0)?;
@@ -141,6 +164,7 @@ impl Child {
             beats: Cell::new(0),
             clock: Cell::new(None),
             keys,
+            control_seq: Cell::new(0),
         })
     }
 
@@ -211,6 +235,16 @@ impl Child {
             if !self.believe(&c.header().node_id(), Member::SUPERVISOR, &msg, None) {
                 continue;
             }
+            // Sealed, so it is the supervisor's; but a genuine older
+            // sample's bytes written again into its segment would say an
+            // older phase: only a newer seq than the last one heard counts.
+            if msg.header.seq <= self.control_seq.get() {
+                self.refuse_because(MALFORMED, || {
+                    format!("run control with seq {}, not after {}", msg.header.seq, self.control_seq.get())
+                });
+                continue;
+            }
+            self.control_seq.set(msg.header.seq);
             if msg.epoch_ns == 0 || !(msg.scale.is_finite() && msg.scale > 0.0) {
                 self.refuse_because(MALFORMED, || {
                     format!("run control with epoch {} and scale {}", msg.epoch_ns, msg.scale)

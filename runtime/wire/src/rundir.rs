@@ -142,6 +142,19 @@ impl RunDir {
     pub fn info_path(&self) -> PathBuf {
         self.root.join("run.json")
     }
+    /// The run's own iceoryx2 root (its node and service files): inside
+    /// the run directory (0700), so no other user can see or stall the
+    /// run's domain, and nothing of it depends on who made `/tmp/iceoryx2`.
+    pub fn iceoryx2_root(&self) -> PathBuf {
+        self.root.join("iceoryx2")
+    }
+
+    /// The iceoryx2 configuration of the run in this directory: its prefix
+    /// (`run.json`) and its own root ([`RunDir::iceoryx2_root`]).
+    pub fn ipc_config(&self, info: &RunInfo) -> Result<iceoryx2::config::Config, crate::ipc::IpcError> {
+        crate::ipc::run_config_in(&info.prefix, &self.iceoryx2_root())
+    }
+
     /// The run's MAC key ([`crate::seal`]).
     pub fn key(&self) -> PathBuf {
         self.root.join("key")

@@ -109,7 +109,7 @@ fn header(seq: u64, incarnation: u32) -> Header {
 /// Attack a live run.
 pub fn attack(dir: &RunDir, kind: &str) -> Result<RogueReport, RogueError> {
     let info = dir.read_info()?;
-    let config = ipc::run_config(&info.prefix)?;
+    let config = dir.ipc_config(&info)?;
     let node = ipc::node(&config, "rogue")?;
     match kind {
         "abi" => {

@@ -122,12 +122,12 @@ pub fn find_run(run_dir: Option<&Path>) -> Result<RunDir, ProbeError> {
 /// A node of the run's domain for a probe.
 pub(crate) fn attach(dir: &RunDir) -> Result<(RunInfo, Node<Ipc>), ProbeError> {
     let info = dir.read_info()?;
-    let node = node_of(&info)?;
+    let node = node_of(dir, &info)?;
     Ok((info, node))
 }
 
 /// A probe's node in the domain of the run of `info`.
-pub(crate) fn node_of(info: &RunInfo) -> Result<Node<Ipc>, ProbeError> {
-    let config = ipc::run_config(&info.prefix)?;
+pub(crate) fn node_of(dir: &RunDir, info: &RunInfo) -> Result<Node<Ipc>, ProbeError> {
+    let config = dir.ipc_config(info)?;
     Ok(ipc::node(&config, &format!("probe-{}", std::process::id()))?)
 }

@@ -15,7 +15,7 @@ use datamule_wire::rundir::RunDir;
 /// `probe list`: nodes and services of the run.
 pub fn list(dir: &RunDir) -> Result<String, ProbeError> {
     let (info, node) = attach(dir)?;
-    let config = ipc::run_config(&info.prefix)?;
+    let config = dir.ipc_config(&info)?;
     let mut out = String::new();
     let mut nodes = Vec::new();
     let _ = Node::<Ipc>::list(&config, |state| {

@@ -138,7 +138,7 @@ fn record_into(
     mut progress: impl FnMut(&RecordStats),
 ) -> Result<RecordStats, RecordingError> {
     let (info, _) = started(dir)?;
-    let node = node_of(&info)?;
+    let node = node_of(dir, &info)?;
     let header = RecordingHeader {
         format: codec::FORMAT_VERSION,
         abi: ABI_VERSION,

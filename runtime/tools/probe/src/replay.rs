@@ -153,7 +153,7 @@ pub fn replay(path: &Path, run_dir: Option<&Path>, realtime: bool) -> Result<Rep
     let p = &scenario.problem;
     info.uavs = p.uavs.len();
     write_json(&dir.info_path(), &info)?;
-    let config = ipc::run_config(&info.prefix)?;
+    let config = dir.ipc_config(&info)?;
     let result = (|| {
         let node = ipc::node(&config, "replayer")?;
         let size = RunSize {

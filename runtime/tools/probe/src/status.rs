@@ -14,7 +14,7 @@ use crate::{node_of, started, ProbeError};
 /// `probe status`: a table of UAVs and sinks from their latest messages.
 pub fn status(dir: &RunDir, seconds: f64) -> Result<String, ProbeError> {
     let (info, time) = started(dir)?;
-    let node = node_of(&info)?;
+    let node = node_of(dir, &info)?;
     let (scenario, _) = dir.scenario(&info)?;
     let p = &scenario.problem;
     let taps = [Tap::open(&node, &info, "telemetry")?, Tap::open(&node, &info, "readiness")?];

@@ -73,7 +73,38 @@ pub fn remove_dead_nodes(config: &Config) {
     });
 }
 
-/// The iceoryx2 configuration of a run: the default with the run's prefix.
+/// The longest iceoryx2 root a run takes: iceoryx2 paths are at most 255
+/// bytes, and a node's files add about 110 under its root.
+pub const MAX_ROOT_BYTES: usize = 140;
+
+/// The iceoryx2 configuration of a run whose root is `root` (made 0700 if
+/// it is missing; absolute, so every process of the run, whatever its
+/// working directory, finds the same files).
+pub fn run_config_in(prefix: &str, root: &std::path::Path) -> Result<Config, IpcError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let shown = root.display().to_string();
+    match std::fs::DirBuilder::new().recursive(true).mode(0o700).create(root) {
+        Ok(()) => {}
+        Err(e) => return Err(IpcError::new("make the root", &shown, e)),
+    }
+    let abs = std::fs::canonicalize(root).map_err(|e| IpcError::new("find the root", &shown, e))?;
+    let mut bytes = abs.as_os_str().as_encoded_bytes().to_vec();
+    bytes.push(b'/');
+    if bytes.len() > MAX_ROOT_BYTES {
+        return Err(IpcError::described(
+            "use the root",
+            &shown,
+            format!("{} bytes long, at most {MAX_ROOT_BYTES}: use a shorter run directory", bytes.len()),
+        ));
+    }
+    let mut config = run_config(prefix)?;
+    let path = Path::new(&bytes).map_err(|e| IpcError::new("use the root", &shown, e))?;
+    config.global.set_root_path(&path);
+    Ok(config)
+}
+
+/// The iceoryx2 configuration of a run: the default with the run's prefix
+/// (and iceoryx2's own root; a run's processes use [`run_config_in`]).
 pub fn run_config(prefix: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| IpcError::new("use prefix", prefix, e))?;

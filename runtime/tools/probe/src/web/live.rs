@@ -347,7 +347,7 @@ fn uav_status(p: &Problem, t: &Telemetry, a: Option<&Assignment>, now: f64, roun
 /// iceoryx2's handler turns into a failed wait).
 pub fn follow(dir: &RunDir, p: &Problem, mut publish: impl FnMut(Value)) -> Result<(), ProbeError> {
     let (info, time): (_, RunTime) = start::wait_for_start(dir, |w| publish(starting(w)))?;
-    let node = node_of(&info)?;
+    let node = node_of(dir, &info)?;
     let taps = ["telemetry", "readiness", "assignment", "control"]
         .iter()
         .map(|t| Tap::open(&node, &info, t))
