@@ -114,6 +114,36 @@ pub fn run_watched<'w>(
     Ok(summary)
 }
 
+/// How many drain timeouts the drain may last in all while it makes
+/// progress.
+const DRAIN_PATIENCE: u32 = 10;
+
+/// The drain's progress: the fewest readings the fleet carried and the
+/// most the ledger held, and when either last moved.
+#[derive(Debug)]
+struct DrainProgress {
+    last: Instant,
+    fewest_carried: Option<u64>,
+    most_delivered: u64,
+}
+
+impl Default for DrainProgress {
+    fn default() -> Self {
+        DrainProgress { last: Instant::now(), fewest_carried: None, most_delivered: 0 }
+    }
+}
+
+impl DrainProgress {
+    /// Note what the fleet carries and the ledger holds at `now`.
+    fn see(&mut self, carried: u64, delivered: u64, now: Instant) {
+        if self.fewest_carried.is_none_or(|f| carried < f) || delivered > self.most_delivered {
+            self.last = now;
+        }
+        self.fewest_carried = Some(self.fewest_carried.map_or(carried, |f| f.min(carried)));
+        self.most_delivered = self.most_delivered.max(delivered);
+    }
+}
+
 /// How a flight ended.
 #[derive(Debug, Clone, Copy)]
 struct Flown {
@@ -336,6 +366,9 @@ impl Flight<'_, '_> {
         let mut last_progress = Instant::now();
         let mut delivered = 0u64;
         let mut draining: Option<(Instant, u32)> = None;
+        // The drain's last progress: when the fleet last carried fewer
+        // readings, or the ledger held more, than ever before in the drain.
+        let mut drain_progress = DrainProgress::default();
         loop {
             if self.domain.node.wait(TICK).is_err() {
                 let round = (self.info.clock().now() / self.info.round_minutes).floor().max(0.0) as u32;
@@ -375,12 +408,23 @@ impl Flight<'_, '_> {
                 draining = Some((Instant::now(), round));
             }
             if let Some((since, rounds)) = draining {
+                let carried = self.latest.iter().flatten().map(|(t, _, _)| u64::from(t.carried_readings)).sum();
+                drain_progress.see(carried, delivered, Instant::now());
                 if since.elapsed() > DRAIN_SETTLE {
                     if self.all_home(since) && self.children.all_up() {
                         return Ok(Flown { rounds, drained: true, interrupted: false });
                     }
-                    if since.elapsed() > self.drain_timeout {
-                        tracing::warn!("drain timed out after {:?}", since.elapsed());
+                    // Given up after the timeout without progress (a fleet
+                    // still delivering an overload goes on), and at most
+                    // DRAIN_PATIENCE timeouts in all.
+                    let stalled = drain_progress.last.elapsed() > self.drain_timeout;
+                    if stalled || since.elapsed() > DRAIN_PATIENCE * self.drain_timeout {
+                        let why = if stalled { "no reading delivered" } else { "still delivering" };
+                        tracing::warn!(
+                            "drain timed out after {:?} ({why} for {:?})",
+                            since.elapsed(),
+                            drain_progress.last.elapsed()
+                        );
                         return Ok(Flown { rounds, drained: false, interrupted: false });
                     }
                 }
@@ -459,5 +503,31 @@ impl Flight<'_, '_> {
                 UavPhase::from_wire(t.phase) == Some(UavPhase::Idle) && t.carried_readings == 0 && at > since
             })
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DrainProgress;
+
+    #[test]
+    fn the_drain_progresses_only_when_fewer_are_carried_or_more_delivered() {
+        let t0 = std::time::Instant::now();
+        let at = |s: u64| t0 + std::time::Duration::from_secs(s);
+        let mut p = DrainProgress::default();
+        p.see(10, 5, at(1));
+        assert_eq!(p.last, at(1), "the first look is progress");
+        // The same, or more carried (a UAV heard again), is no progress.
+        p.see(10, 5, at(2));
+        p.see(12, 5, at(3));
+        assert_eq!(p.last, at(1));
+        // Fewer than the fewest so far, or more delivered: progress.
+        p.see(9, 5, at(4));
+        assert_eq!(p.last, at(4));
+        p.see(11, 5, at(5));
+        assert_eq!(p.last, at(4), "back above the fewest: not progress");
+        p.see(11, 6, at(6));
+        assert_eq!(p.last, at(6));
+        assert_eq!((p.fewest_carried, p.most_delivered), (Some(9), 6));
     }
 }
