@@ -118,28 +118,30 @@ pub fn run_watched<'w>(
 /// progress.
 const DRAIN_PATIENCE: u32 = 10;
 
-/// The drain's progress: the fewest readings the fleet carried and the
-/// most the ledger held, and when either last moved.
+/// The drain's progress: what the fleet carried at the last look, the
+/// most readings the ledger held, and when either last moved. The fleet
+/// carrying more is progress too: a drain collects what the sinks still
+/// hold before it delivers it.
 #[derive(Debug)]
 struct DrainProgress {
     last: Instant,
-    fewest_carried: Option<u64>,
+    carried: Option<u64>,
     most_delivered: u64,
 }
 
 impl Default for DrainProgress {
     fn default() -> Self {
-        DrainProgress { last: Instant::now(), fewest_carried: None, most_delivered: 0 }
+        DrainProgress { last: Instant::now(), carried: None, most_delivered: 0 }
     }
 }
 
 impl DrainProgress {
     /// Note what the fleet carries and the ledger holds at `now`.
     fn see(&mut self, carried: u64, delivered: u64, now: Instant) {
-        if self.fewest_carried.is_none_or(|f| carried < f) || delivered > self.most_delivered {
+        if self.carried != Some(carried) || delivered > self.most_delivered {
             self.last = now;
         }
-        self.fewest_carried = Some(self.fewest_carried.map_or(carried, |f| f.min(carried)));
+        self.carried = Some(carried);
         self.most_delivered = self.most_delivered.max(delivered);
     }
 }
@@ -414,12 +416,12 @@ impl Flight<'_, '_> {
                     if self.all_home(since) && self.children.all_up() {
                         return Ok(Flown { rounds, drained: true, interrupted: false });
                     }
-                    // Given up after the timeout without progress (a fleet
-                    // still delivering an overload goes on), and at most
-                    // DRAIN_PATIENCE timeouts in all.
+                    // Given up after the timeout with no reading moved (a
+                    // fleet still collecting or delivering an overload goes
+                    // on), and at most DRAIN_PATIENCE timeouts in all.
                     let stalled = drain_progress.last.elapsed() > self.drain_timeout;
                     if stalled || since.elapsed() > DRAIN_PATIENCE * self.drain_timeout {
-                        let why = if stalled { "no reading delivered" } else { "still delivering" };
+                        let why = if stalled { "no reading collected or delivered" } else { "still moving readings" };
                         tracing::warn!(
                             "drain timed out after {:?} ({why} for {:?})",
                             since.elapsed(),
@@ -511,23 +513,25 @@ mod tests {
     use super::DrainProgress;
 
     #[test]
-    fn the_drain_progresses_only_when_fewer_are_carried_or_more_delivered() {
+    fn the_drain_progresses_while_readings_move() {
         let t0 = std::time::Instant::now();
         let at = |s: u64| t0 + std::time::Duration::from_secs(s);
         let mut p = DrainProgress::default();
         p.see(10, 5, at(1));
         assert_eq!(p.last, at(1), "the first look is progress");
-        // The same, or more carried (a UAV heard again), is no progress.
+        // Nothing moved: no progress.
         p.see(10, 5, at(2));
-        p.see(12, 5, at(3));
         assert_eq!(p.last, at(1));
-        // Fewer than the fewest so far, or more delivered: progress.
-        p.see(9, 5, at(4));
+        // Collected (more carried), delivered (fewer carried, more in the
+        // ledger): progress.
+        p.see(12, 5, at(3));
+        assert_eq!(p.last, at(3));
+        p.see(9, 8, at(4));
         assert_eq!(p.last, at(4));
-        p.see(11, 5, at(5));
-        assert_eq!(p.last, at(4), "back above the fewest: not progress");
-        p.see(11, 6, at(6));
-        assert_eq!(p.last, at(6));
-        assert_eq!((p.fewest_carried, p.most_delivered), (Some(9), 6));
+        // The ledger's count read again, unchanged: not progress.
+        p.see(9, 8, at(5));
+        p.see(9, 7, at(6));
+        assert_eq!(p.last, at(4), "a count read lower is not progress");
+        assert_eq!((p.carried, p.most_delivered), (Some(9), 8));
     }
 }

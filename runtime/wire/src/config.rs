@@ -83,8 +83,8 @@ pub struct RuntimeConfig {
     /// ms: hung, deadlocked, stopped) is killed and restarted like a dead
     /// one. Each child beats four times per watchdog period.
     pub watchdog_ms: u64,
-    /// Give up waiting for the final drain after this long without a
-    /// reading delivered (wall ms; default: the longer of 30 s and 4
+    /// Give up waiting for the final drain after this long with no
+    /// reading collected or delivered (wall ms; default: the longer of 30 s and 4
     /// rounds), and after ten times it in all.
     pub drain_timeout_ms: Option<u64>,
     pub restart: RestartPolicy,
