@@ -423,9 +423,10 @@ impl Flight<'_, '_> {
                     if stalled || since.elapsed() > DRAIN_PATIENCE * self.drain_timeout {
                         let why = if stalled { "no reading collected or delivered" } else { "still moving readings" };
                         tracing::warn!(
-                            "drain timed out after {:?} ({why} for {:?})",
+                            "drain timed out after {:?} ({why} for {:?}); the fleet as last heard: {}",
                             since.elapsed(),
-                            drain_progress.last.elapsed()
+                            drain_progress.last.elapsed(),
+                            self.fleet_line()
                         );
                         return Ok(Flown { rounds, drained: false, interrupted: false });
                     }
@@ -495,6 +496,22 @@ impl Flight<'_, '_> {
         if let Some(c) = &self.opts.console {
             c.progress(p);
         }
+    }
+
+    /// Each UAV as last heard: phase, node, readings carried, and how long
+    /// ago (what a drain that timed out waited for).
+    fn fleet_line(&self) -> String {
+        let each = self.latest.iter().enumerate().map(|(u, t)| match t {
+            Some((t, at, _)) => format!(
+                "uav-{u} {:?} at node {} carrying {} ({:.1} s ago)",
+                UavPhase::from_wire(t.phase),
+                t.at,
+                t.carried_readings,
+                at.elapsed().as_secs_f64()
+            ),
+            None => format!("uav-{u} not heard"),
+        });
+        each.collect::<Vec<_>>().join("; ")
     }
 
     /// Whether every UAV reported, since the drain began, that it is idle
