@@ -128,7 +128,7 @@ impl Proc {
                     child.refuse_because(MALFORMED, || why);
                 }
                 let no = CollectBatch::answer(header, r.sink, status);
-                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false, child.keys()) {
+                if let Err(e) = send_batch(&self.store, &req, no, &[], &|_| false, &self.keys) {
                     tracing::warn!("{e}");
                 }
                 continue;
@@ -143,9 +143,9 @@ impl Proc {
             self.store.note_handed(r.sink, r.uav, now, handed.iter());
             // Staged samples go first: the UAV has them once it has the
             // batches that list them.
-            let staged = self.stage.send(&handed, &r, self.stamp.stamp(), child.keys());
+            let staged = self.stage.send(&handed, &r, self.stamp.stamp(), &self.keys);
             let stamp = &mut self.stamp;
-            send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp(), child.keys());
+            send_batches(&self.store, &req, r.sink, &handed, &staged, || stamp.stamp(), &self.keys);
             drop(req);
             // The readiness (the readings no longer pending) goes at once,
             // before the durable mark: a staged hand-over is done within

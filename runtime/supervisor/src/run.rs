@@ -278,10 +278,11 @@ struct Domain {
 impl Domain {
     fn open(dir: &RunDir, info: &RunInfo, size: &RunSize, keys: Keyring) -> Result<Domain, SupervisorError> {
         let config = dir.ipc_config(info)?;
-        let node =
-            datamule_wire::child::bounded(Duration::from_secs(10), "creating the supervisor's iceoryx2 node", || {
-                ipc::node(&config, "supervisor")
-            })?;
+        // Within the children's start timeout, as theirs.
+        let limit = Duration::from_millis(info.runtime.start_timeout_ms);
+        let node = datamule_wire::child::bounded(limit, "creating the supervisor's iceoryx2 node", || {
+            ipc::node(&config, "supervisor")
+        })?;
         // iceoryx2 catches SIGTERM and SIGINT from its first wait on: from
         // here on, then, a signal stops the run through the node's wait
         // (the start asks it too) instead of killing the supervisor.

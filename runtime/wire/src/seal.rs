@@ -20,7 +20,8 @@
 //!
 //! The layout is a contract (an independent script can verify a ledger):
 //! - the key is 32 random bytes made by the supervisor, which hands it to
-//!   the sinks and the ledger only, on their standard input, and keeps it
+//!   the sinks and the ledger only, in their keyrings on their standard
+//!   input ([`Keyring::readings_key`]), and keeps it
 //!   off the disk while the run goes on (a process of the same user could
 //!   read a file, and seal forgeries); when the run ends the supervisor
 //!   writes it to `RUN_DIR/key` (mode 0600), so the ledger can be checked
@@ -94,14 +95,6 @@ impl Key {
         let mut bytes = [0u8; MAC_LEN];
         r.read_exact(&mut bytes).map_err(|source| KeyError::Short { from: from.to_owned(), source })?;
         Ok(Key(bytes))
-    }
-
-    /// The key the supervisor wrote on this process's standard input.
-    pub fn from_stdin() -> Result<Key, KeyError> {
-        Key::read_from(
-            std::io::stdin().lock(),
-            "standard input (the supervisor gives sinks and the ledger the run's key)",
-        )
     }
 
     /// Read `RUN_DIR/key` once the run has ended (`datamule ledger get`
@@ -243,11 +236,6 @@ impl Keyring {
         self.me
     }
 
-    /// The readings key, if this process was given it.
-    pub fn readings(&self) -> Option<&Key> {
-        self.readings.as_ref()
-    }
-
     /// The readings key, which a sink or the ledger must have been given.
     pub fn readings_key(&self) -> Result<Key, KeyError> {
         self.readings.clone().ok_or_else(|| KeyError::Keyring {
@@ -265,13 +253,6 @@ impl Keyring {
     pub fn sealed<M: Sealed>(&self, mut m: M) -> M {
         self.seal(&mut m);
         m
-    }
-
-    /// Seal `m` in the name of `from` (a replayer standing in for it).
-    pub fn seal_as<M: Sealed>(&self, from: Member, m: &mut M) -> Result<(), Unsealed> {
-        let key = if from == self.me { &self.own } else { self.peers.get(&from).ok_or(Unsealed::NoKey(from))? };
-        key.seal_as(from, m);
-        Ok(())
     }
 
     /// Whether `m` is sealed by `from`: its header names `from` and its
@@ -389,7 +370,7 @@ impl<'a> Cursor<'a> {
 
 /// Every process of a run of `size` that sends: supervisor, ledger,
 /// allocator, each sink process, each UAV.
-pub fn members(size: &RunSize) -> Vec<Member> {
+fn members(size: &RunSize) -> Vec<Member> {
     let mut out = vec![Member::SUPERVISOR, Member::LEDGER, Member::ALLOCATOR];
     out.extend((0..size.sink_procs).map(Member::sink));
     out.extend((0..size.uavs).map(Member::uav));

@@ -74,7 +74,9 @@ pub fn remove_dead_nodes(config: &Config) {
 }
 
 /// The longest iceoryx2 root a run takes: iceoryx2 paths are at most 255
-/// bytes, and a node's files add about 110 under its root.
+/// bytes, and the longest file seen under a run's root is a node's
+/// service tag, 104 bytes (`nodes/<30-digit node id>/<prefix>_<40-hex
+/// service hash>.service_tag`, read off a live run's directory).
 pub const MAX_ROOT_BYTES: usize = 140;
 
 /// The iceoryx2 configuration of a run whose root is `root` (made 0700 if
@@ -120,4 +122,20 @@ pub fn node(config: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| IpcError::new("create node", name, e))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_root_too_long_for_iceoryx2_is_refused_by_name() {
+        let base = std::env::temp_dir().join(format!("dmroot{}", std::process::id()));
+        let ok = base.join("short");
+        let config = super::run_config_in("dmtest_", &ok).unwrap();
+        let root = config.global.root_path().to_string();
+        assert!(root.starts_with('/') && root.ends_with("short/"), "absolute, as a directory: {root}");
+        let long = base.join("x".repeat(super::MAX_ROOT_BYTES));
+        let e = super::run_config_in("dmtest_", &long).unwrap_err().to_string();
+        assert!(e.contains("use a shorter run directory"), "{e}");
+        let _ = std::fs::remove_dir_all(&base);
+    }
 }
